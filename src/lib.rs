@@ -1,0 +1,22 @@
+//! facecap: learned models of monocular 3D facial performance capture.
+//!
+//! Data flows one way through the modules:
+//! dataset (`io`) -> features (`features`) -> trainer (`train`) -> model file (`model`)
+//! -> runtime (`runtime`) -> predictions -> evaluator (`eval`) -> report.
+//! `shape`, `scheme`, `face3d` and `error` are the shared vocabulary below all of them.
+
+pub mod error;
+pub mod eval;
+pub mod face3d;
+pub mod features;
+pub mod io;
+pub mod model;
+pub mod progress;
+pub mod runtime;
+pub mod scheme;
+pub mod shape;
+pub mod train;
+
+pub use error::{Error, Result};
+pub use scheme::LandmarkScheme;
+pub use shape::{BBox, Shape, Similarity2};
