@@ -22,7 +22,7 @@ impl Shape {
 
     /// From interleaved coordinates; `None` when the length is odd.
     pub fn from_flat(coords: Vec<f32>) -> Option<Self> {
-        (coords.len() % 2 == 0).then_some(Shape { coords })
+        coords.len().is_multiple_of(2).then_some(Shape { coords })
     }
 
     pub fn zeros(n_points: usize) -> Self {
