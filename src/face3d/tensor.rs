@@ -142,48 +142,30 @@ impl Tensor3 {
         out
     }
 
-    /// The Gram matrix `X_(n) X_(n)^T` of a mode's unfolding, accumulated in f64 without
-    /// materialising the unfolding.
+    /// The Gram matrix `X_(n) X_(n)^T` of a mode's unfolding, without materialising the
+    /// unfolding. Products run in f32 (the tensor's precision) and are returned as f64 for the
+    /// eigensolver.
     pub fn gram(&self, mode: usize) -> Mat<f64> {
         let [n0, n1, n2] = self.dims;
-        let to64 = |s: &[f32]| s.iter().map(|&v| v as f64).collect::<Vec<f64>>();
+        let n = self.dims[mode];
+        let mut g = Mat::<f32>::zeros(n, n);
         match mode {
             0 => {
-                let x = to64(&self.data);
-                let x = MatRef::from_column_major_slice(&x, n0, n1 * n2);
-                let mut g = Mat::<f64>::zeros(n0, n0);
-                matmul(g.as_mut(), Accum::Replace, x, x.transpose(), 1.0, Par::Seq);
-                g
+                let x = MatRef::from_column_major_slice(&self.data, n0, n1 * n2);
+                matmul(g.as_mut(), Accum::Replace, x, x.transpose(), 1.0f32, Par::Seq);
             }
             1 => {
-                let mut g = Mat::<f64>::zeros(n1, n1);
                 for i2 in 0..n2 {
-                    let slab = to64(&self.data[i2 * n0 * n1..(i2 + 1) * n0 * n1]);
-                    let x = MatRef::from_column_major_slice(&slab, n0, n1);
-                    matmul(g.as_mut(), Accum::Add, x.transpose(), x, 1.0, Par::Seq);
+                    let x =
+                        MatRef::from_column_major_slice(&self.data[i2 * n0 * n1..(i2 + 1) * n0 * n1], n0, n1);
+                    matmul(g.as_mut(), Accum::Add, x.transpose(), x, 1.0f32, Par::Seq);
                 }
-                g
             }
             _ => {
-                // Blocks of rows keep the f64 copy small: X^T X = sum over row blocks.
-                let mut g = Mat::<f64>::zeros(n2, n2);
-                let rows = n0 * n1;
-                let block = 4096.min(rows.max(1));
-                let mut start = 0;
-                while start < rows {
-                    let end = (start + block).min(rows);
-                    let mut b = vec![0.0f64; (end - start) * n2];
-                    for i2 in 0..n2 {
-                        for (r, v) in (start..end).enumerate() {
-                            b[r + (end - start) * i2] = self.data[v + rows * i2] as f64;
-                        }
-                    }
-                    let x = MatRef::from_column_major_slice(&b, end - start, n2);
-                    matmul(g.as_mut(), Accum::Add, x.transpose(), x, 1.0, Par::Seq);
-                    start = end;
-                }
-                g
+                let x = MatRef::from_column_major_slice(&self.data, n0 * n1, n2);
+                matmul(g.as_mut(), Accum::Replace, x.transpose(), x, 1.0f32, Par::Seq);
             }
         }
+        Mat::from_fn(n, n, |i, j| g[(i, j)] as f64)
     }
 }
