@@ -312,8 +312,8 @@ impl HeadTopology {
                 .min_by(|&a, &b| (col_x(row, a) - x).abs().total_cmp(&(col_x(row, b) - x).abs()))
                 .unwrap_or(MID_COL)
         };
-        let eye_inner = nearest_col(eye_row, 17.0);
-        let eye_outer = nearest_col(eye_row, 47.0);
+        let eye_inner = nearest_col(eye_row, 20.0);
+        let eye_outer = nearest_col(eye_row, 44.0);
         let mouth_corner = nearest_col(mouth_row, 25.0 * mean.mouth_width);
         let mirror = |c: usize| COLS - c;
         let eyes = [
@@ -807,9 +807,15 @@ impl HeadTopology {
                 let (dx, dyc) = (q[0] - c[0], q[1] - c[1]);
                 let inside = r * r - dx * dx - dyc * dyc;
                 if inside > 0.0 && q[2] < c[2] {
+                    // The lid margins wrap onto the ball (deep at the corners), the skin
+                    // around them follows part of the way.
                     let front = c[2] - inside.sqrt();
-                    let w = smoothstep(1.6, 1.0, s.abs());
-                    q[2] = q[2].min(front * w + q[2] * (1.0 - w));
+                    let w = smoothstep(1.6, 1.0, s.abs()) * (-(dist / 6.0).powi(2)).exp();
+                    q[2] = if q[2] > front {
+                        front
+                    } else {
+                        q[2] + w * (front - q[2])
+                    };
                 }
                 pos[v] = q;
             }

@@ -590,21 +590,25 @@ impl MorphableModel {
         let exprs: Vec<Vec<f32>> = all[..n_expressions].iter().map(|w| w.to_vec()).collect();
         let ids = Self::sample_identities(n_identities, seed);
         let n0 = 3 * self.n_vertices();
-        // One slab per identity (all its expressions), then interleave into the tensor layout.
-        let slabs: Vec<Vec<f32>> = ids
-            .par_iter()
-            .map(|id| {
-                let prep = self.prepare(id);
-                exprs
-                    .iter()
-                    .flat_map(|w| self.face_prepared(&prep, w).concat())
-                    .collect()
-            })
-            .collect();
+        // Identities are built in parallel a chunk at a time (each an n0 x expressions slab),
+        // then interleaved into the tensor layout, so the peak extra memory stays small.
         let mut t = Tensor3::zeros([n0, n_identities, n_expressions]);
-        for (i, slab) in slabs.iter().enumerate() {
-            for j in 0..n_expressions {
-                t.fibre_mut(i, j).copy_from_slice(&slab[j * n0..(j + 1) * n0]);
+        for (c, chunk) in ids.chunks(16).enumerate() {
+            let slabs: Vec<Vec<f32>> = chunk
+                .par_iter()
+                .map(|id| {
+                    let prep = self.prepare(id);
+                    exprs
+                        .iter()
+                        .flat_map(|w| self.face_prepared(&prep, w).concat())
+                        .collect()
+                })
+                .collect();
+            for (k, slab) in slabs.iter().enumerate() {
+                for j in 0..n_expressions {
+                    t.fibre_mut(16 * c + k, j)
+                        .copy_from_slice(&slab[j * n0..(j + 1) * n0]);
+                }
             }
         }
         Ok((t, ids, exprs))
