@@ -1,0 +1,261 @@
+//! The image as features see it: grayscale f32 and a pyramid of anti-aliased 2x reductions,
+//! so a face much larger than the canonical size is sampled from a level whose pixel pitch
+//! matches the sample spacing.
+//!
+//! Level `k` pixel `(i, j)` has its centre at level-0 position `(2^k (i + 0.5) - 0.5, ...)`,
+//! keeping facecap's convention (centre of the top-left pixel at (0, 0)) on every level.
+
+use crate::{Error, Result};
+
+/// Levels stop once a side would drop below this many pixels.
+const MIN_LEVEL_SIDE: usize = 8;
+
+/// One grayscale image plane, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plane {
+    width: usize,
+    height: usize,
+    data: Vec<f32>,
+}
+
+impl Plane {
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn data(&self) -> &[f32] {
+        &self.data
+    }
+
+    /// The pixel at integer coordinates (row-major), caller keeps them in range.
+    pub fn at(&self, x: usize, y: usize) -> f32 {
+        self.data[y * self.width + x]
+    }
+
+    /// Bilinear interpolation with the border clamped (coordinates outside the image take the
+    /// nearest edge value). Non-finite coordinates give the top-left pixel.
+    #[inline]
+    pub fn sample(&self, x: f32, y: f32) -> f32 {
+        let xm = (self.width - 1) as f32;
+        let ym = (self.height - 1) as f32;
+        // `max`/`min` map NaN to the bound, so a NaN shape cannot index out of range.
+        let x = x.max(0.0).min(xm);
+        let y = y.max(0.0).min(ym);
+        let x0 = x as usize;
+        let y0 = y as usize;
+        let x1 = (x0 + 1).min(self.width - 1);
+        let y1 = (y0 + 1).min(self.height - 1);
+        let fx = x - x0 as f32;
+        let fy = y - y0 as f32;
+        let r0 = y0 * self.width;
+        let r1 = y1 * self.width;
+        let top = self.data[r0 + x0] + fx * (self.data[r0 + x1] - self.data[r0 + x0]);
+        let bot = self.data[r1 + x0] + fx * (self.data[r1 + x1] - self.data[r1 + x0]);
+        top + fy * (bot - top)
+    }
+
+    /// The next level: separable [1 3 3 1]/8 filter centred between pixel pairs, then every
+    /// second sample (the binomial anti-alias filter for a 2x reduction).
+    fn reduce(&self) -> Plane {
+        let (w, h) = (self.width, self.height);
+        let (nw, nh) = (w / 2, h / 2);
+        let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+        let mut rows = vec![0.0f32; nw * h];
+        for y in 0..h {
+            let src = &self.data[y * w..(y + 1) * w];
+            for i in 0..nw {
+                let c = 2 * i as isize;
+                rows[y * nw + i] = (src[clamp(c - 1, w)]
+                    + 3.0 * src[clamp(c, w)]
+                    + 3.0 * src[clamp(c + 1, w)]
+                    + src[clamp(c + 2, w)])
+                    * 0.125;
+            }
+        }
+        let mut data = vec![0.0f32; nw * nh];
+        for j in 0..nh {
+            let c = 2 * j as isize;
+            let r = [clamp(c - 1, h), clamp(c, h), clamp(c + 1, h), clamp(c + 2, h)];
+            for i in 0..nw {
+                data[j * nw + i] = (rows[r[0] * nw + i]
+                    + 3.0 * rows[r[1] * nw + i]
+                    + 3.0 * rows[r[2] * nw + i]
+                    + rows[r[3] * nw + i])
+                    * 0.125;
+            }
+        }
+        Plane {
+            width: nw,
+            height: nh,
+            data,
+        }
+    }
+}
+
+/// A grayscale image (intensities in [0, 1] when made from 8-bit data) with its pyramid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PreparedImage {
+    levels: Vec<Plane>,
+}
+
+impl PreparedImage {
+    /// From row-major grayscale values; builds every pyramid level whose sides stay >= 8 px.
+    pub fn from_gray(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
+        Self::from_gray_levels(width, height, data, usize::MAX)
+    }
+
+    /// As [`from_gray`](Self::from_gray) with at most `max_levels` levels (1 = no pyramid).
+    pub fn from_gray_levels(width: usize, height: usize, data: Vec<f32>, max_levels: usize) -> Result<Self> {
+        if width == 0 || height == 0 {
+            return Err(Error::invalid(
+                "image size",
+                format!("{width}x{height}"),
+                "an image needs at least one pixel",
+            ));
+        }
+        let expected = width
+            .checked_mul(height)
+            .ok_or_else(|| Error::invalid("image size", format!("{width}x{height}"), "too large"))?;
+        if data.len() != expected {
+            return Err(Error::Dimension {
+                context: format!("grayscale image {width}x{height}"),
+                expected,
+                got: data.len(),
+            });
+        }
+        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                "pixel",
+                format!("({}, {}) = {}", i % width, i / width, data[i]),
+                "pixel values must be finite",
+            ));
+        }
+        let mut levels = vec![Plane { width, height, data }];
+        while levels.len() < max_levels.max(1) {
+            let last = &levels[levels.len() - 1];
+            if last.width / 2 < MIN_LEVEL_SIDE || last.height / 2 < MIN_LEVEL_SIDE {
+                break;
+            }
+            let next = last.reduce();
+            levels.push(next);
+        }
+        Ok(PreparedImage { levels })
+    }
+
+    /// From an 8-bit grayscale image, intensities scaled to [0, 1].
+    pub fn from_luma8(img: &image::GrayImage) -> Result<Self> {
+        let (w, h) = img.dimensions();
+        let data = img.as_raw().iter().map(|&v| v as f32 / 255.0).collect();
+        Self::from_gray(w as usize, h as usize, data)
+    }
+
+    /// From any decoded image, converted to luma in [0, 1].
+    pub fn from_dynamic(img: &image::DynamicImage) -> Result<Self> {
+        let gray = img.to_luma32f();
+        let (w, h) = gray.dimensions();
+        Self::from_gray(w as usize, h as usize, gray.into_raw())
+    }
+
+    pub fn width(&self) -> usize {
+        self.levels[0].width
+    }
+
+    pub fn height(&self) -> usize {
+        self.levels[0].height
+    }
+
+    pub fn n_levels(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// Level `k` (0 = full resolution); `k` is clamped to the coarsest level.
+    pub fn level(&self, k: usize) -> &Plane {
+        &self.levels[k.min(self.levels.len() - 1)]
+    }
+
+    /// The level to sample when samples are `step` level-0 pixels apart: the coarsest level
+    /// whose pixel pitch does not exceed the step, so no level is sampled sparser than once
+    /// per pixel.
+    pub fn level_for_step(&self, step: f32) -> usize {
+        if !(step.is_finite() && step >= 2.0) {
+            return 0;
+        }
+        let k = step.log2().floor() as usize;
+        k.min(self.levels.len() - 1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_is_exact_on_a_linear_ramp_and_clamps() {
+        let (w, h) = (7, 5);
+        let data = (0..w * h)
+            .map(|i| 2.0 * (i % w) as f32 + 0.5 * (i / w) as f32)
+            .collect();
+        let img = PreparedImage::from_gray_levels(w, h, data, 1).unwrap();
+        let p = img.level(0);
+        assert!((p.sample(2.25, 3.5) - (4.5 + 1.75)).abs() < 1e-5);
+        assert!((p.sample(-3.0, 1.0) - 0.5).abs() < 1e-6);
+        assert!((p.sample(100.0, 100.0) - (12.0 + 2.0)).abs() < 1e-6);
+        assert_eq!(p.sample(f32::NAN, f32::NAN), p.at(0, 0));
+    }
+
+    #[test]
+    fn pyramid_keeps_pixel_centres_aligned() {
+        // A linear ramp stays a linear ramp under the symmetric filter (away from borders), and
+        // level-1 pixel i sits at level-0 position 2 i + 0.5.
+        let (w, h) = (32, 20);
+        let data = (0..w * h).map(|i| (i % w) as f32 * 0.1).collect();
+        let img = PreparedImage::from_gray(w, h, data).unwrap();
+        assert_eq!(img.n_levels(), 2);
+        let l1 = img.level(1);
+        assert_eq!((l1.width(), l1.height()), (16, 10));
+        for i in 1..15 {
+            assert!((l1.at(i, 4) - (2.0 * i as f32 + 0.5) * 0.1).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn constant_image_stays_constant_on_every_level() {
+        let img = PreparedImage::from_gray(100, 64, vec![0.25; 6400]).unwrap();
+        assert_eq!(img.n_levels(), 4);
+        for k in 0..img.n_levels() {
+            assert!(img.level(k).data().iter().all(|&v| (v - 0.25).abs() < 1e-6));
+        }
+    }
+
+    #[test]
+    fn level_choice() {
+        let img = PreparedImage::from_gray(256, 256, vec![0.0; 65536]).unwrap();
+        assert_eq!(img.level_for_step(0.5), 0);
+        assert_eq!(img.level_for_step(1.9), 0);
+        assert_eq!(img.level_for_step(2.0), 1);
+        assert_eq!(img.level_for_step(5.0), 2);
+        assert_eq!(img.level_for_step(1e9), img.n_levels() - 1);
+        assert_eq!(img.level_for_step(f32::NAN), 0);
+    }
+
+    #[test]
+    fn bad_images_are_errors() {
+        assert!(PreparedImage::from_gray(0, 3, vec![]).is_err());
+        assert!(matches!(
+            PreparedImage::from_gray(3, 3, vec![0.0; 8]),
+            Err(Error::Dimension {
+                expected: 9,
+                got: 8,
+                ..
+            })
+        ));
+        let mut d = vec![0.0; 9];
+        d[4] = f32::NAN;
+        let e = PreparedImage::from_gray(3, 3, d).unwrap_err().to_string();
+        assert!(e.contains("(1, 1)"), "{e}");
+    }
+}
