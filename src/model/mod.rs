@@ -1,1 +1,3 @@
-//! See the module's files.
+//! Fitted models and the file container they are stored in.
+
+pub mod file;
