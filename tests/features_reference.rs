@@ -180,7 +180,7 @@ fn patch_kernel_matches_reference_on_the_same_sampled_patch() {
             let patch: Vec<f32> = (0..kernel.sampled_len())
                 .map(|_| rng.gen_range(0.0..1.0))
                 .collect();
-            let mut hist = vec![0.0; kernel.hist_len()];
+            let mut hist = vec![0.0; kernel.work_len()];
             let mut got = vec![0.0; kernel.out_len()];
             kernel.describe(&patch, &mut hist, &mut got);
             let patch64: Vec<f64> = patch.iter().map(|&v| v as f64).collect();

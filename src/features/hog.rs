@@ -80,9 +80,11 @@ impl PatchHog {
         (self.patch_size + 2) * (self.patch_size + 2)
     }
 
-    /// Values in the cell histogram scratch: `cells^2 * n_bins`.
-    pub fn hist_len(&self) -> usize {
-        self.cells * self.cells * self.n_bins
+    /// Values in the work buffer [`describe`](Self::describe) needs: per-pixel magnitudes
+    /// and bin positions, one row of cell histograms and the cell histograms.
+    pub fn work_len(&self) -> usize {
+        let cells_len = self.cells * self.cells * self.n_bins;
+        2 * self.patch_size * self.patch_size + self.cells * self.n_bins + cells_len
     }
 
     /// Values written per patch: `blocks^2 * block^2 * n_bins`.
@@ -91,51 +93,71 @@ impl PatchHog {
     }
 
     /// The descriptor of one sampled patch. `patch` has [`sampled_len`](Self::sampled_len)
-    /// values, `hist` at least [`hist_len`](Self::hist_len), `out` exactly
+    /// values, `work` at least [`work_len`](Self::work_len), `out` exactly
     /// [`out_len`](Self::out_len); block `(bx, by)` is written at `(by * blocks + bx) *
     /// block_len`, its cells row-major, each cell's bins in order.
-    pub fn describe(&self, patch: &[f32], hist: &mut [f32], out: &mut [f32]) {
-        let n = self.n_bins;
-        let s = self.patch_size + 2;
-        let hist = &mut hist[..self.hist_len()];
-        hist.fill(0.0);
+    pub fn describe(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
+        let (n, size, cells) = (self.n_bins, self.patch_size, self.cells);
+        let s = size + 2;
+        let (mags, rest) = work.split_at_mut(size * size);
+        let (bins, rest) = rest.split_at_mut(size * size);
+        let (row_hist, rest) = rest.split_at_mut(cells * n);
+        let hist = &mut rest[..cells * cells * n];
+
+        // Pass 1, branch-free so it vectorises: gradient magnitude and the orientation in bin
+        // units, shifted by +1 so it is >= 0.5 (bin k is centred at (k + 0.5) pi / n).
         let bins_per_radian = n as f32 / PI;
-        for (v, ay) in self.axis.iter().enumerate() {
+        for v in 0..size {
             let row = (v + 1) * s + 1;
-            let above = &patch[row - s..row - s + self.patch_size];
-            let below = &patch[row + s..row + s + self.patch_size];
-            let centre = &patch[row - 1..row + self.patch_size + 1];
-            for (u, ax) in self.axis.iter().enumerate() {
+            let above = &patch[row - s..row - s + size];
+            let below = &patch[row + s..row + s + size];
+            let centre = &patch[row - 1..row + size + 1];
+            let m = &mut mags[v * size..(v + 1) * size];
+            let b = &mut bins[v * size..(v + 1) * size];
+            for u in 0..size {
                 let gx = centre[u + 2] - centre[u];
                 let gy = below[u] - above[u];
-                let mag = (gx * gx + gy * gy).sqrt();
-                if mag == 0.0 {
-                    continue;
-                }
-                // Bin k is centred at (k + 0.5) * pi / n; orientations wrap at pi.
-                let b = unsigned_orientation(gx, gy) * bins_per_radian - 0.5;
-                let lo = b.floor();
-                let t = b - lo;
-                let b0 = if lo < 0.0 { n - 1 } else { (lo as usize).min(n - 1) };
-                let b1 = if b0 + 1 == n { 0 } else { b0 + 1 };
-                let (m0, m1) = (mag * (1.0 - t), mag * t);
-                for (cy, wy) in [(ay.c0, ay.w0), (ay.c1, ay.w1)] {
-                    for (cx, wx) in [(ax.c0, ax.w0), (ax.c1, ax.w1)] {
-                        let w = wy * wx;
-                        let base = (cy * self.cells + cx) * n;
-                        hist[base + b0] += w * m0;
-                        hist[base + b1] += w * m1;
-                    }
+                m[u] = (gx * gx + gy * gy).sqrt();
+                b[u] = unsigned_orientation(gx, gy) * bins_per_radian + 0.5;
+            }
+        }
+
+        // Pass 2: scatter into cells. Spatial weights are separable, so each row is binned
+        // along x first and the row histogram then split between its two cell rows.
+        hist.fill(0.0);
+        for (v, ay) in self.axis.iter().enumerate() {
+            row_hist.fill(0.0);
+            let m = &mags[v * size..(v + 1) * size];
+            let b = &bins[v * size..(v + 1) * size];
+            for (u, ax) in self.axis.iter().enumerate() {
+                // b in [0.5, n + 0.5]: truncation is floor; bin index wraps at n.
+                let lo = b[u] as usize;
+                let t = b[u] - lo as f32;
+                let b0 = if lo == 0 { n - 1 } else { lo - 1 };
+                let b1 = if lo >= n { 0 } else { lo };
+                let (m1, m0) = (m[u] * t, m[u] * (1.0 - t));
+                let c0 = ax.c0 * n;
+                let c1 = ax.c1 * n;
+                row_hist[c0 + b0] += ax.w0 * m0;
+                row_hist[c0 + b1] += ax.w0 * m1;
+                row_hist[c1 + b0] += ax.w1 * m0;
+                row_hist[c1 + b1] += ax.w1 * m1;
+            }
+            for (cy, wy) in [(ay.c0, ay.w0), (ay.c1, ay.w1)] {
+                let dst = &mut hist[cy * cells * n..(cy + 1) * cells * n];
+                for (d, r) in dst.iter_mut().zip(row_hist.iter()) {
+                    *d += wy * r;
                 }
             }
         }
+
         let block_len = self.block * self.block * n;
         for by in 0..self.blocks {
             for bx in 0..self.blocks {
                 let dst = &mut out[(by * self.blocks + bx) * block_len..][..block_len];
                 for dy in 0..self.block {
                     for dx in 0..self.block {
-                        let src = ((by + dy) * self.cells + bx + dx) * n;
+                        let src = ((by + dy) * cells + bx + dx) * n;
                         dst[(dy * self.block + dx) * n..][..n].copy_from_slice(&hist[src..src + n]);
                     }
                 }
@@ -157,23 +179,20 @@ fn l2_hys(v: &mut [f32], clip: f32) {
     }
 }
 
-/// Gradient orientation folded to [0, pi] (a gradient and its negation share a bin).
+/// Gradient orientation folded to [0, pi] (a gradient and its negation share a bin); written
+/// with selects only so the caller's loop vectorises.
 #[inline]
 pub fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
-    let (x, y) = if gy < 0.0 { (-gx, -gy) } else { (gx, gy) };
-    let ax = x.abs();
-    let (num, den, steep) = if y > ax { (ax, y, true) } else { (y, ax, false) };
-    if den == 0.0 {
-        return 0.0;
+    let (ax, ay) = (gx.abs(), gy.abs());
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    let a = atan_unit(lo / hi.max(f32::MIN_POSITIVE));
+    // atan2(|gy|, |gx|) in [0, pi/2], then into the second quadrant when the signs differ.
+    let a = if ay > ax { FRAC_PI_2 - a } else { a };
+    if (gx < 0.0) != (gy < 0.0) {
+        PI - a
+    } else {
+        a
     }
-    let mut a = atan_unit(num / den);
-    if steep {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    a
 }
 
 /// arctan on [0, 1]: reduced to |w| <= tan(pi/8) by atan z = pi/4 + atan((z - 1)/(z + 1)), then
@@ -182,11 +201,9 @@ pub fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
 #[inline]
 fn atan_unit(z: f32) -> f32 {
     const TAN_PI_8: f32 = 0.414_213_57;
-    let (w, base) = if z > TAN_PI_8 {
-        ((z - 1.0) / (z + 1.0), FRAC_PI_4)
-    } else {
-        (z, 0.0)
-    };
+    let reduce = z > TAN_PI_8;
+    let w = if reduce { (z - 1.0) / (z + 1.0) } else { z };
+    let base = if reduce { FRAC_PI_4 } else { 0.0 };
     let w2 = w * w;
     let series = w
         * (1.0
@@ -242,7 +259,7 @@ mod tests {
         let k = PatchHog::new(&spec);
         let s = 18;
         let patch: Vec<f32> = (0..s * s).map(|i| if i % s >= 9 { 1.0 } else { 0.0 }).collect();
-        let mut hist = vec![0.0; k.hist_len()];
+        let mut hist = vec![0.0; k.work_len()];
         let mut out = vec![0.0; k.out_len()];
         k.describe(&patch, &mut hist, &mut out);
         let norm: f32 = out.iter().map(|v| v * v).sum::<f32>().sqrt();

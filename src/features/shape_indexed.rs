@@ -17,7 +17,7 @@ use std::cell::RefCell;
 #[derive(Clone, Debug, Default)]
 pub struct FeatureScratch {
     patch: Vec<f32>,
-    hist: Vec<f32>,
+    work: Vec<f32>,
 }
 
 impl FeatureScratch {
@@ -29,8 +29,8 @@ impl FeatureScratch {
         if self.patch.len() < kernel.sampled_len() {
             self.patch.resize(kernel.sampled_len(), 0.0);
         }
-        if self.hist.len() < kernel.hist_len() {
-            self.hist.resize(kernel.hist_len(), 0.0);
+        if self.work.len() < kernel.work_len() {
+            self.work.resize(kernel.work_len(), 0.0);
         }
     }
 }
@@ -151,7 +151,7 @@ impl ShapeIndexedHog {
                 self.sample_patch(image, &t, p, scale, patch);
                 let o = self.offset(i, k);
                 self.kernel
-                    .describe(patch, &mut scratch.hist, &mut out[o..o + per]);
+                    .describe(patch, &mut scratch.work, &mut out[o..o + per]);
             }
         }
         Ok(t)
