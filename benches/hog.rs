@@ -4,8 +4,8 @@
 //!
 //! Run: `cargo bench --bench hog` (throughput is reported in faces per second).
 
-use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use facecap::features::{HogParams, HogSpec, PreparedImage, ShapeIndexedHog};
+use criterion::{black_box, criterion_group, BenchmarkId, Criterion, Throughput};
+use facecap::features::{HogParams, HogSpec, PatchHog, PreparedImage, ShapeIndexedHog};
 use facecap::{Shape, Similarity2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -155,6 +155,36 @@ fn bench_hog(c: &mut Criterion) {
     }
     group.finish();
 
+    // Where the time goes: sampling the 136 patches vs the HOG kernel on them.
+    let spec = HogParams::new().check().unwrap();
+    let hog = ShapeIndexedHog::new(spec.clone(), &face68()).unwrap();
+    let kernel = PatchHog::new(&spec);
+    let t = hog.to_canonical(&shape);
+    let mut patch = vec![0.0f32; kernel.sampled_len()];
+    let mut work = vec![0.0f32; kernel.work_len()];
+    let mut out = vec![0.0f32; kernel.out_len()];
+    let mut group = c.benchmark_group("hog_parts");
+    group.throughput(Throughput::Elements(1));
+    group.bench_function(BenchmarkId::new("sample_patches", "68x2"), |b| {
+        b.iter(|| {
+            for p in shape.points() {
+                for &s in &spec.params().scales {
+                    hog.sample_patch(&img, &t, p, s, &mut patch);
+                }
+            }
+            black_box(&patch);
+        })
+    });
+    hog.sample_patch(&img, &t, shape.point(30), 1.0, &mut patch);
+    group.bench_function(BenchmarkId::new("describe_patches", "68x2"), |b| {
+        b.iter(|| {
+            for _ in 0..136 {
+                kernel.describe(black_box(&patch), &mut work, &mut out);
+            }
+        })
+    });
+    group.finish();
+
     let mut group = c.benchmark_group("prepare_image");
     let data: Vec<f32> = img.level(0).data().to_vec();
     group.throughput(Throughput::Elements(1));
@@ -165,4 +195,23 @@ fn bench_hog(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench_hog);
-criterion_main!(benches);
+
+/// `HOG_PROBE_ITERS=N` runs only N default extractions (no statistics) so that
+/// `perf stat -e cycles,instructions` can count per-face costs on a busy machine.
+fn main() {
+    if let Some(n) = std::env::var("HOG_PROBE_ITERS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
+        let (img, shape) = scene();
+        let hog = ShapeIndexedHog::new(HogParams::new().check().unwrap(), &face68()).unwrap();
+        let mut out = vec![0.0f32; hog.dim()];
+        for _ in 0..n {
+            hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap();
+        }
+        println!("{} extractions, checksum {}", n, out.iter().sum::<f32>());
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -28,6 +28,8 @@ pub struct PatchHog {
     blocks: usize,
     clip: f32,
     axis: Vec<AxisSplit>,
+    /// `x_weights[c * patch_size + u]`: the weight of patch column `u` in cell column `c`.
+    x_weights: Vec<f32>,
 }
 
 impl PatchHog {
@@ -63,7 +65,12 @@ impl PatchHog {
                 };
                 AxisSplit { c0, w0, c1, w1 }
             })
-            .collect();
+            .collect::<Vec<AxisSplit>>();
+        let mut x_weights = vec![0.0; cells * p.patch_size];
+        for (u, a) in axis.iter().enumerate() {
+            x_weights[a.c0 * p.patch_size + u] += a.w0;
+            x_weights[a.c1 * p.patch_size + u] += a.w1;
+        }
         PatchHog {
             patch_size: p.patch_size,
             n_bins: p.n_bins,
@@ -72,6 +79,7 @@ impl PatchHog {
             blocks: spec.blocks_per_side,
             clip: p.clip,
             axis,
+            x_weights,
         }
     }
 
@@ -81,10 +89,10 @@ impl PatchHog {
     }
 
     /// Values in the work buffer [`describe`](Self::describe) needs: per-pixel magnitudes
-    /// and bin positions, one row of cell histograms and the cell histograms.
+    /// and bin positions, one bin's row, its column sums per cell row, the cell histograms.
     pub fn work_len(&self) -> usize {
-        let cells_len = self.cells * self.cells * self.n_bins;
-        2 * self.patch_size * self.patch_size + self.cells * self.n_bins + cells_len
+        let p = self.patch_size;
+        2 * p * p + p + self.cells * p + self.cells * self.cells * self.n_bins
     }
 
     /// Values written per patch: `blocks^2 * block^2 * n_bins`.
@@ -97,11 +105,29 @@ impl PatchHog {
     /// [`out_len`](Self::out_len); block `(bx, by)` is written at `(by * blocks + bx) *
     /// block_len`, its cells row-major, each cell's bins in order.
     pub fn describe(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has just been checked for the feature `describe_avx2` enables.
+            return unsafe { self.describe_avx2(patch, work, out) };
+        }
+        self.describe_portable(patch, work, out)
+    }
+
+    /// The same code compiled for 8-wide vectors (the build targets baseline x86-64).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn describe_avx2(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
+        self.describe_portable(patch, work, out)
+    }
+
+    #[inline(always)]
+    fn describe_portable(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
         let (n, size, cells) = (self.n_bins, self.patch_size, self.cells);
         let s = size + 2;
         let (mags, rest) = work.split_at_mut(size * size);
         let (bins, rest) = rest.split_at_mut(size * size);
-        let (row_hist, rest) = rest.split_at_mut(cells * n);
+        let (one_bin, rest) = rest.split_at_mut(size);
+        let (col_sums, rest) = rest.split_at_mut(cells * size);
         let hist = &mut rest[..cells * cells * n];
 
         // Pass 1, branch-free so it vectorises: gradient magnitude and the orientation in bin
@@ -111,42 +137,51 @@ impl PatchHog {
             let row = (v + 1) * s + 1;
             let above = &patch[row - s..row - s + size];
             let below = &patch[row + s..row + s + size];
-            let centre = &patch[row - 1..row + size + 1];
+            let left = &patch[row - 1..row - 1 + size];
+            let right = &patch[row + 1..row + 1 + size];
             let m = &mut mags[v * size..(v + 1) * size];
             let b = &mut bins[v * size..(v + 1) * size];
-            for u in 0..size {
-                let gx = centre[u + 2] - centre[u];
-                let gy = below[u] - above[u];
-                m[u] = (gx * gx + gy * gy).sqrt();
-                b[u] = unsigned_orientation(gx, gy) * bins_per_radian + 0.5;
+            let rows = m.iter_mut().zip(b.iter_mut());
+            let grads = left.iter().zip(right).zip(above.iter().zip(below));
+            for ((m, b), ((l, r), (a, d))) in rows.zip(grads) {
+                let (gx, gy) = (r - l, d - a);
+                *m = (gx * gx + gy * gy).sqrt();
+                *b = unsigned_orientation(gx, gy) * bins_per_radian + 0.5;
             }
         }
 
-        // Pass 2: scatter into cells. Spatial weights are separable, so each row is binned
-        // along x first and the row histogram then split between its two cell rows.
-        hist.fill(0.0);
-        for (v, ay) in self.axis.iter().enumerate() {
-            row_hist.fill(0.0);
-            let m = &mags[v * size..(v + 1) * size];
-            let b = &bins[v * size..(v + 1) * size];
-            for (u, ax) in self.axis.iter().enumerate() {
-                // b in [0.5, n + 0.5]: truncation is floor; bin index wraps at n.
-                let lo = b[u] as usize;
-                let t = b[u] - lo as f32;
-                let b0 = if lo == 0 { n - 1 } else { lo - 1 };
-                let b1 = if lo >= n { 0 } else { lo };
-                let (m1, m0) = (m[u] * t, m[u] * (1.0 - t));
-                let c0 = ax.c0 * n;
-                let c1 = ax.c1 * n;
-                row_hist[c0 + b0] += ax.w0 * m0;
-                row_hist[c0 + b1] += ax.w0 * m1;
-                row_hist[c1 + b0] += ax.w1 * m0;
-                row_hist[c1 + b1] += ax.w1 * m1;
+        // Pass 2, one bin at a time so every loop runs along a row and vectorises (a
+        // per-pixel scatter serialises on repeated stores to the same bins). Cell weights are
+        // separable: rows are summed into per-cell-row column profiles with the y weights,
+        // which are then dotted with each cell column's x weights.
+        let nf = n as f32;
+        for k in 0..n {
+            col_sums.fill(0.0);
+            let centre = k as f32 + 1.0;
+            for (v, ay) in self.axis.iter().enumerate() {
+                let m = &mags[v * size..(v + 1) * size];
+                let b = &bins[v * size..(v + 1) * size];
+                for ((o, m), b) in one_bin.iter_mut().zip(m).zip(b) {
+                    // Linear orientation weight by circular distance (in bins) to bin k.
+                    let d = (b - centre).abs();
+                    *o = m * (1.0 - d.min(nf - d)).max(0.0);
+                }
+                for (cy, wy) in [(ay.c0, ay.w0), (ay.c1, ay.w1)] {
+                    if wy == 0.0 {
+                        continue;
+                    }
+                    let dst = &mut col_sums[cy * size..(cy + 1) * size];
+                    for (d, o) in dst.iter_mut().zip(one_bin.iter()) {
+                        *d += wy * o;
+                    }
+                }
             }
-            for (cy, wy) in [(ay.c0, ay.w0), (ay.c1, ay.w1)] {
-                let dst = &mut hist[cy * cells * n..(cy + 1) * cells * n];
-                for (d, r) in dst.iter_mut().zip(row_hist.iter()) {
-                    *d += wy * r;
+            for cy in 0..cells {
+                let col = &col_sums[cy * size..(cy + 1) * size];
+                for cx in 0..cells {
+                    let wx = &self.x_weights[cx * size..(cx + 1) * size];
+                    let sum: f32 = wx.iter().zip(col).map(|(w, c)| w * c).sum();
+                    hist[(cy * cells + cx) * n + k] = sum;
                 }
             }
         }
@@ -168,6 +203,7 @@ impl PatchHog {
 }
 
 /// L2 normalise, clip at `clip`, renormalise (Dalal & Triggs' L2-Hys).
+#[inline(always)]
 fn l2_hys(v: &mut [f32], clip: f32) {
     let scale = 1.0 / (v.iter().map(|x| x * x).sum::<f32>() + NORM_EPS * NORM_EPS).sqrt();
     for x in v.iter_mut() {
@@ -181,7 +217,7 @@ fn l2_hys(v: &mut [f32], clip: f32) {
 
 /// Gradient orientation folded to [0, pi] (a gradient and its negation share a bin); written
 /// with selects only so the caller's loop vectorises.
-#[inline]
+#[inline(always)]
 pub fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
     let (ax, ay) = (gx.abs(), gy.abs());
     let (lo, hi) = (ax.min(ay), ax.max(ay));
@@ -198,7 +234,7 @@ pub fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
 /// arctan on [0, 1]: reduced to |w| <= tan(pi/8) by atan z = pi/4 + atan((z - 1)/(z + 1)), then
 /// the odd Taylor series to w^13 (truncation error < 2e-7 rad), a few times cheaper than
 /// `atan2` and far below the bin width.
-#[inline]
+#[inline(always)]
 fn atan_unit(z: f32) -> f32 {
     const TAN_PI_8: f32 = 0.414_213_57;
     let reduce = z > TAN_PI_8;

@@ -9,7 +9,7 @@
 
 use super::hog::PatchHog;
 use super::params::HogSpec;
-use super::pyramid::PreparedImage;
+use super::pyramid::{Plane, PreparedImage};
 use crate::{Error, Result, Shape, Similarity2};
 use std::cell::RefCell;
 
@@ -195,30 +195,133 @@ impl ShapeIndexedHog {
             oy + last * (du[1] + dv[1]),
         ];
         let (w, h) = (plane.width(), plane.height());
-        // The grid is affine, so its extremes are at the corners; strictly inside means every
-        // bilinear neighbour exists and the clamps can be skipped.
-        let inside = xs.iter().all(|&x| x >= 0.0 && x < (w - 1) as f32)
-            && ys.iter().all(|&y| y >= 0.0 && y < (h - 1) as f32);
-        let data = plane.data();
-        for (r, row) in patch[..side * side].chunks_exact_mut(side).enumerate() {
-            let rx = ox + r as f32 * dv[0];
-            let ry = oy + r as f32 * dv[1];
-            if inside {
-                for (c, v) in row.iter_mut().enumerate() {
-                    let x = rx + c as f32 * du[0];
-                    let y = ry + c as f32 * du[1];
-                    let (x0, y0) = (x as usize, y as usize);
-                    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-                    let i = y0 * w + x0;
-                    let top = data[i] + fx * (data[i + 1] - data[i]);
-                    let bot = data[i + w] + fx * (data[i + w + 1] - data[i + w]);
-                    *v = top + fy * (bot - top);
-                }
-            } else {
+        // The grid is affine, so its extremes are at the corners; with the corners at least
+        // INSIDE_MARGIN inside, every sample (whatever its f32 rounding) has all four bilinear
+        // neighbours in the plane and the clamps can be skipped.
+        let (xmax, ymax) = ((w - 1) as f32 - INSIDE_MARGIN, (h - 1) as f32 - INSIDE_MARGIN);
+        let inside = plane.data().len() < i32::MAX as usize
+            && xs.iter().all(|&x| x >= INSIDE_MARGIN && x <= xmax)
+            && ys.iter().all(|&y| y >= INSIDE_MARGIN && y <= ymax);
+        let grid = Grid { ox, oy, du, dv, side };
+        let patch = &mut patch[..side * side];
+        #[cfg(target_arch = "x86_64")]
+        if inside && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has just been checked for the feature `sample_inside_avx2` enables.
+            unsafe { sample_inside_avx2(plane, &grid, patch) };
+            return;
+        }
+        if inside {
+            sample_inside(plane, &grid, patch);
+        } else {
+            for (r, row) in patch.chunks_exact_mut(side).enumerate() {
+                let rx = ox + r as f32 * dv[0];
+                let ry = oy + r as f32 * dv[1];
                 for (c, v) in row.iter_mut().enumerate() {
                     *v = plane.sample(rx + c as f32 * du[0], ry + c as f32 * du[1]);
                 }
             }
+        }
+    }
+}
+
+/// An affine sampling grid in level coordinates: sample (r, c) at o + c du + r dv.
+struct Grid {
+    ox: f32,
+    oy: f32,
+    du: [f32; 2],
+    dv: [f32; 2],
+    side: usize,
+}
+
+/// Corners of a grid sampled without clamping stay this far (level pixels) inside the plane;
+/// far more than the f32 rounding of any sample position in an image under 10^5 px.
+const INSIDE_MARGIN: f32 = 1.0 / 64.0;
+
+/// Bilinear sampling of a grid whose corners lie `INSIDE_MARGIN` inside the plane.
+#[inline(always)]
+fn sample_inside(plane: &Plane, g: &Grid, patch: &mut [f32]) {
+    let data = plane.data();
+    debug_assert!(data.len() < i32::MAX as usize && plane.width() >= 2 && plane.height() >= 2);
+    let w = plane.width() as i32;
+    for (r, row) in patch.chunks_exact_mut(g.side).enumerate() {
+        let rx = g.ox + r as f32 * g.dv[0];
+        let ry = g.oy + r as f32 * g.dv[1];
+        for (c, v) in row.iter_mut().enumerate() {
+            let x = rx + c as f32 * g.du[0];
+            let y = ry + c as f32 * g.du[1];
+            // SAFETY: the caller checked that the grid corners, hence (the grid being affine)
+            // every sample up to rounding far below INSIDE_MARGIN, lie in
+            // [0, width - 1) x [0, height - 1); so x and y are finite and non-negative,
+            // truncate to x0 <= width - 2, y0 <= height - 2, and i + w + 1 < data.len().
+            unsafe {
+                // 32-bit indices let the loop become vector gathers (the caller checked
+                // that the plane has fewer than 2^31 pixels).
+                let x0 = x.to_int_unchecked::<i32>();
+                let y0 = y.to_int_unchecked::<i32>();
+                let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+                let i = y0 * w + x0;
+                let at = |k: i32| *data.get_unchecked(k as usize);
+                let (p00, p01) = (at(i), at(i + 1));
+                let (p10, p11) = (at(i + w), at(i + w + 1));
+                let top = p00 + fx * (p01 - p00);
+                let bot = p10 + fx * (p11 - p10);
+                *v = top + fy * (bot - top);
+            }
+        }
+    }
+}
+
+/// [`sample_inside`] eight samples at a time with AVX2 gathers (the compiler will not emit
+/// gathers itself for baseline-tuned code).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sample_inside_avx2(plane: &Plane, g: &Grid, patch: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let data = plane.data();
+    let w = plane.width() as i32;
+    let base = data.as_ptr();
+    let lanes = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let (dux, duy) = (_mm256_set1_ps(g.du[0]), _mm256_set1_ps(g.du[1]));
+    let wv = _mm256_set1_epi32(w);
+    let one = _mm256_set1_epi32(1);
+    for (r, row) in patch.chunks_exact_mut(g.side).enumerate() {
+        let rx = g.ox + r as f32 * g.dv[0];
+        let ry = g.oy + r as f32 * g.dv[1];
+        let mut c = 0;
+        while c + 8 <= g.side {
+            let cc = _mm256_add_ps(_mm256_set1_ps(c as f32), lanes);
+            let x = _mm256_add_ps(_mm256_set1_ps(rx), _mm256_mul_ps(cc, dux));
+            let y = _mm256_add_ps(_mm256_set1_ps(ry), _mm256_mul_ps(cc, duy));
+            let x0 = _mm256_cvttps_epi32(x);
+            let y0 = _mm256_cvttps_epi32(y);
+            let fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(x0));
+            let fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(y0));
+            let i = _mm256_add_epi32(_mm256_mullo_epi32(y0, wv), x0);
+            let i1 = _mm256_add_epi32(i, one);
+            let iw = _mm256_add_epi32(i, wv);
+            let iw1 = _mm256_add_epi32(iw, one);
+            // SAFETY: as in `sample_inside`, every index lies in 0..data.len().
+            let p00 = _mm256_i32gather_ps::<4>(base, i);
+            let p01 = _mm256_i32gather_ps::<4>(base, i1);
+            let p10 = _mm256_i32gather_ps::<4>(base, iw);
+            let p11 = _mm256_i32gather_ps::<4>(base, iw1);
+            let top = _mm256_add_ps(p00, _mm256_mul_ps(fx, _mm256_sub_ps(p01, p00)));
+            let bot = _mm256_add_ps(p10, _mm256_mul_ps(fx, _mm256_sub_ps(p11, p10)));
+            let v = _mm256_add_ps(top, _mm256_mul_ps(fy, _mm256_sub_ps(bot, top)));
+            _mm256_storeu_ps(row.as_mut_ptr().add(c), v);
+            c += 8;
+        }
+        for (k, v) in row.iter_mut().enumerate().skip(c) {
+            let x = rx + k as f32 * g.du[0];
+            let y = ry + k as f32 * g.du[1];
+            let x0 = x.to_int_unchecked::<i32>();
+            let y0 = y.to_int_unchecked::<i32>();
+            let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+            let i = y0 * w + x0;
+            let at = |k: i32| *data.get_unchecked(k as usize);
+            let top = at(i) + fx * (at(i + 1) - at(i));
+            let bot = at(i + w) + fx * (at(i + w + 1) - at(i + w));
+            *v = top + fy * (bot - top);
         }
     }
 }
