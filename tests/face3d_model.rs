@@ -246,3 +246,21 @@ fn face_model_arrays_round_trip() {
     short.u32_arrays[0].1.pop();
     assert!(FaceModel::from_arrays(&short).is_err());
 }
+
+#[test]
+fn face_model_file_round_trip_and_damage() {
+    use facecap::model::face_model_file::{load_face_model, save_face_model};
+    let b = built();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("face.fcm");
+    save_face_model(&path, &b.model).unwrap();
+    let back = load_face_model(&path).unwrap();
+    assert_eq!(back, b.model);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x5a;
+    let damaged = dir.path().join("damaged.fcm");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let err = load_face_model(&damaged).unwrap_err().to_string();
+    assert!(err.contains("damaged.fcm"), "{err}");
+}

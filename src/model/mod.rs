@@ -1,3 +1,4 @@
 //! Fitted models and the file container they are stored in.
 
+pub mod face_model_file;
 pub mod file;
