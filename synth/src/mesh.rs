@@ -661,7 +661,13 @@ impl HeadTopology {
         let brow_y = a.brow_y - 5.0 * (1.0 - ((ax - 33.0) / 22.0).powi(2)).max(0.0);
         d[2] -= anat.brow_ridge * gauss2(0.0, y - brow_y - 3.0, 1.0, 5.0) * smoothstep(62.0, 40.0, ax);
         // Forehead slope above the brow.
-        d[2] += anat.forehead_slope * ((brow_y - 8.0 - y).max(0.0) / 100.0).powi(2) * 100.0 / 40.0;
+        // Forehead slope above the brow, fading out toward the crown where the rows converge.
+        let above = ((brow_y - 8.0 - y) / 100.0).clamp(0.0, 0.6);
+        d[2] += anat.forehead_slope
+            * above
+            * above
+            * 2.5
+            * smoothstep(-CRANIUM_HALF_HEIGHT, -CRANIUM_HALF_HEIGHT + 50.0, y);
         // Nose: a ridge from the root to the tip, widening into the alae.
         let root_y = a.eye_y - 6.0;
         let tip_y = a.nose_tip[1];

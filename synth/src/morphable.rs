@@ -68,6 +68,9 @@ pub const N_TRAINING_EXPRESSIONS: usize = 47;
 /// Scores are clipped to this many standard deviations.
 const SCORE_CLIP: f32 = 2.5;
 
+/// Height of the crown above the eyes.
+const CROWN_Y: f32 = 118.0;
+
 /// One identity: standard-normal scores for the named modes and the random fields.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IdentityParams {
@@ -256,7 +259,8 @@ fn jaw_mask(side: f32, p: [f32; 3], a: &Anchors) -> f32 {
     };
     // The jaw ends at the ears and above the throat.
     let front = smooth(20.0, -30.0, p[2]);
-    m * front * (1.0 - smooth(a.chin_y + 10.0, a.chin_y + 40.0, y))
+    // A long falloff down the throat: the hinge is far, so a short one would fold the skin.
+    m * front * (1.0 - smooth(a.chin_y - 5.0, a.chin_y + 60.0, y))
 }
 
 fn smooth(e0: f32, e1: f32, x: f32) -> f32 {
@@ -398,12 +402,15 @@ impl MorphableModel {
         let anatomy = id.anatomy();
         let topo = &self.topology;
         let (skin, anchors) = topo.skin_with(&anatomy, |_, p| {
-            let a: f32 = self
-                .fields
-                .iter()
-                .zip(&id.random)
-                .map(|(f, &s)| s * f.amplitude(p))
-                .sum();
+            // The crown is tapered out: its rows are close together around the pole.
+            let taper = smooth(-CROWN_Y, -CROWN_Y + 45.0, p[1]);
+            let a: f32 = taper
+                * self
+                    .fields
+                    .iter()
+                    .zip(&id.random)
+                    .map(|(f, &s)| s * f.amplitude(p))
+                    .sum::<f32>();
             // Outward: horizontally away from the head axis, a little vertically.
             let d = [p[0], 0.3 * p[1], p[2] - 5.0];
             let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-3);

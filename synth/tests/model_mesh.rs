@@ -247,3 +247,45 @@ fn expressions_depend_on_the_identity() {
         && (a[1] - b[1]).abs() < 1e-3
         && (a[2] - b[2]).abs() < 1e-3));
 }
+
+#[test]
+fn random_identities_wearing_every_training_expression_stay_valid() {
+    // Regression guard for folds (the forehead slope once sheared the crown rows).
+    let m = model();
+    let t = &m.topology;
+    let reference = m.neutral(&IdentityParams::mean());
+    let normal = |p: &[[f32; 3]], tri: &[u32; 3]| {
+        let [a, b, c] = tri.map(|v| v as usize);
+        cross(sub(p[b], p[a]), sub(p[c], p[a]))
+    };
+    for id in MorphableModel::sample_identities(4, 21) {
+        let prep = m.prepare(&id);
+        for (j, w) in training_expressions().iter().enumerate() {
+            let p = m.face_prepared(&prep, w);
+            assert!(
+                p.iter().flatten().all(|v| v.is_finite()),
+                "expression {j}: non-finite vertex"
+            );
+            let mut flipped = 0;
+            for tri in &t.triangles {
+                let n = normal(&p, tri);
+                assert!(
+                    dot(n, n).sqrt() > 2e-3,
+                    "expression {j}: degenerate triangle {tri:?}"
+                );
+                let is_skin = matches!(
+                    t.kinds[tri[0] as usize],
+                    VertexKind::Grid { .. } | VertexKind::Pole
+                );
+                if is_skin && dot(n, normal(&reference, tri)) < 0.0 {
+                    flipped += 1;
+                }
+            }
+            // Lid margins and nostrils turn steeply between faces; folds would be many more.
+            assert!(
+                flipped <= 12,
+                "expression {j}: {flipped} skin triangles turned over"
+            );
+        }
+    }
+}
