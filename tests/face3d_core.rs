@@ -231,3 +231,88 @@ fn hull_sampling_on_a_regular_polygon_is_exact() {
         assert!(distance_to_polygon(&hull, pts[v]) < 1e-3);
     }
 }
+
+#[test]
+fn bad_sizes_are_errors_not_panics() {
+    assert!(Tensor3::from_vec([2, 3, 4], vec![0.0; 23]).is_err());
+    let t = random_tensor([3 * 2, 3, 2], 7);
+    let c = BilinearCore::from_tensor(&t, 2, 2).unwrap();
+    let err = BilinearCore::from_parts(
+        c.core().clone(),
+        c.u_id().clone(),
+        c.u_exp().clone(),
+        vec![1.0; 2],
+        c.sigma_exp().to_vec(),
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("sigma_id"), "{err}");
+    let bad = DMatrix::<f32>::zeros(3, 1);
+    assert!(BilinearCore::from_parts(
+        c.core().clone(),
+        bad,
+        c.u_exp().clone(),
+        c.sigma_id().to_vec(),
+        c.sigma_exp().to_vec()
+    )
+    .is_err());
+}
+
+#[test]
+fn mesh_writers_write_whole_files_and_refuse_bad_indices() {
+    use facecap::face3d::{write_obj, write_ply};
+    let dir = tempfile::tempdir().unwrap();
+    let v = [
+        [0.0f32, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    let tris = [[0u32, 1, 2], [0, 3, 1]];
+    let uv = [[0.0f32, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5]];
+    let obj = dir.path().join("t.obj");
+    write_obj(&obj, &v, &tris, Some(&uv)).unwrap();
+    let text = std::fs::read_to_string(&obj).unwrap();
+    assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), 4);
+    assert_eq!(text.lines().filter(|l| l.starts_with("vt ")).count(), 4);
+    // OBJ faces are 1-based.
+    assert!(text.lines().any(|l| l == "f 1/1 2/2 3/3"));
+    let ply = dir.path().join("t.ply");
+    write_ply(&ply, &v, &tris, Some(&[[255, 0, 0]; 4])).unwrap();
+    let text = std::fs::read_to_string(&ply).unwrap();
+    assert!(text.starts_with("ply\nformat ascii 1.0\nelement vertex 4"));
+    assert!(text.trim_end().ends_with("3 0 3 1"));
+    // An out-of-range index is refused before anything is written; no temporary is left behind.
+    let bad = dir.path().join("bad.obj");
+    assert!(write_obj(&bad, &v, &[[0, 1, 9]], None).is_err());
+    assert!(!bad.exists());
+    assert!(write_ply(&bad, &v, &tris, Some(&[[0, 0, 0]; 3])).is_err());
+    let leftovers = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains(".tmp"))
+        .count();
+    assert_eq!(leftovers, 0);
+}
+
+#[test]
+fn absurd_face_model_metadata_is_refused() {
+    use facecap::face3d::{ContourRows, FaceModel, LandmarkMap};
+    let t = random_tensor([3 * 3, 2, 2], 8);
+    let core = BilinearCore::from_tensor(&t, 2, 2).unwrap();
+    let lm = LandmarkMap {
+        inner: vec![(0, 0), (1, 2)],
+        contour_landmarks: vec![2],
+        contour_rows: ContourRows {
+            rows: vec![vec![0, 1, 2]],
+        },
+        n_landmarks: 3,
+    };
+    let model = FaceModel::new(core, vec![[0, 1, 2]], vec![[0.0, 0.0]; 3], lm).unwrap();
+    let good = model.to_arrays();
+    assert_eq!(FaceModel::from_arrays(&good).unwrap(), model);
+    let mut huge = good.clone();
+    huge.meta.n_vertices = usize::MAX / 2;
+    assert!(FaceModel::from_arrays(&huge).is_err());
+    let mut lm_bad = good;
+    lm_bad.u32_arrays[1].1[1] = 99; // a landmark vertex past the mesh
+    assert!(FaceModel::from_arrays(&lm_bad).is_err());
+}

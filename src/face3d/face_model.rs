@@ -180,9 +180,21 @@ impl FaceModel {
                 None => Ok(arr),
             }
         };
+        // Sizes come from a file: check the products for overflow before trusting them.
+        let product = |dims: &[usize]| -> Result<usize> {
+            dims.iter()
+                .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+                .ok_or_else(|| Error::invalid("face model metadata", format!("{dims:?}"), "sizes overflow"))
+        };
+        product(&[
+            3,
+            m.n_vertices,
+            m.n_id.max(m.n_identities),
+            m.n_exp.max(m.n_expressions),
+        ])?;
         let core = Tensor3::from_vec(
             [3 * m.n_vertices, m.n_id, m.n_exp],
-            f("core", 3 * m.n_vertices * m.n_id * m.n_exp)?.clone(),
+            f("core", product(&[3, m.n_vertices, m.n_id, m.n_exp])?)?.clone(),
         )?;
         let u_id = DMatrix::from_column_slice(m.n_identities, m.n_id, f("u_id", m.n_identities * m.n_id)?);
         let u_exp =
@@ -215,7 +227,11 @@ impl FaceModel {
             .chunks_exact(2)
             .map(|c| (c[0] as usize, c[1] as usize))
             .collect();
-        let total: usize = m.contour_row_lengths.iter().sum();
+        let total = m
+            .contour_row_lengths
+            .iter()
+            .try_fold(0usize, |acc, &l| acc.checked_add(l))
+            .ok_or_else(|| Error::invalid("face model metadata", "contour_row_lengths", "sizes overflow"))?;
         let flat = u("contour_rows", Some(total))?;
         let mut rows = Vec::with_capacity(m.contour_row_lengths.len());
         let mut start = 0;

@@ -18,6 +18,14 @@ pub struct LandmarkMap {
 impl LandmarkMap {
     /// Every index in range and every landmark assigned exactly once.
     pub fn check(&self, n_vertices: usize) -> Result<()> {
+        let assigned = self.inner.len() + self.contour_landmarks.len();
+        if assigned != self.n_landmarks {
+            return Err(Error::invalid(
+                "n_landmarks",
+                self.n_landmarks,
+                format!("{assigned} landmarks have vertices"),
+            ));
+        }
         let mut seen = vec![false; self.n_landmarks];
         let landmarks = self
             .inner
