@@ -12,7 +12,9 @@
 //! Units are millimetre-like (the head is about 150 wide). Axes are facecap's camera axes for a
 //! frontal face: +x to the subject's left (image right), +y down, +z from the face toward the
 //! back of the head; the origin is the head centre at eye height. Triangles wind so that the
-//! right-handed `(b - a) × (c - a)` points out of the surface.
+//! right-handed `(b - a) × (c - a)` points out of the surface (the mouth cavity faces into the
+//! mouth). UVs: the skin is a longitude × height chart in `u ∈ [0, 0.9]` (the back seam column
+//! is duplicated so the chart does not wrap), each eyeball a small polar disc beyond it.
 
 use std::f32::consts::PI;
 
@@ -335,7 +337,7 @@ impl HeadTopology {
         let mut uv = Vec::new();
         let pole = 0;
         kinds.push(VertexKind::Pole);
-        uv.push([0.5, 0.0]);
+        uv.push([0.5 * SKIN_U, 0.0]);
         let mut grid = vec![vec![0usize; COLS + 1]; rows];
         for (r, row) in grid.iter_mut().enumerate() {
             for (c, slot) in row.iter_mut().enumerate() {
@@ -345,7 +347,10 @@ impl HeadTopology {
                     col: c,
                     lower: false,
                 });
-                uv.push([c as f32 / COLS as f32, (r + 1) as f32 / (rows + 1) as f32]);
+                uv.push([
+                    SKIN_U * c as f32 / COLS as f32,
+                    (r + 1) as f32 / (rows + 1) as f32,
+                ]);
             }
         }
         let mut lower_copy = std::collections::HashMap::new();
@@ -377,13 +382,13 @@ impl HeadTopology {
                 eye,
                 dir: [0.0, 0.0, -1.0],
             });
-            uv.push([0.0, 0.0]);
+            uv.push(eye_uv(eye, 0.0, 0.0));
             for &theta in &EYE_RINGS {
                 for s in 0..EYE_SEGMENTS {
                     let phi = 2.0 * PI * s as f32 / EYE_SEGMENTS as f32;
                     let dir = [theta.sin() * phi.cos(), theta.sin() * phi.sin(), -theta.cos()];
                     kinds.push(VertexKind::Eyeball { eye, dir });
-                    uv.push([theta / PI, phi / (2.0 * PI)]);
+                    uv.push(eye_uv(eye, theta, phi));
                 }
             }
             *range = start..kinds.len();
@@ -861,6 +866,16 @@ impl HeadTopology {
             }
         }
     }
+}
+
+/// The skin's UV chart spans `u` in `[0, SKIN_U]`; each eyeball has a disc in the strip beyond.
+const SKIN_U: f32 = 0.9;
+
+/// Polar UV disc of eyeball `eye` (centre = pupil).
+fn eye_uv(eye: usize, theta: f32, phi: f32) -> [f32; 2] {
+    let r = 0.024 * theta / EYE_RINGS[EYE_RINGS.len() - 1];
+    let centre = [SKIN_U + 0.05, 0.25 + 0.5 * eye as f32];
+    [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()]
 }
 
 /// Shape of the eye opening across the slit: 1 at the centre, 0 at the corners.
