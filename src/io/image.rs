@@ -1,0 +1,126 @@
+//! Image loading with errors that name the file: unreadable, truncated and unsupported files
+//! are reported, never a panic (decoders run under `catch_unwind` as a last guard).
+
+use crate::{Error, Result};
+use image::{DynamicImage, GrayImage, ImageReader, RgbImage};
+use std::path::Path;
+
+/// The extensions a dataset scan treats as images (lower case).
+pub const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "bmp"];
+
+/// Whether `path` has one of [`IMAGE_EXTENSIONS`] (case-insensitive).
+pub fn is_image_path(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+        .unwrap_or(false)
+}
+
+fn image_error(path: &Path, msg: impl std::fmt::Display) -> Error {
+    Error::Image {
+        path: path.to_path_buf(),
+        msg: msg.to_string(),
+    }
+}
+
+/// Decodes any supported image (format sniffed from the content, not the extension).
+pub fn load_dynamic(path: impl AsRef<Path>) -> Result<DynamicImage> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    if bytes.is_empty() {
+        return Err(image_error(path, "empty file"));
+    }
+    let decoded = std::panic::catch_unwind(|| {
+        ImageReader::new(std::io::Cursor::new(&bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())?
+            .decode()
+            .map_err(|e| e.to_string())
+    });
+    match decoded {
+        Ok(Ok(img)) if img.width() > 0 && img.height() > 0 => Ok(img),
+        Ok(Ok(_)) => Err(image_error(path, "image has zero size")),
+        Ok(Err(msg)) => Err(image_error(path, msg)),
+        Err(_) => Err(image_error(path, "decoder failed (corrupt or truncated file)")),
+    }
+}
+
+/// Loads an image as 8-bit grey (luma).
+pub fn load_gray(path: impl AsRef<Path>) -> Result<GrayImage> {
+    Ok(load_dynamic(path)?.into_luma8())
+}
+
+/// Loads an image as 8-bit RGB.
+pub fn load_rgb(path: impl AsRef<Path>) -> Result<RgbImage> {
+    Ok(load_dynamic(path)?.into_rgb8())
+}
+
+/// Width and height from the file header only (cheap; used when scanning a dataset).
+pub fn image_dimensions(path: impl AsRef<Path>) -> Result<(u32, u32)> {
+    let path = path.as_ref();
+    let reader = ImageReader::open(path)
+        .map_err(|e| Error::io(path, e))?
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?;
+    if reader.format().is_none() {
+        return Err(image_error(path, "unsupported or unrecognised image format"));
+    }
+    match std::panic::catch_unwind(move || reader.into_dimensions()) {
+        Ok(Ok((w, h))) if w > 0 && h > 0 => Ok((w, h)),
+        Ok(Ok(_)) => Err(image_error(path, "image has zero size")),
+        Ok(Err(e)) => Err(image_error(path, e)),
+        Err(_) => Err(image_error(path, "decoder failed reading the header")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn png_bytes(w: u32, h: u32) -> Vec<u8> {
+        let img = GrayImage::from_fn(w, h, |x, y| image::Luma([(x * 7 + y * 3) as u8]));
+        let mut out = Vec::new();
+        DynamicImage::ImageLuma8(img)
+            .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+            .unwrap();
+        out
+    }
+
+    #[test]
+    fn loads_png_as_gray_and_rgb() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.png");
+        std::fs::write(&p, png_bytes(5, 3)).unwrap();
+        let g = load_gray(&p).unwrap();
+        assert_eq!(g.dimensions(), (5, 3));
+        assert_eq!(g.get_pixel(2, 1).0[0], 17);
+        let rgb = load_rgb(&p).unwrap();
+        assert_eq!(rgb.get_pixel(2, 1).0, [17, 17, 17]);
+        assert_eq!(image_dimensions(&p).unwrap(), (5, 3));
+    }
+
+    #[test]
+    fn truncated_and_garbage_files_are_errors_naming_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let bytes = png_bytes(40, 40);
+        let trunc = dir.path().join("trunc.png");
+        std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
+        let e = load_gray(&trunc).unwrap_err();
+        assert!(e.to_string().contains("trunc.png"), "{e}");
+        let junk = dir.path().join("junk.jpg");
+        std::fs::write(&junk, b"this is not an image").unwrap();
+        assert!(load_rgb(&junk).unwrap_err().to_string().contains("junk.jpg"));
+        assert!(image_dimensions(&junk)
+            .unwrap_err()
+            .to_string()
+            .contains("junk.jpg"));
+        let empty = dir.path().join("empty.png");
+        std::fs::write(&empty, b"").unwrap();
+        assert!(load_gray(&empty).unwrap_err().to_string().contains("empty.png"));
+        let missing = dir.path().join("missing.png");
+        assert!(load_gray(&missing)
+            .unwrap_err()
+            .to_string()
+            .contains("missing.png"));
+    }
+}
