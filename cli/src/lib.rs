@@ -1,1 +1,3 @@
 //! Shared helpers of the facecap command-line tools.
+
+pub mod faceeval;

@@ -1,0 +1,65 @@
+//! `faceeval ced`: score prediction folders on a dataset.
+
+use super::{parse_pred_arg, run_job, EvalJob};
+use anyhow::{Context, Result};
+use clap::Args;
+use facecap::eval::{EvalOptions, Normalisation};
+use facecap::io::{DatasetOptions, SplitFilter};
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct CedArgs {
+    /// Dataset folder (images beside .pts files) or manifest.csv.
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Which split to score: train, test or all.
+    #[arg(long, default_value = "all")]
+    pub split: String,
+    /// A method's predictions: NAME=DIR, .pts files named like the dataset's images (repeatable).
+    #[arg(long = "pred", value_name = "NAME=DIR")]
+    pub preds: Vec<String>,
+    /// Normalising distance: inter-pupil, inter-ocular or bbox.
+    #[arg(long, default_value = "inter-pupil")]
+    pub norm: String,
+    /// Failure threshold on the normalised error (also the AUC limit).
+    #[arg(long, default_value_t = 0.08)]
+    pub threshold: f64,
+    /// Right end of the plotted CED (default 1.25 x threshold).
+    #[arg(long)]
+    pub ced_max: Option<f64>,
+    /// Leave out bad dataset files (listed in the report) instead of failing.
+    #[arg(long)]
+    pub skip_bad: bool,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Title of summary.md.
+    #[arg(long, default_value = "Landmark evaluation")]
+    pub title: String,
+    /// Hide progress bars.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(args: &CedArgs) -> Result<()> {
+    facecap::progress::set_quiet(args.quiet);
+    let split: SplitFilter = args.split.parse().context("--split")?;
+    let norm: Normalisation = args.norm.parse().context("--norm")?;
+    let mut options = EvalOptions::new().norm(norm).threshold(args.threshold);
+    options.ced_max = args.ced_max;
+    let spec = options.check().context("evaluation options")?;
+    let methods = args
+        .preds
+        .iter()
+        .map(|p| parse_pred_arg(p))
+        .collect::<Result<Vec<_>>>()?;
+    let job = EvalJob {
+        title: args.title.clone(),
+        dataset: args.dataset.clone(),
+        options: DatasetOptions::new().split(split).skip_bad(args.skip_bad),
+        methods,
+        spec,
+        out: args.out.clone(),
+    };
+    run_job(&job).map(|_| ())
+}

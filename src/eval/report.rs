@@ -1,0 +1,210 @@
+//! A report folder: `summary.md`, tables (Markdown, CSV, JSON), CED plots (PNG, SVG), per-image
+//! and per-landmark errors (CSV). Every file is written atomically; the folder is created.
+
+use super::benchmark::Evaluation;
+use super::plot::CedPlot;
+use super::table::{overview_table, subset_table, Table};
+use crate::io::{create_dir_all, write_atomic_bytes};
+use crate::Result;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What the report says about where the numbers come from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReportContext {
+    pub title: String,
+    /// The dataset, as the user named it.
+    pub dataset: String,
+    pub split: String,
+    /// `(method, source)`: a prediction folder or a model file.
+    pub sources: Vec<(String, String)>,
+    /// Dataset files left out by `skip_bad`, with reasons.
+    pub skipped: Vec<String>,
+    /// Further lines for the summary (unmatched prediction files, ...).
+    pub notes: Vec<String>,
+}
+
+/// A name safe as a file name part (`[A-Za-z0-9_-]`, others become `_`).
+pub fn file_part(name: &str) -> String {
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn write_table(dir: &Path, stem: &str, table: &Table) -> Result<()> {
+    let md = format!("## {}\n\n{}", table.title, table.to_markdown());
+    write_atomic_bytes(dir.join(format!("{stem}.md")), md.as_bytes())?;
+    write_atomic_bytes(dir.join(format!("{stem}.csv")), table.to_csv().as_bytes())?;
+    let json = serde_json::to_string_pretty(&table.to_json()).unwrap_or_default();
+    write_atomic_bytes(dir.join(format!("{stem}.json")), json.as_bytes())
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// One row per image and method: `image,method,nme,status` (`nme` empty when missing).
+pub fn per_image_csv(eval: &Evaluation) -> String {
+    let mut out = String::from("image,method,nme,status\n");
+    for (i, key) in eval.keys.iter().enumerate() {
+        for m in &eval.methods {
+            let (nme, status) = match &m.errors[i] {
+                Some(e) => (
+                    format!("{}", e.nme),
+                    if e.nme > eval.spec.threshold {
+                        "failure"
+                    } else {
+                        "ok"
+                    },
+                ),
+                None => (String::new(), "missing"),
+            };
+            let _ = writeln!(out, "{},{},{nme},{status}", csv_field(key), csv_field(&m.name));
+        }
+    }
+    out
+}
+
+/// Mean normalised error of each landmark on the main subset, one column per method.
+pub fn per_landmark_csv(eval: &Evaluation) -> String {
+    let subset = eval.main_subset();
+    let means: Vec<Vec<f64>> = eval
+        .methods
+        .iter()
+        .map(|m| m.per_landmark_mean(&subset.indices))
+        .collect();
+    let n = means.iter().map(Vec::len).max().unwrap_or(0);
+    let mut out = String::from("landmark");
+    for m in &eval.methods {
+        out.push(',');
+        out += &csv_field(&m.name);
+    }
+    out.push('\n');
+    for k in 0..n {
+        out += &k.to_string();
+        for m in &means {
+            out.push(',');
+            if let Some(v) = m.get(k) {
+                let _ = write!(out, "{v}");
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// Writes the report into `dir` and returns the path of `summary.md`.
+pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Result<PathBuf> {
+    create_dir_all(dir)?;
+    let main = eval.main_subset();
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# {}\n",
+        if ctx.title.is_empty() {
+            "Landmark evaluation"
+        } else {
+            &ctx.title
+        }
+    );
+    let _ = writeln!(
+        md,
+        "- dataset: `{}` (split: {}, {} images, scheme {})",
+        ctx.dataset,
+        ctx.split,
+        eval.keys.len(),
+        eval.scheme_name
+    );
+    let _ = writeln!(
+        md,
+        "- error: mean point-to-point distance / {}; failure: NME > {} ({}%); AUC of the CED on [0, {}], normalised to 1",
+        eval.spec.norm.describe(),
+        eval.spec.threshold,
+        100.0 * eval.spec.threshold,
+        eval.spec.threshold
+    );
+    let _ = writeln!(md, "- images without a prediction count as failures (error = infinity in the CED); mean / median / std are over predicted images");
+    for (name, source) in &ctx.sources {
+        let _ = writeln!(md, "- method `{name}`: {source}");
+    }
+    md.push('\n');
+
+    let overview = overview_table(eval);
+    write_table(dir, "overview", &overview)?;
+    let _ = writeln!(md, "## {}\n\n{}", overview.title, overview.to_markdown());
+
+    for subset in &eval.subsets {
+        let stem = format!("table_{}", file_part(&subset.name));
+        let table = subset_table(eval, subset);
+        write_table(dir, &stem, &table)?;
+        let plot_stem = if subset.name == main.name {
+            "ced".to_string()
+        } else {
+            format!("ced_{}", file_part(&subset.name))
+        };
+        CedPlot::from_evaluation(eval, subset).write(dir, &plot_stem)?;
+        let _ = writeln!(
+            md,
+            "## {}\n\n{}\n![CED on {}]({plot_stem}.png)\n",
+            table.title,
+            table.to_markdown(),
+            subset.name
+        );
+    }
+
+    let all: Vec<usize> = (0..eval.keys.len()).collect();
+    let mut missing_lines = String::new();
+    for m in &eval.methods {
+        let missing = m.missing(&all);
+        if !missing.is_empty() {
+            let _ = writeln!(
+                missing_lines,
+                "- `{}`: {} missing: {}",
+                m.name,
+                missing.len(),
+                missing
+                    .iter()
+                    .map(|&i| eval.keys[i].as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    let _ = writeln!(md, "## Missing predictions\n");
+    if missing_lines.is_empty() {
+        let _ = writeln!(md, "None: every method predicted every image.\n");
+    } else {
+        let _ = writeln!(md, "{missing_lines}");
+    }
+    if !ctx.skipped.is_empty() {
+        let _ = writeln!(md, "## Dataset files skipped ({})\n", ctx.skipped.len());
+        for s in &ctx.skipped {
+            let _ = writeln!(md, "- {s}");
+        }
+        md.push('\n');
+    }
+    if !ctx.notes.is_empty() {
+        let _ = writeln!(md, "## Notes\n");
+        for n in &ctx.notes {
+            let _ = writeln!(md, "- {n}");
+        }
+        md.push('\n');
+    }
+    let _ = writeln!(md, "Files: `overview.*`, `table_<subset>.{{md,csv,json}}`, `ced*.{{png,svg}}`, `per_image.csv`, `per_landmark.csv` (mean error per landmark on {}).", main.name);
+
+    write_atomic_bytes(dir.join("per_image.csv"), per_image_csv(eval).as_bytes())?;
+    write_atomic_bytes(dir.join("per_landmark.csv"), per_landmark_csv(eval).as_bytes())?;
+    let summary = dir.join("summary.md");
+    write_atomic_bytes(&summary, md.as_bytes())?;
+    Ok(summary)
+}
