@@ -264,3 +264,34 @@ fn face_model_file_round_trip_and_damage() {
     let err = load_face_model(&damaged).unwrap_err().to_string();
     assert!(err.contains("damaged.fcm"), "{err}");
 }
+
+#[test]
+fn landmark_model_agrees_with_the_full_model() {
+    use facecap::face3d::LandmarkModel;
+    let b = built();
+    let lm = LandmarkModel::new(&b.model);
+    assert!(
+        lm.vertices.len() < b.model.n_vertices() / 4,
+        "{} subset vertices",
+        lm.vertices.len()
+    );
+    let u = b.core.identity_row(3);
+    let e = b.core.expression_row(7);
+    for yaw in [-35.0f32, 0.0, 20.0] {
+        let pose = Pose::from_euler(yaw, 10.0, -5.0, Vector3::new(5.0, 15.0, 700.0));
+        let cam = Camera::pinhole(900.0, 640, 480);
+        let full = b.model.landmarks_2d(&u, &e, &pose, &cam);
+        let fast = lm.landmarks_2d(&u, &e, &pose, &cam);
+        assert_eq!(
+            b.model.landmark_vertices(&u, &e, &pose, &cam),
+            lm.landmark_vertices(&u, &e, &pose, &cam)
+        );
+        for i in 0..68 {
+            let (p, q) = (full.point(i), fast.point(i));
+            assert!(
+                (p[0] - q[0]).abs() < 1e-2 && (p[1] - q[1]).abs() < 1e-2,
+                "landmark {i}: {p:?} vs {q:?}"
+            );
+        }
+    }
+}

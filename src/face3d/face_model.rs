@@ -97,12 +97,18 @@ impl FaceModel {
     }
 
     /// Eq. 3.17 without the 2D displacement: the projected landmark vertices.
+    /// Each candidate vertex is evaluated once; for repeated calls (fitting, cascades) build a
+    /// `LandmarkModel`, which keeps the needed vertices contiguous.
     pub fn landmarks_2d(&self, u: &[f32], e: &[f32], pose: &Pose, camera: &Camera) -> Shape {
-        let verts = self.landmark_vertices(u, e, pose, camera);
-        let pts: Vec<[f32; 2]> = verts
-            .iter()
-            .map(|&v| pose.project(camera, self.core.vertex(v, u, e)))
-            .collect();
+        let mut pixel: std::collections::HashMap<usize, [f32; 2]> = std::collections::HashMap::new();
+        for v in self.landmarks.candidate_vertices() {
+            pixel
+                .entry(v)
+                .or_insert_with(|| pose.project(camera, self.core.vertex(v, u, e)));
+        }
+        let at = |v: usize| pixel.get(&v).copied().unwrap_or([f32::NAN; 2]);
+        let verts = self.landmarks.vertices_for(at);
+        let pts: Vec<[f32; 2]> = verts.iter().map(|&v| at(v)).collect();
         Shape::from_points(&pts)
     }
 
