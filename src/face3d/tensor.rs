@@ -6,6 +6,18 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
 
+/// Products above this many multiply-adds use the rayon pool (the HOSVD's); smaller ones (one
+/// mesh) stay sequential so callers can parallelise over meshes instead.
+const PARALLEL_WORK: usize = 1 << 27;
+
+fn par_for(work: usize) -> Par {
+    if work >= PARALLEL_WORK {
+        Par::rayon(0)
+    } else {
+        Par::Seq
+    }
+}
+
 /// Dimensions `[n0, n1, n2]`; element `(i0, i1, i2)` lives at `i0 + n0 * (i1 + n1 * i2)`, so a
 /// mode-0 fibre (one face mesh of the data tensor) is contiguous.
 #[derive(Clone, Debug, PartialEq)]
@@ -115,11 +127,12 @@ impl Tensor3 {
         let mut out = Tensor3::zeros(dims);
         // nalgebra stores column-major, like faer, so the matrix can be viewed without copying.
         let mref = MatRef::from_column_major_slice(m.as_slice(), j, m.ncols());
+        let par = par_for(j * n0 * n1 * n2);
         match mode {
             0 => {
                 let x = MatRef::from_column_major_slice(&self.data, n0, n1 * n2);
                 let y = MatMut::from_column_major_slice_mut(&mut out.data, j, n1 * n2);
-                matmul(y, Accum::Replace, mref, x, 1.0f32, Par::Seq);
+                matmul(y, Accum::Replace, mref, x, 1.0f32, par);
             }
             1 => {
                 for i2 in 0..n2 {
@@ -130,13 +143,13 @@ impl Tensor3 {
                         n0,
                         j,
                     );
-                    matmul(y, Accum::Replace, x, mref.transpose(), 1.0f32, Par::Seq);
+                    matmul(y, Accum::Replace, x, mref.transpose(), 1.0f32, par);
                 }
             }
             _ => {
                 let x = MatRef::from_column_major_slice(&self.data, n0 * n1, n2);
                 let y = MatMut::from_column_major_slice_mut(&mut out.data, n0 * n1, j);
-                matmul(y, Accum::Replace, x, mref.transpose(), 1.0f32, Par::Seq);
+                matmul(y, Accum::Replace, x, mref.transpose(), 1.0f32, par);
             }
         }
         out
@@ -149,21 +162,22 @@ impl Tensor3 {
         let [n0, n1, n2] = self.dims;
         let n = self.dims[mode];
         let mut g = Mat::<f32>::zeros(n, n);
+        let par = par_for(n * n0 * n1 * n2);
         match mode {
             0 => {
                 let x = MatRef::from_column_major_slice(&self.data, n0, n1 * n2);
-                matmul(g.as_mut(), Accum::Replace, x, x.transpose(), 1.0f32, Par::Seq);
+                matmul(g.as_mut(), Accum::Replace, x, x.transpose(), 1.0f32, par);
             }
             1 => {
                 for i2 in 0..n2 {
                     let x =
                         MatRef::from_column_major_slice(&self.data[i2 * n0 * n1..(i2 + 1) * n0 * n1], n0, n1);
-                    matmul(g.as_mut(), Accum::Add, x.transpose(), x, 1.0f32, Par::Seq);
+                    matmul(g.as_mut(), Accum::Add, x.transpose(), x, 1.0f32, par);
                 }
             }
             _ => {
                 let x = MatRef::from_column_major_slice(&self.data, n0 * n1, n2);
-                matmul(g.as_mut(), Accum::Replace, x.transpose(), x, 1.0f32, Par::Seq);
+                matmul(g.as_mut(), Accum::Replace, x.transpose(), x, 1.0f32, par);
             }
         }
         Mat::from_fn(n, n, |i, j| g[(i, j)] as f64)
