@@ -101,7 +101,7 @@ fn truncated_hosvd_of_the_generated_tensor() {
         .sqrt();
     let rel_var = err / spread;
     eprintln!("relative to the spread about the mean face: {rel_var:.3}");
-    // Measured with seed 2026: 1.0e-3 of the tensor norm, 0.05 of the spread about the mean.
+    // Measured with seed 2026: 1.65e-3 of the tensor norm, 0.021 of the spread about the mean.
     assert!(rel < 2e-3, "relative reconstruction error {rel}");
     assert!(rel_var < 0.1, "error relative to the spread {rel_var}");
     // identity_row / expression_row reproduce slices to within the truncation.

@@ -6,18 +6,6 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use nalgebra::DMatrix;
 
-/// Products above this many multiply-adds use the rayon pool (the HOSVD's); smaller ones (one
-/// mesh) stay sequential so callers can parallelise over meshes instead.
-const PARALLEL_WORK: usize = 1 << 27;
-
-fn par_for(work: usize) -> Par {
-    if work >= PARALLEL_WORK {
-        Par::rayon(0)
-    } else {
-        Par::Seq
-    }
-}
-
 /// Dimensions `[n0, n1, n2]`; element `(i0, i1, i2)` lives at `i0 + n0 * (i1 + n1 * i2)`, so a
 /// mode-0 fibre (one face mesh of the data tensor) is contiguous.
 #[derive(Clone, Debug, PartialEq)]
@@ -127,7 +115,8 @@ impl Tensor3 {
         let mut out = Tensor3::zeros(dims);
         // nalgebra stores column-major, like faer, so the matrix can be viewed without copying.
         let mref = MatRef::from_column_major_slice(m.as_slice(), j, m.ncols());
-        let par = par_for(j * n0 * n1 * n2);
+        // Sequential: callers parallelise over meshes / identities, and nested pools oversubscribe.
+        let par = Par::Seq;
         match mode {
             0 => {
                 let x = MatRef::from_column_major_slice(&self.data, n0, n1 * n2);
@@ -162,7 +151,7 @@ impl Tensor3 {
         let [n0, n1, n2] = self.dims;
         let n = self.dims[mode];
         let mut g = Mat::<f32>::zeros(n, n);
-        let par = par_for(n * n0 * n1 * n2);
+        let par = Par::Seq;
         match mode {
             0 => {
                 let x = MatRef::from_column_major_slice(&self.data, n0, n1 * n2);
