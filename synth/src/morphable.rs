@@ -187,14 +187,21 @@ pub struct MorphableModel {
     fields: Vec<RandomField>,
 }
 
+/// Position of a named expression in `EXPRESSIONS` (and in a weight vector).
+pub fn expression_index(name: &str) -> Option<usize> {
+    EXPRESSIONS.iter().position(|&n| n == name)
+}
+
 /// The 47 training expressions as weights over `EXPRESSIONS`: neutral, each named shape, then
 /// combinations (laugh, surprise, disgust, anger, ...), as FaceWarehouse's 47 blendshapes.
 pub fn training_expressions() -> Vec<[f32; EXPRESSIONS.len()]> {
-    let idx = |name: &str| EXPRESSIONS.iter().position(|&n| n == name).unwrap_or(0);
     let mix = |parts: &[(&str, f32)]| {
         let mut w = [0.0f32; EXPRESSIONS.len()];
         for &(n, v) in parts {
-            w[idx(n)] = v;
+            debug_assert!(expression_index(n).is_some(), "unknown expression {n}");
+            if let Some(k) = expression_index(n) {
+                w[k] = v;
+            }
         }
         w
     };
@@ -485,7 +492,8 @@ impl MorphableModel {
                 *q = [q[0] + w * d[0], q[1] + w * d[1], q[2] + w * d[2]];
             }
         }
-        let jaw = weights[0];
+        let weight = |name: &str| expression_index(name).map_or(0.0, |k| weights[k]);
+        let jaw = weight("jaw_open");
         if jaw != 0.0 {
             // Jaw opening: rotation about the hinge, down and back at the chin.
             for &(v, m) in &id.jaw {
@@ -496,12 +504,6 @@ impl MorphableModel {
                 q[2] = a.jaw_pivot[2] + dy * s + dz * c;
             }
         }
-        let weight = |name: &str| {
-            EXPRESSIONS
-                .iter()
-                .position(|&n| n == name)
-                .map_or(0.0, |k| weights[k])
-        };
         let squint = weight("squint");
         let open = |c: f32| (1.0 - c - 0.45 * squint).clamp(0.0, 1.0);
         topo.finish(
