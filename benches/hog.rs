@@ -1,11 +1,12 @@
 //! Per-face shape-indexed HOG extraction at the default parameters, 68 landmarks, on a
 //! 640x480 image with a 200 px face, against a naive implementation of the same descriptor
-//! (clamped sampling everywhere, `atan2`, weights recomputed per cell and bin).
+//! (clamped sampling everywhere, `atan2`, weights recomputed per cell and bin). `fast` uses the
+//! AVX2 kernels where the CPU has them, `fast_portable` the baseline x86-64 code.
 //!
 //! Run: `cargo bench --bench hog` (throughput is reported in faces per second).
 
 use criterion::{black_box, criterion_group, BenchmarkId, Criterion, Throughput};
-use facecap::features::{HogParams, HogSpec, PatchHog, PreparedImage, ShapeIndexedHog};
+use facecap::features::{set_simd, HogParams, HogSpec, PatchHog, PreparedImage, ShapeIndexedHog};
 use facecap::{Shape, Similarity2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,6 +150,11 @@ fn bench_hog(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("fast", &id), |b| {
             b.iter(|| hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap())
         });
+        set_simd(false);
+        group.bench_function(BenchmarkId::new("fast_portable", &id), |b| {
+            b.iter(|| hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap())
+        });
+        set_simd(true);
         group.bench_function(BenchmarkId::new("naive", &id), |b| {
             b.iter(|| naive_extract(&spec, &hog, black_box(&img), black_box(&shape), &mut out))
         });

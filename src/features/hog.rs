@@ -28,8 +28,10 @@ pub struct PatchHog {
     blocks: usize,
     clip: f32,
     axis: Vec<AxisSplit>,
-    /// `x_weights[c * patch_size + u]`: the weight of patch column `u` in cell column `c`.
-    x_weights: Vec<f32>,
+    /// Per cell (row-major): the first pixel of its support in the row-major patch pixels
+    /// and the spatial weights of the pixels from there on (whole rows).
+    cell_support: Vec<(usize, std::ops::Range<usize>)>,
+    cell_weights: Vec<f32>,
 }
 
 impl PatchHog {
@@ -66,10 +68,28 @@ impl PatchHog {
                 AxisSplit { c0, w0, c1, w1 }
             })
             .collect::<Vec<AxisSplit>>();
-        let mut x_weights = vec![0.0; cells * p.patch_size];
-        for (u, a) in axis.iter().enumerate() {
-            x_weights[a.c0 * p.patch_size + u] += a.w0;
-            x_weights[a.c1 * p.patch_size + u] += a.w1;
+        // The separable weight w(v) w(u) of every pixel in every cell, kept only over the rows
+        // where the cell's weight is non-zero.
+        let size = p.patch_size;
+        let axis_weight = |c: usize, a: &AxisSplit| {
+            (if a.c0 == c { a.w0 } else { 0.0 }) + (if a.c1 == c { a.w1 } else { 0.0 })
+        };
+        let mut cell_support = Vec::with_capacity(cells * cells);
+        let mut cell_weights = Vec::new();
+        for cy in 0..cells {
+            let rows: Vec<usize> = (0..size).filter(|&v| axis_weight(cy, &axis[v]) > 0.0).collect();
+            let (r0, r1) = match (rows.first(), rows.last()) {
+                (Some(&a), Some(&b)) => (a, b + 1),
+                _ => (0, 0),
+            };
+            for cx in 0..cells {
+                let start = cell_weights.len();
+                for v in r0..r1 {
+                    let wy = axis_weight(cy, &axis[v]);
+                    cell_weights.extend(axis.iter().map(|a| wy * axis_weight(cx, a)));
+                }
+                cell_support.push((r0 * size, start..cell_weights.len()));
+            }
         }
         PatchHog {
             patch_size: p.patch_size,
@@ -79,7 +99,8 @@ impl PatchHog {
             blocks: spec.blocks_per_side,
             clip: p.clip,
             axis,
-            x_weights,
+            cell_support,
+            cell_weights,
         }
     }
 
@@ -92,7 +113,7 @@ impl PatchHog {
     /// and bin positions, one bin's row, its column sums per cell row, the cell histograms.
     pub fn work_len(&self) -> usize {
         let p = self.patch_size;
-        2 * p * p + p + self.cells * p + self.cells * self.cells * self.n_bins
+        3 * p * p + self.cells * self.cells * self.n_bins
     }
 
     /// Values written per patch: `blocks^2 * block^2 * n_bins`.
@@ -106,7 +127,7 @@ impl PatchHog {
     /// block_len`, its cells row-major, each cell's bins in order.
     pub fn describe(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        if super::simd_active() {
             // SAFETY: the CPU has just been checked for the feature `describe_avx2` enables.
             return unsafe { self.describe_avx2(patch, work, out) };
         }
@@ -126,8 +147,7 @@ impl PatchHog {
         let s = size + 2;
         let (mags, rest) = work.split_at_mut(size * size);
         let (bins, rest) = rest.split_at_mut(size * size);
-        let (one_bin, rest) = rest.split_at_mut(size);
-        let (col_sums, rest) = rest.split_at_mut(cells * size);
+        let (one_bin, rest) = rest.split_at_mut(size * size);
         let hist = &mut rest[..cells * cells * n];
 
         // Pass 1, branch-free so it vectorises: gradient magnitude and the orientation in bin
@@ -150,39 +170,20 @@ impl PatchHog {
             }
         }
 
-        // Pass 2, one bin at a time so every loop runs along a row and vectorises (a
-        // per-pixel scatter serialises on repeated stores to the same bins). Cell weights are
-        // separable: rows are summed into per-cell-row column profiles with the y weights,
-        // which are then dotted with each cell column's x weights.
+        // Pass 2, one bin at a time so every loop runs over many pixels and vectorises (a
+        // per-pixel scatter serialises on repeated stores to the same bins): the bin's
+        // weighted magnitudes, then one dot product with each cell's spatial weights.
         let nf = n as f32;
         for k in 0..n {
-            col_sums.fill(0.0);
             let centre = k as f32 + 1.0;
-            for (v, ay) in self.axis.iter().enumerate() {
-                let m = &mags[v * size..(v + 1) * size];
-                let b = &bins[v * size..(v + 1) * size];
-                for ((o, m), b) in one_bin.iter_mut().zip(m).zip(b) {
-                    // Linear orientation weight by circular distance (in bins) to bin k.
-                    let d = (b - centre).abs();
-                    *o = m * (1.0 - d.min(nf - d)).max(0.0);
-                }
-                for (cy, wy) in [(ay.c0, ay.w0), (ay.c1, ay.w1)] {
-                    if wy == 0.0 {
-                        continue;
-                    }
-                    let dst = &mut col_sums[cy * size..(cy + 1) * size];
-                    for (d, o) in dst.iter_mut().zip(one_bin.iter()) {
-                        *d += wy * o;
-                    }
-                }
+            for ((o, m), b) in one_bin.iter_mut().zip(mags.iter()).zip(bins.iter()) {
+                // Linear orientation weight by circular distance (in bins) to bin k.
+                let d = (b - centre).abs();
+                *o = m * (1.0 - d.min(nf - d)).max(0.0);
             }
-            for cy in 0..cells {
-                let col = &col_sums[cy * size..(cy + 1) * size];
-                for cx in 0..cells {
-                    let wx = &self.x_weights[cx * size..(cx + 1) * size];
-                    let sum: f32 = wx.iter().zip(col).map(|(w, c)| w * c).sum();
-                    hist[(cy * cells + cx) * n + k] = sum;
-                }
+            for (c, (start, w)) in self.cell_support.iter().enumerate() {
+                let weights = &self.cell_weights[w.clone()];
+                hist[c * n + k] = dot(weights, &one_bin[*start..*start + weights.len()]);
             }
         }
 
@@ -200,6 +201,26 @@ impl PatchHog {
             }
         }
     }
+}
+
+/// Dot product with eight independent partial sums, so it vectorises (a plain `sum()` is one
+/// sequential chain of dependent adds).
+#[inline(always)]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for j in 0..8 {
+            acc[j] += x[j] * y[j];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
 }
 
 /// L2 normalise, clip at `clip`, renormalise (Dalal & Triggs' L2-Hys).

@@ -17,7 +17,30 @@ pub mod params;
 pub mod pyramid;
 pub mod shape_indexed;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 pub use hog::PatchHog;
 pub use params::{HogParams, HogSpec};
 pub use pyramid::{Plane, PreparedImage};
 pub use shape_indexed::{FeatureScratch, ShapeIndexedHog};
+
+static SIMD_ALLOWED: AtomicBool = AtomicBool::new(true);
+
+/// Allow (the default) or forbid the AVX2 kernels, which are used only when the CPU has AVX2.
+/// The portable code computes the same values; this switch exists so tests and benchmarks can
+/// exercise and time both.
+pub fn set_simd(allowed: bool) {
+    SIMD_ALLOWED.store(allowed, Ordering::Relaxed);
+}
+
+/// Whether the AVX2 kernels run on this CPU now.
+pub fn simd_active() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        SIMD_ALLOWED.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}

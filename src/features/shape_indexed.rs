@@ -205,7 +205,7 @@ impl ShapeIndexedHog {
         let grid = Grid { ox, oy, du, dv, side };
         let patch = &mut patch[..side * side];
         #[cfg(target_arch = "x86_64")]
-        if inside && std::arch::is_x86_feature_detected!("avx2") {
+        if inside && super::simd_active() {
             // SAFETY: the CPU has just been checked for the feature `sample_inside_avx2` enables.
             unsafe { sample_inside_avx2(plane, &grid, patch) };
             return;
