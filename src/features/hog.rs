@@ -27,7 +27,6 @@ pub struct PatchHog {
     block: usize,
     blocks: usize,
     clip: f32,
-    axis: Vec<AxisSplit>,
     /// Per cell (row-major): the first pixel of its support in the row-major patch pixels
     /// and the spatial weights of the pixels from there on (whole rows).
     cell_support: Vec<(usize, std::ops::Range<usize>)>,
@@ -98,7 +97,6 @@ impl PatchHog {
             block: p.block_size,
             blocks: spec.blocks_per_side,
             clip: p.clip,
-            axis,
             cell_support,
             cell_weights,
         }
@@ -299,12 +297,25 @@ mod tests {
     fn weights_of_each_pixel_sum_to_one_inside_the_cell_grid() {
         let spec = HogParams::new().check().unwrap();
         let k = PatchHog::new(&spec);
-        for a in &k.axis {
-            assert!(a.w0 + a.w1 <= 1.0 + 1e-6);
+        let size = spec.params().patch_size;
+        let mut total = vec![0.0f32; size * size];
+        for (start, w) in &k.cell_support {
+            for (i, wt) in k.cell_weights[w.clone()].iter().enumerate() {
+                total[start + i] += wt;
+            }
         }
-        // Pixels between the two cell centres (4..12 for 8-sample cells) split fully.
-        for a in &k.axis[4..12] {
-            assert!((a.w0 + a.w1 - 1.0).abs() < 1e-6);
+        for v in 0..size {
+            for u in 0..size {
+                let t = total[v * size + u];
+                assert!(t <= 1.0 + 1e-6);
+                // Pixels between the outer cell centres (4..12 for 8-sample cells) split fully;
+                // the border ones lose the weight of the cells outside the patch.
+                if (4..12).contains(&u) && (4..12).contains(&v) {
+                    assert!((t - 1.0).abs() < 1e-6, "({u}, {v}): {t}");
+                } else {
+                    assert!(t < 1.0);
+                }
+            }
         }
     }
 
