@@ -202,20 +202,29 @@ fn bench_hog(c: &mut Criterion) {
 
 criterion_group!(benches, bench_hog);
 
-/// `HOG_PROBE_ITERS=N` runs only N default extractions (no statistics) so that
-/// `perf stat -e cycles,instructions` can count per-face costs on a busy machine.
+/// `HOG_PROBE_ITERS=N` runs only N extractions (no statistics) so that `perf stat -e
+/// task-clock` can measure CPU time per face on a busy machine; `HOG_PROBE_PARAMS` may hold
+/// HogParams as TOML (`HOG_PROBE_PARAMS='scales = [1.0]'`).
 fn main() {
     if let Some(n) = std::env::var("HOG_PROBE_ITERS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
     {
         let (img, shape) = scene();
-        let hog = ShapeIndexedHog::new(HogParams::new().check().unwrap(), &face68()).unwrap();
+        let params: HogParams = match std::env::var("HOG_PROBE_PARAMS") {
+            Ok(text) => toml::from_str(&text).expect("HOG_PROBE_PARAMS is not HogParams TOML"),
+            Err(_) => HogParams::new(),
+        };
+        let hog = ShapeIndexedHog::new(params.check().unwrap(), &face68()).unwrap();
         let mut out = vec![0.0f32; hog.dim()];
         for _ in 0..n {
             hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap();
         }
-        println!("{} extractions, checksum {}", n, out.iter().sum::<f32>());
+        println!(
+            "{n} extractions of dim {}, checksum {}",
+            hog.dim(),
+            out.iter().sum::<f32>()
+        );
         return;
     }
     benches();

@@ -362,6 +362,29 @@ mod tests {
     }
 
     #[test]
+    fn one_scratch_serves_extractors_of_different_sizes() {
+        let data: Vec<f32> = (0..90 * 70).map(|i| ((i * 37) % 101) as f32 / 101.0).collect();
+        let img = PreparedImage::from_gray(90, 70, data).unwrap();
+        let shape = square().transformed(&Similarity2::from_parts(40.0, 0.2, 25.0, 15.0));
+        let small = ShapeIndexedHog::new(HogParams::new().check().unwrap(), &square()).unwrap();
+        let large = ShapeIndexedHog::new(
+            HogParams::new().patch_size(32).cell_size(4).check().unwrap(),
+            &square(),
+        )
+        .unwrap();
+        let mut scratch = FeatureScratch::new();
+        for hog in [&small, &large, &small] {
+            let mut shared = vec![0.0; hog.dim()];
+            let mut fresh = vec![0.0; hog.dim()];
+            hog.extract_with(&mut scratch, &img, &shape, &mut shared).unwrap();
+            hog.extract_with(&mut FeatureScratch::new(), &img, &shape, &mut fresh)
+                .unwrap();
+            assert_eq!(shared, fresh);
+            assert!(shared.iter().any(|&v| v > 0.0));
+        }
+    }
+
+    #[test]
     fn sampling_an_unrotated_face_at_unit_scale_reads_pixels() {
         // Mean shape already canonical (side 80 px), shape = mean shifted by whole pixels: the
         // patch samples land on pixel centres, so they equal the pixels.
