@@ -1,5 +1,5 @@
-//! Writing and reading a model file of the default 68-point GSDM's size (4 stages x 4 descent
-//! domains of 4353 x 136 f16 regressors, about 9.5 MB).
+//! Writing and reading a model file of about the 10 MB budget: 4 stages x 2 descent domains of
+//! 4353 x 136 f16 regressors (the default 68-point HOG, 4352 values, plus a bias row), 9.5 MB.
 //!
 //! Run: `cargo bench --bench modelfile` (throughput in bytes per second).
 
@@ -12,9 +12,9 @@ fn bench_modelfile(c: &mut Criterion) {
     let weights: Vec<f32> = (0..rows * cols)
         .map(|i| ((i % 977) as f32 - 488.0) * 1e-3)
         .collect();
-    let mut w = ModelFileWriter::new("gsdm", serde_json::json!({"stages": 4, "domains": 4}));
+    let mut w = ModelFileWriter::new("gsdm", serde_json::json!({"stages": 4, "domains": 2}));
     for s in 0..4 {
-        for d in 0..4 {
+        for d in 0..2 {
             w.add_f16(&format!("stage{s}/domain{d}/W"), &[rows, cols], &weights)
                 .unwrap();
         }

@@ -199,7 +199,8 @@ impl ShapeIndexedHog {
         // INSIDE_MARGIN inside, every sample (whatever its f32 rounding) has all four bilinear
         // neighbours in the plane and the clamps can be skipped.
         let (xmax, ymax) = ((w - 1) as f32 - INSIDE_MARGIN, (h - 1) as f32 - INSIDE_MARGIN);
-        let inside = plane.data().len() < i32::MAX as usize
+        let inside = w <= MAX_UNCLAMPED_SIDE
+            && h <= MAX_UNCLAMPED_SIDE
             && xs.iter().all(|&x| x >= INSIDE_MARGIN && x <= xmax)
             && ys.iter().all(|&y| y >= INSIDE_MARGIN && y <= ymax);
         let grid = Grid { ox, oy, du, dv, side };
@@ -233,15 +234,18 @@ struct Grid {
     side: usize,
 }
 
-/// Corners of a grid sampled without clamping stay this far (level pixels) inside the plane;
-/// far more than the f32 rounding of any sample position in an image under 10^5 px.
+/// Corners of a grid sampled without clamping stay this far (level pixels) inside the plane:
+/// more than the rounding of the few f32 operations behind any sample position (2 ulp of
+/// 32768 = 0.008) in a plane of at most `MAX_UNCLAMPED_SIDE` pixels a side.
 const INSIDE_MARGIN: f32 = 1.0 / 64.0;
+/// Larger planes are always sampled with clamping (this also keeps indices within i32).
+const MAX_UNCLAMPED_SIDE: usize = 1 << 15;
 
 /// Bilinear sampling of a grid whose corners lie `INSIDE_MARGIN` inside the plane.
 #[inline(always)]
 fn sample_inside(plane: &Plane, g: &Grid, patch: &mut [f32]) {
     let data = plane.data();
-    debug_assert!(data.len() < i32::MAX as usize && plane.width() >= 2 && plane.height() >= 2);
+    debug_assert!(plane.width() <= MAX_UNCLAMPED_SIDE && plane.height() <= MAX_UNCLAMPED_SIDE);
     let w = plane.width() as i32;
     for (r, row) in patch.chunks_exact_mut(g.side).enumerate() {
         let rx = g.ox + r as f32 * g.dv[0];
@@ -250,12 +254,11 @@ fn sample_inside(plane: &Plane, g: &Grid, patch: &mut [f32]) {
             let x = rx + c as f32 * g.du[0];
             let y = ry + c as f32 * g.du[1];
             // SAFETY: the caller checked that the grid corners, hence (the grid being affine)
-            // every sample up to rounding far below INSIDE_MARGIN, lie in
+            // every sample up to rounding below INSIDE_MARGIN, lie in
             // [0, width - 1) x [0, height - 1); so x and y are finite and non-negative,
             // truncate to x0 <= width - 2, y0 <= height - 2, and i + w + 1 < data.len().
             unsafe {
-                // 32-bit indices let the loop become vector gathers (the caller checked
-                // that the plane has fewer than 2^31 pixels).
+                // 32-bit indices (planes are at most 2^15 pixels a side here).
                 let x0 = x.to_int_unchecked::<i32>();
                 let y0 = y.to_int_unchecked::<i32>();
                 let (fx, fy) = (x - x0 as f32, y - y0 as f32);
