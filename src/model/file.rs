@@ -531,10 +531,18 @@ impl ModelFile {
                 .chunks_exact(4)
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                 .collect(),
-            DType::F16 => d
-                .chunks_exact(2)
-                .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
-                .collect(),
+            DType::F16 => {
+                use half::slice::{HalfBitsSliceExt, HalfFloatSliceExt};
+                let bits: Vec<u16> = d
+                    .chunks_exact(2)
+                    .map(|b| u16::from_le_bytes([b[0], b[1]]))
+                    .collect();
+                // The slice conversion uses the CPU's F16C instructions where present.
+                let mut values = vec![0.0f32; bits.len()];
+                bits.reinterpret_cast::<half::f16>()
+                    .convert_to_f32_slice(&mut values);
+                values
+            }
             _ => return Err(self.wrong_dtype(a, "f32 or f16")),
         };
         Ok((a.dims.clone(), values))
