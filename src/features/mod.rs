@@ -11,6 +11,12 @@
 //! - [`pyramid`]: [`PreparedImage`], the grayscale image and its anti-aliased 2x pyramid.
 //! - [`hog`]: the per-patch kernel (gradients, binning, block normalisation).
 //! - [`shape_indexed`]: [`ShapeIndexedHog`], patch sampling around every landmark.
+//!
+//! Descriptor layout: landmark-major, then scale, then block, cell, bin
+//! ([`ShapeIndexedHog::offset`]). With the default [`HogParams`] a landmark has 64 values
+//! (2 scales x 2x2 cells x 8 bins, one L2-Hys block per scale): 4352 for the 68-point scheme.
+//! The hot paths have AVX2 versions chosen at run time ([`set_simd`] turns them off), and the
+//! portable code is the same arithmetic.
 
 pub mod hog;
 pub mod params;

@@ -243,6 +243,17 @@ mod tests {
     }
 
     #[test]
+    fn eight_bit_and_colour_images_become_unit_range_luma() {
+        let gray = image::GrayImage::from_fn(16, 10, |x, y| image::Luma([(x * 16 + y) as u8]));
+        let img = PreparedImage::from_luma8(&gray).unwrap();
+        assert_eq!((img.width(), img.height()), (16, 10));
+        assert!((img.level(0).at(3, 2) - 50.0 / 255.0).abs() < 1e-6);
+        let rgb = image::RgbImage::from_pixel(12, 12, image::Rgb([255, 255, 255]));
+        let img = PreparedImage::from_dynamic(&image::DynamicImage::ImageRgb8(rgb)).unwrap();
+        assert!(img.level(0).data().iter().all(|&v| (v - 1.0).abs() < 1e-5));
+    }
+
+    #[test]
     fn bad_images_are_errors() {
         assert!(PreparedImage::from_gray(0, 3, vec![]).is_err());
         assert!(matches!(
