@@ -365,6 +365,19 @@ mod tests {
     }
 
     #[test]
+    fn tiny_images_and_far_away_shapes_give_finite_features() {
+        let hog = ShapeIndexedHog::new(HogParams::new().check().unwrap(), &square()).unwrap();
+        let mut out = vec![0.0; hog.dim()];
+        for (w, h) in [(1, 1), (1, 5), (3, 2)] {
+            let data = (0..w * h).map(|i| i as f32 * 0.1).collect();
+            let img = PreparedImage::from_gray(w, h, data).unwrap();
+            let shape = square().transformed(&Similarity2::from_parts(50.0, 0.3, -500.0, 9e3));
+            hog.extract(&img, &shape, &mut out).unwrap();
+            assert!(out.iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
     fn one_scratch_serves_extractors_of_different_sizes() {
         let data: Vec<f32> = (0..90 * 70).map(|i| ((i * 37) % 101) as f32 / 101.0).collect();
         let img = PreparedImage::from_gray(90, 70, data).unwrap();
