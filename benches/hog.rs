@@ -1,11 +1,12 @@
 //! Per-face shape-indexed HOG extraction at the default parameters, 68 landmarks, on a
 //! 640x480 image with a 200 px face, against a naive implementation of the same descriptor
-//! (clamped sampling everywhere, `atan2`, weights recomputed per cell and bin).
+//! (clamped sampling everywhere, `atan2`, weights recomputed per cell and bin). `fast` uses the
+//! AVX2 kernels where the CPU has them, `fast_portable` the baseline x86-64 code.
 //!
 //! Run: `cargo bench --bench hog` (throughput is reported in faces per second).
 
 use criterion::{black_box, criterion_group, BenchmarkId, Criterion, Throughput};
-use facecap::features::{HogParams, HogSpec, PatchHog, PreparedImage, ShapeIndexedHog};
+use facecap::features::{set_simd, HogParams, HogSpec, PatchHog, PreparedImage, ShapeIndexedHog};
 use facecap::{Shape, Similarity2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,6 +150,11 @@ fn bench_hog(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("fast", &id), |b| {
             b.iter(|| hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap())
         });
+        set_simd(false);
+        group.bench_function(BenchmarkId::new("fast_portable", &id), |b| {
+            b.iter(|| hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap())
+        });
+        set_simd(true);
         group.bench_function(BenchmarkId::new("naive", &id), |b| {
             b.iter(|| naive_extract(&spec, &hog, black_box(&img), black_box(&shape), &mut out))
         });
@@ -196,20 +202,29 @@ fn bench_hog(c: &mut Criterion) {
 
 criterion_group!(benches, bench_hog);
 
-/// `HOG_PROBE_ITERS=N` runs only N default extractions (no statistics) so that
-/// `perf stat -e cycles,instructions` can count per-face costs on a busy machine.
+/// `HOG_PROBE_ITERS=N` runs only N extractions (no statistics) so that `perf stat -e
+/// task-clock` can measure CPU time per face on a busy machine; `HOG_PROBE_PARAMS` may hold
+/// HogParams as TOML (`HOG_PROBE_PARAMS='scales = [1.0]'`).
 fn main() {
     if let Some(n) = std::env::var("HOG_PROBE_ITERS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
     {
         let (img, shape) = scene();
-        let hog = ShapeIndexedHog::new(HogParams::new().check().unwrap(), &face68()).unwrap();
+        let params: HogParams = match std::env::var("HOG_PROBE_PARAMS") {
+            Ok(text) => toml::from_str(&text).expect("HOG_PROBE_PARAMS is not HogParams TOML"),
+            Err(_) => HogParams::new(),
+        };
+        let hog = ShapeIndexedHog::new(params.check().unwrap(), &face68()).unwrap();
         let mut out = vec![0.0f32; hog.dim()];
         for _ in 0..n {
             hog.extract(black_box(&img), black_box(&shape), &mut out).unwrap();
         }
-        println!("{} extractions, checksum {}", n, out.iter().sum::<f32>());
+        println!(
+            "{n} extractions of dim {}, checksum {}",
+            hog.dim(),
+            out.iter().sum::<f32>()
+        );
         return;
     }
     benches();

@@ -11,13 +11,42 @@
 //! - [`pyramid`]: [`PreparedImage`], the grayscale image and its anti-aliased 2x pyramid.
 //! - [`hog`]: the per-patch kernel (gradients, binning, block normalisation).
 //! - [`shape_indexed`]: [`ShapeIndexedHog`], patch sampling around every landmark.
+//!
+//! Descriptor layout: landmark-major, then scale, then block, cell, bin
+//! ([`ShapeIndexedHog::offset`]). With the default [`HogParams`] a landmark has 64 values
+//! (2 scales x 2x2 cells x 8 bins, one L2-Hys block per scale): 4352 for the 68-point scheme.
+//! The hot paths have AVX2 versions chosen at run time ([`set_simd`] turns them off), and the
+//! portable code is the same arithmetic.
 
 pub mod hog;
 pub mod params;
 pub mod pyramid;
 pub mod shape_indexed;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 pub use hog::PatchHog;
 pub use params::{HogParams, HogSpec};
 pub use pyramid::{Plane, PreparedImage};
 pub use shape_indexed::{FeatureScratch, ShapeIndexedHog};
+
+static SIMD_ALLOWED: AtomicBool = AtomicBool::new(true);
+
+/// Allow (the default) or forbid the AVX2 kernels, which are used only when the CPU has AVX2.
+/// The portable code computes the same values; this switch exists so tests and benchmarks can
+/// exercise and time both.
+pub fn set_simd(allowed: bool) {
+    SIMD_ALLOWED.store(allowed, Ordering::Relaxed);
+}
+
+/// Whether the AVX2 kernels run on this CPU now.
+pub fn simd_active() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        SIMD_ALLOWED.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
