@@ -76,7 +76,8 @@ impl Ced {
             .iter()
             .take_while(|&&e| e <= threshold)
             .map(|&e| threshold - e.max(0.0))
-            .sum();
+            // fold from +0.0: an empty f64 sum is -0.0, which would print as "-0.0000".
+            .fold(0.0, |a, b| a + b);
         area / (self.sorted.len() as f64 * threshold)
     }
 

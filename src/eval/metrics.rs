@@ -165,8 +165,10 @@ impl LandmarkNme {
     /// The full per-image result, per-point errors included.
     pub fn landmark_error(&self, truth: &Shape, pred: &Shape) -> Result<LandmarkError> {
         let d = self.norm.distance(&self.scheme, truth)?;
-        let per_point: Vec<f64> = point_errors(pred, truth)?.into_iter().map(|e| e / d).collect();
-        let nme = per_point.iter().sum::<f64>() / per_point.len().max(1) as f64;
+        let pixels = point_errors(pred, truth)?;
+        // Average in pixels first, divide once: a uniform shift d gives exactly d / distance.
+        let nme = pixels.iter().sum::<f64>() / pixels.len().max(1) as f64 / d;
+        let per_point: Vec<f64> = pixels.into_iter().map(|e| e / d).collect();
         Ok(LandmarkError {
             nme,
             per_point,

@@ -20,7 +20,15 @@ impl Cell {
         match self {
             Cell::Text(s) => s.replace('|', "\\|"),
             Cell::Number { value, .. } if value.is_nan() => "-".to_string(),
-            Cell::Number { value, decimals } => format!("{value:.decimals$}"),
+            // + 0.0 turns -0.0 into 0.0, and so does rounding's "-0.00" below.
+            Cell::Number { value, decimals } => {
+                let s = format!("{:.decimals$}", value + 0.0);
+                if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+                    s.trim_start_matches('-').to_string()
+                } else {
+                    s
+                }
+            }
             Cell::Count(n) => n.to_string(),
         }
     }
@@ -29,7 +37,7 @@ impl Cell {
         match self {
             Cell::Text(s) => s.clone(),
             Cell::Number { value, .. } if value.is_nan() => String::new(),
-            Cell::Number { value, .. } => format!("{value}"),
+            Cell::Number { value, .. } => format!("{}", value + 0.0),
             Cell::Count(n) => n.to_string(),
         }
     }
@@ -267,6 +275,23 @@ mod tests {
         assert_eq!(lines[1], "| ------- | ------: | --: |");
         assert_eq!(lines[2], "| SDM, v1 |    5.03 |   3 |");
         assert_eq!(lines[3], "| a\\|b    |       - |  10 |");
+    }
+
+    #[test]
+    fn negative_zero_and_rounded_negatives_print_as_zero() {
+        let mut t = Table::new("z", vec!["a".into(), "b".into()]);
+        t.push(vec![
+            Cell::Number {
+                value: -0.0,
+                decimals: 4,
+            },
+            Cell::Number {
+                value: -0.0001,
+                decimals: 2,
+            },
+        ]);
+        assert_eq!(t.to_markdown().lines().nth(2).unwrap(), "| 0.0000 | 0.00 |");
+        assert_eq!(t.to_csv().lines().nth(1).unwrap(), "0,-0.0001");
     }
 
     #[test]
