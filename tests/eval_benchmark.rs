@@ -255,3 +255,25 @@ fn prediction_folders_match_by_path_or_stem_and_reports_are_complete() {
     let e = load_prediction_folder("m", &pred, &ds).unwrap_err().to_string();
     assert!(e.contains("d.pts") && e.contains("67"), "{e}");
 }
+
+#[test]
+fn written_prediction_folders_load_back_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(&dir.path().join("data"));
+    let mut preds: Vec<Option<Shape>> = ds
+        .samples
+        .iter()
+        .map(|s| Some(shift(&s.shape, 0.3, -1.7)))
+        .collect();
+    preds[2] = None;
+    let m = MethodPredictions {
+        name: "m".into(),
+        preds,
+    };
+    let out = dir.path().join("pred");
+    assert_eq!(facecap::eval::write_prediction_folder(&out, &ds, &m).unwrap(), 3);
+    assert!(out.join("ibug/c.pts").is_file() && !out.join("lfpw/testset/a.pts").exists());
+    let (back, load) = load_prediction_folder("m", &out, &ds).unwrap();
+    assert_eq!(back, m);
+    assert!(load.unmatched.is_empty());
+}

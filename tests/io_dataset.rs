@@ -260,6 +260,10 @@ fn seeded_split_is_fixed_disjoint_and_complete() {
     all.sort();
     assert_eq!(all, (0..20).collect::<Vec<_>>());
     assert!(ds.split_seeded(1.0, 1).is_err());
+    let test_set = ds.select(&test).unwrap();
+    assert_eq!(test_set.len(), 4);
+    assert_eq!(test_set.samples[0], ds.samples[test[0]]);
+    assert!(ds.select(&[20]).is_err());
     assert!(ds.split_seeded(f64::NAN, 1).is_err());
 }
 

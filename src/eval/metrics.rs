@@ -190,6 +190,86 @@ impl SampleMetric for LandmarkNme {
     }
 }
 
+/// Mean Euclidean distance between corresponding mesh vertices, in the mesh's units
+/// (3D reconstruction error once both meshes share a frame).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MeshVertexError;
+
+impl SampleMetric for MeshVertexError {
+    type Truth = Vec<[f32; 3]>;
+    type Prediction = Vec<[f32; 3]>;
+
+    fn name(&self) -> String {
+        "mean vertex error".into()
+    }
+
+    fn error(&self, truth: &Vec<[f32; 3]>, pred: &Vec<[f32; 3]>) -> Result<f64> {
+        if truth.len() != pred.len() || truth.is_empty() {
+            return Err(Error::Dimension {
+                context: "mesh vertices, prediction vs truth".into(),
+                expected: truth.len(),
+                got: pred.len(),
+            });
+        }
+        let sum: f64 = truth
+            .iter()
+            .zip(pred)
+            .map(|(a, b)| {
+                (0..3)
+                    .map(|k| (a[k] as f64 - b[k] as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .sum();
+        Ok(sum / truth.len() as f64)
+    }
+}
+
+/// Geodesic angle between two rotations given as row-major 3x3 matrices, in degrees:
+/// `acos((trace(R_t^T R_p) - 1) / 2)` (head-pose error).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RotationError;
+
+impl SampleMetric for RotationError {
+    type Truth = [[f64; 3]; 3];
+    type Prediction = [[f64; 3]; 3];
+
+    fn name(&self) -> String {
+        "rotation error (deg)".into()
+    }
+
+    fn error(&self, truth: &[[f64; 3]; 3], pred: &[[f64; 3]; 3]) -> Result<f64> {
+        // trace(A^T B) = sum of elementwise products.
+        let tr: f64 = (0..3)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| truth[i][j] * pred[i][j])
+            .sum();
+        let c = ((tr - 1.0) / 2.0).clamp(-1.0, 1.0);
+        Ok(c.acos().to_degrees())
+    }
+}
+
+/// Any metric over per-sample truths and optional predictions (`None` stays `None`, a missing
+/// prediction), ready for [`super::ErrorStats`] and [`super::Ced`].
+pub fn per_sample_errors<M: SampleMetric>(
+    metric: &M,
+    truths: &[M::Truth],
+    preds: &[Option<M::Prediction>],
+) -> Result<Vec<Option<f64>>> {
+    if truths.len() != preds.len() {
+        return Err(Error::Dimension {
+            context: format!("{} predictions", metric.name()),
+            expected: truths.len(),
+            got: preds.len(),
+        });
+    }
+    truths
+        .iter()
+        .zip(preds)
+        .map(|(t, p)| p.as_ref().map(|p| metric.error(t, p)).transpose())
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -253,6 +333,23 @@ mod tests {
         assert!(e.per_point.iter().all(|&p| (p - 0.125).abs() < 1e-12));
         assert_eq!(metric.error(&truth, &truth).unwrap(), 0.0);
         assert!(metric.error(&truth, &Shape::zeros(5)).is_err());
+    }
+
+    #[test]
+    fn three_d_metrics_by_hand() {
+        let a = vec![[0.0, 0.0, 0.0], [1.0, 2.0, 2.0]];
+        let b = vec![[3.0, 4.0, 0.0], [1.0, 2.0, 2.0]];
+        assert_eq!(MeshVertexError.error(&a, &b).unwrap(), 2.5);
+        assert!(MeshVertexError.error(&a, &b[..1].to_vec()).is_err());
+        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let t = 30f64.to_radians();
+        let rz = [[t.cos(), -t.sin(), 0.0], [t.sin(), t.cos(), 0.0], [0.0, 0.0, 1.0]];
+        assert!(RotationError.error(&id, &id).unwrap().abs() < 1e-6);
+        assert!((RotationError.error(&id, &rz).unwrap() - 30.0).abs() < 1e-9);
+        let errs = per_sample_errors(&MeshVertexError, &[a.clone(), a], &[Some(b), None]).unwrap();
+        assert_eq!(errs, [Some(2.5), None]);
+        let stats = crate::eval::ErrorStats::new(&errs, 3.0);
+        assert_eq!((stats.failure_rate, stats.n_missing), (0.5, 1));
     }
 
     #[test]

@@ -12,7 +12,10 @@ pub mod table;
 
 pub use benchmark::{evaluate, EvalOptions, EvalSpec, Evaluation, MethodEval, MethodPredictions, Subset};
 pub use ced::Ced;
-pub use metrics::{LandmarkError, LandmarkNme, Normalisation, SampleMetric};
-pub use predictions::{load_prediction_folder, PredictionLoad};
+pub use metrics::{
+    per_sample_errors, LandmarkError, LandmarkNme, MeshVertexError, Normalisation, RotationError,
+    SampleMetric,
+};
+pub use predictions::{load_prediction_folder, write_prediction_folder, PredictionLoad};
 pub use stats::ErrorStats;
 pub use table::{Cell, Table};

@@ -3,7 +3,7 @@
 //! (`<dir>/<key>.pts`), else by file stem when that stem is unique in the folder.
 
 use super::benchmark::MethodPredictions;
-use crate::io::{read_pts, Dataset};
+use crate::io::{create_dir_all, read_pts, write_pts, Dataset};
 use crate::{Error, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -123,4 +123,34 @@ pub fn load_prediction_folder(
         },
         PredictionLoad { unmatched, sources },
     ))
+}
+
+/// Writes one method's predictions as `.pts` files laid out like the dataset
+/// (`<dir>/<key>.pts`), so [`load_prediction_folder`] and other tools find them by path.
+/// Samples without a prediction get no file. Each file is written atomically.
+pub fn write_prediction_folder(
+    dir: impl AsRef<Path>,
+    dataset: &Dataset,
+    preds: &MethodPredictions,
+) -> Result<usize> {
+    let dir = dir.as_ref();
+    if preds.preds.len() != dataset.len() {
+        return Err(Error::Dimension {
+            context: format!("predictions of method `{}`", preds.name),
+            expected: dataset.len(),
+            got: preds.preds.len(),
+        });
+    }
+    let mut written = 0;
+    for (sample, pred) in dataset.samples.iter().zip(&preds.preds) {
+        if let Some(shape) = pred {
+            let path = dir.join(format!("{}.pts", sample.key));
+            if let Some(parent) = path.parent() {
+                create_dir_all(parent)?;
+            }
+            write_pts(&path, shape)?;
+            written += 1;
+        }
+    }
+    Ok(written)
 }

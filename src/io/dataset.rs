@@ -369,6 +369,27 @@ impl Dataset {
         Ok((idx, test))
     }
 
+    /// A dataset of the samples at `indices` (in that order), sharing root, scheme and skipped
+    /// list; for a seeded train / test split of a folder like LFPW.
+    pub fn select(&self, indices: &[usize]) -> Result<Dataset> {
+        let samples = indices
+            .iter()
+            .map(|&i| {
+                self.samples.get(i).cloned().ok_or_else(|| Error::Dimension {
+                    context: format!("sample index into dataset {}", self.root.display()),
+                    expected: self.samples.len(),
+                    got: i,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Dataset {
+            root: self.root.clone(),
+            samples,
+            scheme: self.scheme.clone(),
+            skipped: self.skipped.clone(),
+        })
+    }
+
     /// A one-line-per-file account of the skipped files.
     pub fn skipped_report(&self) -> String {
         self.skipped
