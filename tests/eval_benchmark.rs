@@ -245,6 +245,12 @@ fn prediction_folders_match_by_path_or_stem_and_reports_are_complete() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // Full = c (0), a (12.5 %), b (0), d missing: the CED is 0.5 up to 12.5 %, then 0.75.
+    let ced = std::fs::read_to_string(out.join("ced.csv")).unwrap();
+    assert_eq!(ced.lines().next().unwrap(), "error,m");
+    assert_eq!(ced.lines().nth(1).unwrap(), "0,0.5");
+    assert_eq!(ced.lines().count(), 2 + 100);
+    assert!(ced.lines().all(|l| !l.ends_with(",0.75")));
     let per_image = std::fs::read_to_string(out.join("per_image.csv")).unwrap();
     assert_eq!(per_image.lines().count(), 5);
     assert!(per_image.contains("ibug/d,m,,missing"));

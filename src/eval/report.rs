@@ -103,6 +103,32 @@ pub fn per_landmark_csv(eval: &Evaluation) -> String {
     out
 }
 
+/// The CED of every method on one subset sampled at 0.1 % steps of the error up to `ced_max`
+/// (`error,<method>...`), for plotting elsewhere; the exact steps are in `per_image.csv`.
+pub fn ced_csv(eval: &Evaluation, subset: &super::benchmark::Subset) -> String {
+    let n_steps = (eval.spec.ced_max * 1000.0).round().max(1.0) as usize;
+    let curves: Vec<Vec<(f64, f64)>> = eval
+        .methods
+        .iter()
+        .map(|m| m.ced(&subset.indices).sampled(eval.spec.ced_max, n_steps))
+        .collect();
+    let mut out = String::from("error");
+    for m in &eval.methods {
+        out.push(',');
+        out += &csv_field(&m.name);
+    }
+    out.push('\n');
+    for k in 0..=n_steps {
+        let e = curves.first().map(|c| c[k].0).unwrap_or(0.0);
+        let _ = write!(out, "{e}");
+        for c in &curves {
+            let _ = write!(out, ",{}", c[k].1);
+        }
+        out.push('\n');
+    }
+    out
+}
+
 /// Writes the report into `dir` and returns the path of `summary.md`.
 pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Result<PathBuf> {
     create_dir_all(dir)?;
@@ -153,6 +179,10 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
             format!("ced_{}", file_part(&subset.name))
         };
         CedPlot::from_evaluation(eval, subset).write(dir, &plot_stem)?;
+        write_atomic_bytes(
+            dir.join(format!("{plot_stem}.csv")),
+            ced_csv(eval, subset).as_bytes(),
+        )?;
         let _ = writeln!(
             md,
             "## {}\n\n{}\n![CED on {}]({plot_stem}.png)\n",
@@ -200,7 +230,7 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
         }
         md.push('\n');
     }
-    let _ = writeln!(md, "Files: `overview.*`, `table_<subset>.{{md,csv,json}}`, `ced*.{{png,svg}}`, `per_image.csv`, `per_landmark.csv` (mean error per landmark on {}).", main.name);
+    let _ = writeln!(md, "Files: `overview.*`, `table_<subset>.{{md,csv,json}}`, `ced*.{{png,svg,csv}}`, `per_image.csv`, `per_landmark.csv` (mean error per landmark on {}).", main.name);
 
     write_atomic_bytes(dir.join("per_image.csv"), per_image_csv(eval).as_bytes())?;
     write_atomic_bytes(dir.join("per_landmark.csv"), per_landmark_csv(eval).as_bytes())?;

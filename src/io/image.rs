@@ -2,7 +2,7 @@
 //! are reported, never a panic (decoders run under `catch_unwind` as a last guard).
 
 use crate::{Error, Result};
-use image::{DynamicImage, GrayImage, ImageReader, RgbImage};
+use image::{DynamicImage, GrayImage, ImageFormat, ImageReader, RgbImage};
 use std::path::Path;
 
 /// The extensions a dataset scan treats as images (lower case).
@@ -31,11 +31,19 @@ pub fn load_dynamic(path: impl AsRef<Path>) -> Result<DynamicImage> {
         return Err(image_error(path, "empty file"));
     }
     let decoded = std::panic::catch_unwind(|| {
-        ImageReader::new(std::io::Cursor::new(&bytes))
+        let reader = ImageReader::new(std::io::Cursor::new(&bytes))
             .with_guessed_format()
-            .map_err(|e| e.to_string())?
-            .decode()
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+        match reader.format() {
+            None => return Err("unsupported or unrecognised image format".to_string()),
+            // The JPEG decoder fills a cut-off scan with grey instead of failing, so a missing
+            // end-of-image marker (FF D9) is the only sign of truncation.
+            Some(ImageFormat::Jpeg) if !has_jpeg_end(&bytes) => {
+                return Err("truncated JPEG (no end-of-image marker)".to_string())
+            }
+            _ => {}
+        }
+        reader.decode().map_err(|e| e.to_string())
     });
     match decoded {
         Ok(Ok(img)) if img.width() > 0 && img.height() > 0 => Ok(img),
@@ -43,6 +51,24 @@ pub fn load_dynamic(path: impl AsRef<Path>) -> Result<DynamicImage> {
         Ok(Err(msg)) => Err(image_error(path, msg)),
         Err(_) => Err(image_error(path, "decoder failed (corrupt or truncated file)")),
     }
+}
+
+/// An FF D9 marker among the last bytes (some writers pad after it).
+fn has_jpeg_end(bytes: &[u8]) -> bool {
+    let tail = &bytes[bytes.len().saturating_sub(64)..];
+    tail.windows(2).any(|w| w == [0xFF, 0xD9])
+}
+
+/// The last `n` bytes of a file (fewer if it is shorter).
+fn file_tail(path: &Path, n: u64) -> Result<Vec<u8>> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |e| Error::io(path, e);
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    f.seek(SeekFrom::Start(len.saturating_sub(n))).map_err(io)?;
+    let mut tail = Vec::with_capacity(n as usize);
+    f.read_to_end(&mut tail).map_err(io)?;
+    Ok(tail)
 }
 
 /// Loads an image as 8-bit grey (luma).
@@ -62,8 +88,12 @@ pub fn image_dimensions(path: impl AsRef<Path>) -> Result<(u32, u32)> {
         .map_err(|e| Error::io(path, e))?
         .with_guessed_format()
         .map_err(|e| Error::io(path, e))?;
-    if reader.format().is_none() {
-        return Err(image_error(path, "unsupported or unrecognised image format"));
+    match reader.format() {
+        None => return Err(image_error(path, "unsupported or unrecognised image format")),
+        Some(ImageFormat::Jpeg) if !has_jpeg_end(&file_tail(path, 64)?) => {
+            return Err(image_error(path, "truncated JPEG (no end-of-image marker)"))
+        }
+        _ => {}
     }
     match std::panic::catch_unwind(move || reader.into_dimensions()) {
         Ok(Ok((w, h))) if w > 0 && h > 0 => Ok((w, h)),
@@ -114,6 +144,24 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("junk.jpg"));
+        let mut jpeg = Vec::new();
+        DynamicImage::ImageLuma8(GrayImage::from_fn(64, 64, |x, y| {
+            image::Luma([(x ^ y) as u8 * 4])
+        }))
+        .write_to(&mut std::io::Cursor::new(&mut jpeg), ImageFormat::Jpeg)
+        .unwrap();
+        let whole = dir.path().join("whole.jpg");
+        std::fs::write(&whole, &jpeg).unwrap();
+        assert_eq!(load_gray(&whole).unwrap().dimensions(), (64, 64));
+        let cut = dir.path().join("cut.jpg");
+        std::fs::write(&cut, &jpeg[..jpeg.len() * 2 / 3]).unwrap();
+        let e = load_gray(&cut).unwrap_err().to_string();
+        assert!(e.contains("cut.jpg") && e.contains("truncated"), "{e}");
+        assert!(image_dimensions(&cut)
+            .unwrap_err()
+            .to_string()
+            .contains("truncated"));
+        assert_eq!(image_dimensions(&whole).unwrap(), (64, 64));
         let empty = dir.path().join("empty.png");
         std::fs::write(&empty, b"").unwrap();
         assert!(load_gray(&empty).unwrap_err().to_string().contains("empty.png"));
