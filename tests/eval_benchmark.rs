@@ -193,7 +193,7 @@ fn prediction_folders_match_by_path_or_stem_and_reports_are_complete() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dataset(&dir.path().join("data"));
     let gt = |key: &str| ds.samples.iter().find(|s| s.key == key).unwrap().shape.clone();
-    // By relative path for a and c, by stem (flat folder) for b; d missing; one stray file.
+    // By relative path for a, by stem for b (flat folder) and c (`c.png.pts`); d missing; one stray.
     let pred = dir.path().join("pred");
     std::fs::create_dir_all(pred.join("lfpw/testset")).unwrap();
     std::fs::create_dir_all(pred.join("ibug")).unwrap();
@@ -203,7 +203,7 @@ fn prediction_folders_match_by_path_or_stem_and_reports_are_complete() {
     )
     .unwrap();
     write_pts(pred.join("b.pts"), &gt("lfpw/testset/b")).unwrap();
-    write_pts(pred.join("ibug/c.pts"), &gt("ibug/c")).unwrap();
+    write_pts(pred.join("ibug/c.png.pts"), &gt("ibug/c")).unwrap();
     write_pts(pred.join("stray.pts"), &gt("ibug/c")).unwrap();
     let (m, load) = load_prediction_folder("m", &pred, &ds).unwrap();
     assert_eq!(

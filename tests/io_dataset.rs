@@ -68,7 +68,11 @@ fn three_hundred_w_layout_gives_splits_and_subsets() {
 
     let test = Dataset::open(r, &DatasetOptions::new().split(SplitFilter::Test)).unwrap();
     let keys: Vec<&str> = test.samples.iter().map(|s| s.key.as_str()).collect();
-    assert_eq!(keys, ["helen/testset/c", "lfpw/testset/b"]);
+    assert_eq!(keys, ["helen/testset/c", "ibug/e", "lfpw/testset/b"]);
+    assert_eq!(test.subset("full"), [0, 1, 2]);
+    let train = Dataset::open(r, &DatasetOptions::new().split(SplitFilter::Train)).unwrap();
+    assert_eq!(train.len(), 3);
+    assert_eq!(train.samples[0].key, "afw/f");
     let train = Dataset::open(r.join("lfpw/trainset"), &DatasetOptions::default()).unwrap();
     assert_eq!(train.subset_names(), ["lfpw"]);
     assert_eq!(train.samples[0].split.as_deref(), Some("train"));

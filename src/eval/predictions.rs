@@ -1,8 +1,10 @@
 //! Reading a method's predictions from a folder of `.pts` files (as written by facecap, dlib or
 //! any other tool): a prediction is matched to a dataset image by relative path
-//! (`<dir>/<key>.pts`), else by file stem when that stem is unique in the folder.
+//! (`<dir>/<key>.pts`), else by file stem when that stem is unique in the folder (a trailing
+//! image extension is ignored: `image_0001.jpg.pts` is a prediction for `image_0001.jpg`).
 
 use super::benchmark::MethodPredictions;
+use crate::io::image::is_image_path;
 use crate::io::{create_dir_all, read_pts, write_pts, Dataset};
 use crate::{Error, Result};
 use std::collections::BTreeMap;
@@ -56,6 +58,13 @@ pub fn load_prediction_folder(
     let mut by_stem: BTreeMap<String, Vec<&PathBuf>> = BTreeMap::new();
     for f in &files {
         if let Some(stem) = f.file_stem() {
+            // `image_0001.jpg.pts` (tools that append to the image name) matches `image_0001`.
+            let stem = Path::new(stem);
+            let stem = if is_image_path(stem) {
+                stem.file_stem().unwrap_or(stem.as_os_str())
+            } else {
+                stem.as_os_str()
+            };
             by_stem
                 .entry(stem.to_string_lossy().into_owned())
                 .or_default()

@@ -6,7 +6,8 @@
 //! landmarks (see `bbox_rule` for the exact rule).
 //!
 //! Split and subset tags follow the 300-W folder convention: a path component `trainset` /
-//! `testset` gives the split; `lfpw`, `helen`, `afw`, `ibug` name the database (also a tag);
+//! `testset` gives the split (`afw` is all train, `ibug` all test, as in 300-W); `lfpw`,
+//! `helen`, `afw`, `ibug` name the database (also a tag);
 //! `common` = lfpw + helen testsets, `challenging` = ibug, `full` = both. A sidecar's
 //! `"subsets"` and `"split"` keys and a manifest's columns are honoured too (manifest first, then
 //! sidecar, then folders), and any sample tagged `common` or `challenging` is also in `full`.
@@ -643,6 +644,12 @@ fn read_sample(
         _ => None,
     });
     let database = parts.iter().find(|p| DATABASES.contains(&p.as_str())).cloned();
+    // 300-W has no trainset/testset under afw (all training) or ibug (all test).
+    let folder_split = folder_split.or_else(|| match database.as_deref() {
+        Some("afw") => Some("train".to_string()),
+        Some("ibug") => Some("test".to_string()),
+        _ => None,
+    });
 
     let split = c
         .split
