@@ -155,7 +155,7 @@ fn missing_predictions_are_failures_and_the_ced_ends_below_one() {
     assert_eq!(ced.fraction_at(f64::MAX), 0.5);
     // Subsets of the 300-W layout: common = lfpw testset, challenging = ibug, full = both.
     let names: Vec<&str> = eval.subsets.iter().map(|s| s.name.as_str()).collect();
-    assert_eq!(names, ["challenging", "common", "full", "ibug", "lfpw"]);
+    assert_eq!(names, ["full", "common", "challenging", "ibug", "lfpw"]);
     let challenging = eval.subset("challenging").unwrap();
     assert_eq!(m.stats(&challenging.indices, 0.08).failure_rate, 1.0);
     let common = eval.subset("common").unwrap();
@@ -221,11 +221,15 @@ fn prediction_folders_match_by_path_or_stem_and_reports_are_complete() {
         "{md}"
     );
     let overview = overview_table(&eval).to_csv();
-    // Columns challenging, common, full, ibug, lfpw; full = mean of 12.5 %, 0, 0 (d missing).
+    // Columns full, common, challenging, ibug, lfpw; full = mean of 12.5 %, 0, 0 (d missing).
     let full = 100.0 * ((0.125f64 + 0.0 + 0.0) / 3.0);
     assert_eq!(
+        overview.lines().next().unwrap(),
+        "method,full,common,challenging,ibug,lfpw"
+    );
+    assert_eq!(
         overview.lines().nth(1).unwrap(),
-        format!("m,0,6.25,{full},0,6.25")
+        format!("m,{full},6.25,0,0,6.25")
     );
 
     let out = dir.path().join("report");

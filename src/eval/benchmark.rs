@@ -179,7 +179,8 @@ impl Evaluation {
     }
 }
 
-/// The subsets evaluated on `dataset`: its tags, with `all` first when no tag covers every sample.
+/// The subsets evaluated on `dataset`: its tags (`full`, `common`, `challenging` first, as in
+/// thesis Table 3.2), with `all` first when no tag covers every sample.
 pub fn dataset_subsets(dataset: &Dataset) -> Vec<Subset> {
     let mut subsets: Vec<Subset> = dataset
         .subset_names()
@@ -189,6 +190,14 @@ pub fn dataset_subsets(dataset: &Dataset) -> Vec<Subset> {
             name,
         })
         .collect();
+    // Thesis Table 3.2 order: full, common, challenging, then any other tags by name.
+    let rank = |name: &str| {
+        ["full", "common", "challenging"]
+            .iter()
+            .position(|&n| n == name)
+            .unwrap_or(3)
+    };
+    subsets.sort_by(|a, b| (rank(&a.name), &a.name).cmp(&(rank(&b.name), &b.name)));
     if !subsets.iter().any(|s| s.indices.len() == dataset.len()) {
         subsets.insert(
             0,
