@@ -1,1 +1,3 @@
-//! See the module's files.
+//! Fitted models and their file format.
+
+pub mod cascade;

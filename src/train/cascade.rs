@@ -1,0 +1,566 @@
+//! The cascade loop, written once for SDM, GSDM-PCA and GSDM-SC: per stage, extract features
+//! at the current shapes, partition the samples into descent domains, fit one ridge map per
+//! domain (plus a global one) and move every shape by its domain's map.
+//!
+//! Memory: per stage only the reduced residuals (`samples x m`), the canonical increments
+//! (`samples x 2p`) and the normal equations (`m x m` per domain) are held; raw features are
+//! recomputed each stage and never stored for all samples.
+
+use crate::model::cascade::{
+    apply_canonical_increment, Cascade, CascadeStage, LinearMap, Projection, StageSummary,
+};
+use crate::shape::{Shape, Similarity2};
+use crate::train::partition::{fit_pca, fit_sign_correlation, PartitionFit, PartitionKind, PartitionParams};
+use crate::train::pca::Pca;
+use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
+use crate::{Error, Result};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// The feature function a cascade is trained over: shape-indexed features of training image
+/// `image` at `shape`, returning the similarity from the image to the mean-shape frame.
+pub trait ShapeFeatures: Sync {
+    fn dim(&self) -> usize;
+    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Similarity2;
+}
+
+/// One training sample: an image, its ground truth and one initial shape.
+#[derive(Clone, Debug)]
+pub struct TrainingSample {
+    pub image: usize,
+    pub truth: Shape,
+    pub start: Shape,
+    /// Normalising distance of the ground truth (inter-pupil, else box diagonal), for logs.
+    pub norm: f32,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct CascadeParams {
+    pub stages: usize,
+    pub partition: PartitionParams,
+    pub ridge: RidgeParams,
+    /// Size of the per-stage PCA basis of the feature residual; 0 keeps raw features.
+    pub feature_components: usize,
+    /// Samples the per-stage PCA basis is fitted on (a seeded subset).
+    pub pca_samples: usize,
+    /// Share of images held out to choose the ridge penalty when it is `auto`.
+    pub holdout_fraction: f64,
+    pub seed: u64,
+    /// Print one line per stage (NME, domains, time) on standard error.
+    pub verbose: bool,
+}
+
+impl Default for CascadeParams {
+    fn default() -> Self {
+        CascadeParams {
+            stages: 5,
+            partition: PartitionParams::default(),
+            ridge: RidgeParams::default(),
+            feature_components: 256,
+            pca_samples: 4000,
+            holdout_fraction: 0.15,
+            seed: 7,
+            verbose: false,
+        }
+    }
+}
+
+/// Validated cascade settings.
+#[derive(Clone, Debug)]
+pub struct CascadeSpec {
+    pub params: CascadeParams,
+    pub ridge: RidgeSpec,
+}
+
+impl CascadeParams {
+    pub fn check(&self) -> Result<CascadeSpec> {
+        if !(1..=20).contains(&self.stages) {
+            return Err(Error::invalid("stages", self.stages, "must be in 1..=20"));
+        }
+        self.partition.check()?;
+        if self.feature_components > 4096 {
+            return Err(Error::invalid(
+                "feature_components",
+                self.feature_components,
+                "must be <= 4096",
+            ));
+        }
+        if self.pca_samples < 10 {
+            return Err(Error::invalid("pca_samples", self.pca_samples, "must be >= 10"));
+        }
+        if !(0.0..0.9).contains(&self.holdout_fraction) {
+            return Err(Error::invalid(
+                "holdout_fraction",
+                self.holdout_fraction,
+                "must be in [0, 0.9)",
+            ));
+        }
+        Ok(CascadeSpec {
+            params: self.clone(),
+            ridge: self.ridge.check()?,
+        })
+    }
+}
+
+/// Mean / median / standard deviation of per-sample errors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ErrorStats {
+    pub mean: f64,
+    pub median: f64,
+    pub std: f64,
+}
+
+impl ErrorStats {
+    pub fn of(values: &[f64]) -> ErrorStats {
+        if values.is_empty() {
+            return ErrorStats {
+                mean: 0.0,
+                median: 0.0,
+                std: 0.0,
+            };
+        }
+        let n = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / n;
+        let std = (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let mut sorted = values.to_vec();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let mid = sorted.len() / 2;
+        let median = if sorted.len() % 2 == 0 {
+            0.5 * (sorted[mid - 1] + sorted[mid])
+        } else {
+            sorted[mid]
+        };
+        ErrorStats { mean, median, std }
+    }
+}
+
+/// What happened in one stage.
+#[derive(Clone, Debug)]
+pub struct StageReport {
+    pub nme: ErrorStats,
+    pub domain_sizes: Vec<usize>,
+    pub fallback: Vec<bool>,
+    pub canonical_correlations: Vec<f64>,
+    /// Penalty chosen per domain (global last).
+    pub lambdas: Vec<f64>,
+    /// PCA rule only: share of samples whose feature-only domain equals the true-`dx` domain.
+    pub rule_agreement: Option<f64>,
+    pub seconds: f64,
+}
+
+impl StageReport {
+    pub fn summary(&self) -> StageSummary {
+        StageSummary {
+            domain_sizes: self.domain_sizes.clone(),
+            fallback: self.fallback.clone(),
+            canonical_correlations: self.canonical_correlations.clone(),
+            train_nme_mean: self.nme.mean,
+            train_nme_median: self.nme.median,
+            train_nme_std: self.nme.std,
+            seconds: self.seconds,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct TrainingReport {
+    pub initial_nme: ErrorStats,
+    pub stages: Vec<StageReport>,
+    pub seconds: f64,
+}
+
+/// Point-to-point error of `shape` against `truth`, divided by `norm`.
+pub fn normalised_error(shape: &Shape, truth: &Shape, norm: f32) -> f64 {
+    let n = shape.len().max(1) as f64;
+    let sum: f64 = shape
+        .points()
+        .zip(truth.points())
+        .map(|(p, q)| ((p[0] - q[0]) as f64).hypot((p[1] - q[1]) as f64))
+        .sum();
+    sum / n / norm.max(1e-6) as f64
+}
+
+/// Trains a cascade; `fit` returns the fitted `Cascade` (which only predicts) and a report.
+#[derive(Clone, Debug)]
+pub struct CascadeTrainer {
+    spec: CascadeSpec,
+}
+
+/// One stage's reduced training data.
+struct StageData {
+    z: Vec<f32>,
+    dx: Vec<f32>,
+    to_canonical: Vec<Similarity2>,
+}
+
+/// A deterministic pseudo-random unit value per (image, seed), so held-out images and PCA
+/// subsets do not depend on thread scheduling.
+fn unit_hash(image: usize, seed: u64, salt: u64) -> f64 {
+    let mut h = (image as u64).wrapping_add(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)) ^ salt;
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+    h ^= h >> 33;
+    h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+    h ^= h >> 33;
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
+const BLOCK: usize = 256;
+
+impl CascadeTrainer {
+    pub fn new(spec: CascadeSpec) -> Self {
+        CascadeTrainer { spec }
+    }
+
+    pub fn spec(&self) -> &CascadeSpec {
+        &self.spec
+    }
+
+    /// `mean_shape` is the shape of the canonical frame the features map to (used to remove
+    /// the similarity part of increments before CCA).
+    pub fn fit<F: ShapeFeatures>(
+        &self,
+        features: &F,
+        mean_shape: &Shape,
+        samples: &[TrainingSample],
+    ) -> Result<(Cascade, TrainingReport)> {
+        let t0 = Instant::now();
+        let p = &self.spec.params;
+        if samples.len() < 4 {
+            return Err(Error::numerical(
+                "cascade training",
+                format!("needs at least 4 samples, got {}", samples.len()),
+            ));
+        }
+        let n = 2 * mean_shape.len();
+        if let Some(bad) = samples
+            .iter()
+            .find(|s| 2 * s.truth.len() != n || 2 * s.start.len() != n)
+        {
+            return Err(Error::Dimension {
+                context: format!("training sample of image {}", bad.image),
+                expected: mean_shape.len(),
+                got: bad.truth.len(),
+            });
+        }
+        let d = features.dim();
+        let phi_star = mean_truth_features(features, samples);
+        let mut shapes: Vec<Shape> = samples.iter().map(|s| s.start.clone()).collect();
+        let errors = |shapes: &[Shape]| -> Vec<f64> {
+            shapes
+                .iter()
+                .zip(samples)
+                .map(|(s, t)| normalised_error(s, &t.truth, t.norm))
+                .collect()
+        };
+        let initial_nme = ErrorStats::of(&errors(&shapes));
+        if p.verbose {
+            eprintln!(
+                "stage 0 (initial): NME mean {:.4} median {:.4} std {:.4}",
+                initial_nme.mean, initial_nme.median, initial_nme.std
+            );
+        }
+        let mut stages = vec![];
+        let mut reports = vec![];
+        for k in 0..p.stages {
+            let ts = Instant::now();
+            let projection = if p.feature_components > 0 && p.feature_components < d {
+                Some(self.feature_basis(features, samples, &shapes, &phi_star, k)?)
+            } else {
+                None
+            };
+            let m = projection.as_ref().map_or(d, |pr| pr.rows);
+            let data = stage_data(features, samples, &shapes, &phi_star, projection.as_ref(), n, k);
+            let rows = samples.len();
+            let partition = match p.partition.kind {
+                PartitionKind::None => PartitionFit {
+                    rule: crate::model::cascade::DomainRule::Single,
+                    assignment: vec![0; rows],
+                    correlations: vec![],
+                },
+                PartitionKind::Pca => fit_pca(&data.z, &data.dx, rows, m, n)?,
+                PartitionKind::SignCorrelation => {
+                    fit_sign_correlation(&data.z, &data.dx, rows, m, n, mean_shape, &p.partition)?
+                }
+            };
+            let (stage, mut report) = self.fit_stage(&data, samples, partition, projection, m, n)?;
+            // Move every shape with the feature-only rule, exactly as at detection time.
+            shapes.par_iter_mut().enumerate().for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(dx, est), (i, shape)| {
+                    stage.increment_reduced(&data.z[i * m..(i + 1) * m], dx, est);
+                    apply_canonical_increment(shape, dx, &data.to_canonical[i]);
+                },
+            );
+            report.nme = ErrorStats::of(&errors(&shapes));
+            report.seconds = ts.elapsed().as_secs_f64();
+            if p.verbose {
+                eprintln!(
+                    "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}; {:.1} s",
+                    k + 1,
+                    p.partition.kind.name(),
+                    report.nme.mean,
+                    report.nme.median,
+                    report.nme.std,
+                    report.domain_sizes,
+                    if report.fallback.iter().any(|&f| f) {
+                        format!(" (fallback to global: {:?})", report.fallback)
+                    } else {
+                        String::new()
+                    },
+                    report.rule_agreement.map_or(String::new(), |a| format!(
+                        "; feature-only rule agrees on {:.1} %",
+                        100.0 * a
+                    )),
+                    report.seconds
+                );
+            }
+            stages.push(stage);
+            reports.push(report);
+        }
+        Ok((
+            Cascade { phi_star, stages },
+            TrainingReport {
+                initial_nme,
+                stages: reports,
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+        ))
+    }
+
+    /// The stage's PCA basis of the feature residual, fitted on a seeded subset.
+    fn feature_basis<F: ShapeFeatures>(
+        &self,
+        features: &F,
+        samples: &[TrainingSample],
+        shapes: &[Shape],
+        phi_star: &[f32],
+        stage: usize,
+    ) -> Result<Projection> {
+        let p = &self.spec.params;
+        let d = features.dim();
+        let share = p.pca_samples as f64 / samples.len() as f64;
+        let chosen: Vec<usize> = (0..samples.len())
+            .filter(|&i| share >= 1.0 || unit_hash(i, p.seed, 0xA11CE + stage as u64) < share)
+            .collect();
+        let mut rows = vec![0.0f32; chosen.len() * d];
+        rows.par_chunks_mut(d)
+            .zip(chosen.par_iter())
+            .for_each(|(row, &i)| {
+                features.extract(samples[i].image, &shapes[i], row);
+                row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
+            });
+        let pca = Pca::fit(&rows, chosen.len(), d, p.feature_components)?;
+        Ok(Projection {
+            d_in: d,
+            rows: pca.k(),
+            basis: pca.components.iter().map(|&v| v as f32).collect(),
+        })
+    }
+
+    fn fit_stage(
+        &self,
+        data: &StageData,
+        samples: &[TrainingSample],
+        partition: PartitionFit,
+        projection: Option<Projection>,
+        m: usize,
+        n: usize,
+    ) -> Result<(CascadeStage, StageReport)> {
+        let p = &self.spec.params;
+        let domains = partition.rule.domain_count();
+        let rows = samples.len();
+        let empty = || -> Vec<RidgeTrainer> {
+            (0..domains)
+                .map(|_| RidgeTrainer::new(&self.spec.ridge, m, n))
+                .collect()
+        };
+        let trainers = (0..rows.div_ceil(BLOCK))
+            .into_par_iter()
+            .fold(empty, |mut acc, b| {
+                let lo = b * BLOCK;
+                let hi = (lo + BLOCK).min(rows);
+                // One block per (domain, held-out) pair keeps the f64 products in big GEMMs.
+                for dom in 0..domains {
+                    for held in [false, true] {
+                        let idx: Vec<usize> = (lo..hi)
+                            .filter(|&i| {
+                                partition.assignment[i] == dom
+                                    && (unit_hash(samples[i].image, p.seed, 0x4E1D) < p.holdout_fraction)
+                                        == held
+                            })
+                            .collect();
+                        if idx.is_empty() {
+                            continue;
+                        }
+                        let x: Vec<f32> = idx
+                            .iter()
+                            .flat_map(|&i| data.z[i * m..(i + 1) * m].iter().copied())
+                            .collect();
+                        let y: Vec<f32> = idx
+                            .iter()
+                            .flat_map(|&i| data.dx[i * n..(i + 1) * n].iter().copied())
+                            .collect();
+                        acc[dom].add_rows(&x, &y, idx.len(), held);
+                    }
+                }
+                acc
+            })
+            .reduce(empty, |mut a, b| {
+                for (x, y) in a.iter_mut().zip(&b) {
+                    x.merge(y);
+                }
+                a
+            });
+        let mut global = RidgeTrainer::new(&self.spec.ridge, m, n);
+        for t in &trainers {
+            global.merge(t);
+        }
+        let global_fit = global.fit()?;
+        let mut maps: Vec<Option<LinearMap>> = vec![];
+        let mut lambdas = vec![];
+        let mut sizes = vec![];
+        let mut fallback = vec![];
+        for t in &trainers {
+            let count = t.samples() as usize;
+            sizes.push(count);
+            if domains > 1 && count >= p.partition.min_domain_samples.max(2) {
+                let fit = t.fit()?;
+                lambdas.push(fit.lambda);
+                maps.push(Some(fit.map));
+                fallback.push(false);
+            } else {
+                lambdas.push(global_fit.lambda);
+                maps.push(None);
+                fallback.push(domains > 1);
+            }
+        }
+        lambdas.push(global_fit.lambda);
+        let stage = CascadeStage {
+            projection,
+            rule: partition.rule,
+            global: global_fit.map,
+            domains: if domains > 1 { maps } else { vec![None] },
+        };
+        let rule_agreement = if stage.rule.needs_shape_estimate() {
+            let same = (0..rows)
+                .into_par_iter()
+                .map_init(Vec::new, |est, i| {
+                    usize::from(
+                        stage.domain_reduced(&data.z[i * m..(i + 1) * m], est) == partition.assignment[i],
+                    )
+                })
+                .sum::<usize>();
+            Some(same as f64 / rows as f64)
+        } else {
+            None
+        };
+        let report = StageReport {
+            nme: ErrorStats::of(&[]),
+            domain_sizes: sizes,
+            fallback,
+            canonical_correlations: partition.correlations,
+            lambdas,
+            rule_agreement,
+            seconds: 0.0,
+        };
+        Ok((stage, report))
+    }
+}
+
+/// `phi_mean*`: the mean feature at the ground-truth shapes, one vote per image.
+fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample]) -> Vec<f32> {
+    let d = features.dim();
+    let mut firsts: Vec<usize> = vec![];
+    let mut seen = std::collections::HashSet::new();
+    for (i, s) in samples.iter().enumerate() {
+        if seen.insert(s.image) {
+            firsts.push(i);
+        }
+    }
+    let sum = firsts
+        .par_iter()
+        .fold(
+            || (vec![0.0f64; d], vec![0.0f32; d]),
+            |(mut acc, mut buf), &i| {
+                features.extract(samples[i].image, &samples[i].truth, &mut buf);
+                acc.iter_mut().zip(&buf).for_each(|(a, b)| *a += *b as f64);
+                (acc, buf)
+            },
+        )
+        .map(|(acc, _)| acc)
+        .reduce(
+            || vec![0.0f64; d],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                a
+            },
+        );
+    let k = firsts.len().max(1) as f64;
+    sum.iter().map(|v| (v / k) as f32).collect()
+}
+
+/// Features at the current shapes, reduced, with the canonical-frame increments to the truth.
+fn stage_data<F: ShapeFeatures>(
+    features: &F,
+    samples: &[TrainingSample],
+    shapes: &[Shape],
+    phi_star: &[f32],
+    projection: Option<&Projection>,
+    n: usize,
+    stage: usize,
+) -> StageData {
+    let d = features.dim();
+    let m = projection.map_or(d, |p| p.rows);
+    let rows = samples.len();
+    let mut z = vec![0.0f32; rows * m];
+    let mut dx = vec![0.0f32; rows * n];
+    let mut to_canonical = vec![Similarity2::identity(); rows];
+    let bar = crate::progress::bar(rows as u64, &format!("stage {} features", stage + 1));
+    z.par_chunks_mut(m)
+        .zip(dx.par_chunks_mut(n))
+        .zip(to_canonical.par_iter_mut())
+        .enumerate()
+        .for_each_init(
+            || vec![0.0f32; d],
+            |buf, (i, ((zr, dr), t))| {
+                *t = features.extract(samples[i].image, &shapes[i], buf);
+                buf.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
+                match projection {
+                    Some(p) => p.apply(buf, zr),
+                    None => zr.copy_from_slice(buf),
+                }
+                for ((o, c), g) in dr
+                    .chunks_exact_mut(2)
+                    .zip(shapes[i].points())
+                    .zip(samples[i].truth.points())
+                {
+                    let v = t.apply_linear([g[0] - c[0], g[1] - c[1]]);
+                    o[0] = v[0];
+                    o[1] = v[1];
+                }
+                bar.inc(1);
+            },
+        );
+    bar.finish_and_clear();
+    StageData { z, dx, to_canonical }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_stats_of_a_small_set() {
+        let s = ErrorStats::of(&[1.0, 2.0, 3.0, 10.0]);
+        assert_eq!(s.mean, 4.0);
+        assert_eq!(s.median, 2.5);
+        assert!((s.std - (((9.0 + 4.0 + 1.0 + 36.0) / 4.0) as f64).sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn holdout_hash_is_uniform_enough() {
+        let share = (0..10_000).filter(|&i| unit_hash(i, 7, 1) < 0.2).count();
+        assert!((1800..2200).contains(&share), "{share}");
+    }
+}

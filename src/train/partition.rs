@@ -1,0 +1,319 @@
+//! Descent domain partition of one stage's samples (GSDM).
+//!
+//! * `Pca` (Xiong and De la Torre 2015): the signs of `dx` on its first two principal components
+//!   and of `dphi` on its first give `2^(2+1)` domains. Training uses the true `dx`; at detection
+//!   `dx` is unknown, so the rule uses the stage's global SDM estimate of it instead (Xiong's
+//!   tracking variant would take the previous frame). The gap between the two assignments is
+//!   reported as the rule's agreement.
+//! * `SignCorrelation` (thesis Sec. 3.1.1): `dphi` and `dx` are standardised per dimension, CCA
+//!   gives `P`, and the domain is the hyperoctant of `u = P dphi`: features only, so the same rule
+//!   holds at training and at test time.
+//!
+//! Before CCA the similarity part of `dx` (the 4 generators of translation, scale and rotation
+//! of the mean shape) is projected out: otherwise the top canonical pair tends to follow the
+//! perturbation's translation or scale, whose correlation with features is nearly tied with the
+//! pose's, rather than the non-rigid (yaw) deformation.
+
+use crate::model::cascade::DomainRule;
+use crate::shape::Shape;
+use crate::train::cca::{standardise, Cca, CcaParams};
+use crate::train::pca::Pca;
+use crate::{Error, Result};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PartitionKind {
+    None,
+    Pca,
+    SignCorrelation,
+}
+
+impl PartitionKind {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "none" => Some(PartitionKind::None),
+            "pca" => Some(PartitionKind::Pca),
+            "sign-correlation" => Some(PartitionKind::SignCorrelation),
+            _ => None,
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            PartitionKind::None => "none",
+            PartitionKind::Pca => "pca",
+            PartitionKind::SignCorrelation => "sign-correlation",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct PartitionParams {
+    pub kind: PartitionKind,
+    /// CCA settings (`components` = r, 2^r domains) for the sign-correlation rule.
+    pub cca: CcaParams,
+    /// Project the similarity part out of `dx` before CCA.
+    pub remove_similarity: bool,
+    /// Domains with fewer training samples use the stage's global map.
+    pub min_domain_samples: usize,
+}
+
+impl Default for PartitionParams {
+    fn default() -> Self {
+        PartitionParams {
+            kind: PartitionKind::SignCorrelation,
+            cca: CcaParams::default(),
+            remove_similarity: true,
+            min_domain_samples: 40,
+        }
+    }
+}
+
+impl PartitionParams {
+    pub fn check(&self) -> Result<PartitionParams> {
+        self.cca.check()?;
+        if self.min_domain_samples < 2 {
+            return Err(Error::invalid(
+                "min_domain_samples",
+                self.min_domain_samples,
+                "must be >= 2",
+            ));
+        }
+        Ok(self.clone())
+    }
+}
+
+/// A stage's partition: the rule, the training samples' domains and diagnostics.
+#[derive(Clone, Debug)]
+pub struct PartitionFit {
+    pub rule: DomainRule,
+    pub assignment: Vec<usize>,
+    /// Canonical correlations of the kept pairs (sign-correlation only).
+    pub correlations: Vec<f64>,
+}
+
+/// An orthonormal basis of the similarity increments of `mean` (flattened, `2p` long).
+pub fn similarity_basis(mean: &Shape) -> Vec<Vec<f64>> {
+    let c = mean.centroid();
+    let n = mean.len();
+    let mut gens: Vec<Vec<f64>> = vec![vec![0.0; 2 * n]; 4];
+    for (i, p) in mean.points().enumerate() {
+        let (x, y) = ((p[0] - c[0]) as f64, (p[1] - c[1]) as f64);
+        gens[0][2 * i] = 1.0;
+        gens[1][2 * i + 1] = 1.0;
+        gens[2][2 * i] = x;
+        gens[2][2 * i + 1] = y;
+        gens[3][2 * i] = -y;
+        gens[3][2 * i + 1] = x;
+    }
+    let mut basis: Vec<Vec<f64>> = vec![];
+    for mut g in gens {
+        for b in &basis {
+            let ip: f64 = g.iter().zip(b).map(|(a, c)| a * c).sum();
+            g.iter_mut().zip(b).for_each(|(a, c)| *a -= ip * c);
+        }
+        let norm = g.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm > 1e-9 {
+            g.iter_mut().for_each(|a| *a /= norm);
+            basis.push(g);
+        }
+    }
+    basis
+}
+
+/// Projects the similarity part out of each row of `dx` in place.
+pub fn remove_similarity(dx: &mut [f32], basis: &[Vec<f64>]) {
+    let Some(n) = basis.first().map(|b| b.len()) else {
+        return;
+    };
+    for row in dx.chunks_exact_mut(n) {
+        for b in basis {
+            let ip: f64 = row.iter().zip(b).map(|(a, c)| *a as f64 * c).sum();
+            row.iter_mut().zip(b).for_each(|(a, c)| *a -= (ip * c) as f32);
+        }
+    }
+}
+
+/// Fits the sign-correlation rule to `rows` residuals `z` (rows x m) and increments `dx`
+/// (rows x n, canonical frame).
+pub fn fit_sign_correlation(
+    z: &[f32],
+    dx: &[f32],
+    rows: usize,
+    m: usize,
+    n: usize,
+    mean_shape: &Shape,
+    params: &PartitionParams,
+) -> Result<PartitionFit> {
+    let mut zs = z.to_vec();
+    let (mean, inv_std) = standardise(&mut zs, rows, m);
+    let mut ys = dx.to_vec();
+    if params.remove_similarity {
+        remove_similarity(&mut ys, &similarity_basis(mean_shape));
+    }
+    standardise(&mut ys, rows, n);
+    let cca = Cca::fit(&zs, &ys, rows, m, n, &params.cca)?;
+    let r = cca.r();
+    // Fold the (tiny) CCA mean of the standardised rows into the stored mean.
+    let mut p = vec![0.0f32; r * m];
+    for j in 0..r {
+        for i in 0..m {
+            p[j * m + i] = cca.p[j * m + i] as f32;
+        }
+    }
+    let mean: Vec<f32> = mean
+        .iter()
+        .zip(&inv_std)
+        .zip(&cca.mean_x)
+        .map(|((mu, is), cm)| if *is > 0.0 { mu + (*cm as f32) / is } else { *mu })
+        .collect();
+    let rule = DomainRule::SignCorrelation { mean, inv_std, p, r };
+    let assignment = z.chunks_exact(m).map(|row| rule.domain_of(row, &[])).collect();
+    Ok(PartitionFit {
+        rule,
+        assignment,
+        correlations: cca.correlations,
+    })
+}
+
+/// Fits Xiong's PCA rule; the training assignment uses the true `dx`.
+pub fn fit_pca(z: &[f32], dx: &[f32], rows: usize, m: usize, n: usize) -> Result<PartitionFit> {
+    let shape = Pca::fit(dx, rows, n, 2)?;
+    let feat = Pca::fit(z, rows, m, 1)?;
+    if shape.k() < 2 {
+        return Err(Error::numerical(
+            "PCA partition",
+            "shape increments span fewer than 2 dimensions",
+        ));
+    }
+    let to32 = |v: &[f64]| v.iter().map(|&a| a as f32).collect::<Vec<f32>>();
+    let rule = DomainRule::Pca {
+        shape_mean: to32(&shape.mean),
+        shape_pcs: to32(&shape.components),
+        feature_mean: to32(&feat.mean),
+        feature_pc: to32(feat.component(0)),
+    };
+    let assignment = z
+        .chunks_exact(m)
+        .zip(dx.chunks_exact(n))
+        .map(|(zr, dr)| rule.domain_of(zr, dr))
+        .collect();
+    Ok(PartitionFit {
+        rule,
+        assignment,
+        correlations: vec![],
+    })
+}
+
+/// Share of correct labels of a two-way split against binary labels, maximised over the two
+/// ways of naming the domains (thesis Table 3.1).
+pub fn two_way_accuracy(domain_bit: &[bool], label: &[bool]) -> f64 {
+    if label.is_empty() {
+        return 0.0;
+    }
+    let same = domain_bit.iter().zip(label).filter(|(a, b)| a == b).count() as f64;
+    let n = label.len() as f64;
+    (same / n).max(1.0 - same / n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    #[test]
+    fn similarity_basis_is_orthonormal_and_removes_a_pure_similarity() {
+        let mean = Shape::from_points(&[[0.0, 0.0], [1.0, 0.2], [0.4, 1.0], [-0.5, 0.7]]);
+        let b = similarity_basis(&mean);
+        assert_eq!(b.len(), 4);
+        for i in 0..4 {
+            for j in 0..4 {
+                let ip: f64 = b[i].iter().zip(&b[j]).map(|(x, y)| x * y).sum();
+                assert!((ip - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+        let t = crate::shape::Similarity2::from_parts(1.1, 0.2, 0.3, -0.4);
+        let moved = mean.transformed(&t);
+        let mut d: Vec<f32> = moved
+            .as_flat()
+            .iter()
+            .zip(mean.as_flat())
+            .map(|(a, c)| a - c)
+            .collect();
+        remove_similarity(&mut d, &b);
+        assert!(d.iter().all(|v| v.abs() < 1e-5), "{d:?}");
+    }
+
+    /// Two clusters (a latent sign s) drive both the feature residual and the shape increment;
+    /// a stronger, independent "translation" factor moves features and shapes too, but only
+    /// through the similarity part of `dx`.
+    fn planted(rows: usize, seed: u64) -> (Vec<f32>, Vec<f32>, Vec<bool>, Shape) {
+        let mean = Shape::from_points(&[[-1.0, -1.0], [1.0, -1.0], [0.0, 0.2], [-0.6, 1.0], [0.6, 1.0]]);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let g = Normal::new(0.0, 1.0).unwrap();
+        let (m, n) = (8, 10);
+        let yaw_dx = [0.0f32, 0.0, 0.0, 0.0, 0.4, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let mut z = vec![0.0f32; rows * m];
+        let mut dx = vec![0.0f32; rows * n];
+        let mut label = vec![false; rows];
+        for i in 0..rows {
+            let s = if i % 2 == 0 { 1.0f32 } else { -1.0 };
+            label[i] = s > 0.0;
+            let mag = 1.0 + 0.3 * g.sample(&mut rng) as f32;
+            let tx = 3.0 * g.sample(&mut rng) as f32;
+            for j in 0..m {
+                let yaw_feat = if j < 3 { s * mag } else { 0.0 };
+                let trans_feat = if j >= 5 { tx } else { 0.0 };
+                z[i * m + j] = yaw_feat + trans_feat + 0.3 * g.sample(&mut rng) as f32;
+            }
+            for j in 0..n {
+                let trans = if j % 2 == 0 { tx } else { 0.0 };
+                dx[i * n + j] = s * mag * yaw_dx[j] + trans + 0.05 * g.sample(&mut rng) as f32;
+            }
+        }
+        (z, dx, label, mean)
+    }
+
+    #[test]
+    fn sign_correlation_separates_a_planted_two_cluster_problem() {
+        let (z, dx, label, mean) = planted(600, 3);
+        let params = PartitionParams {
+            cca: CcaParams {
+                components: 1,
+                regularisation: 1e-3,
+            },
+            ..PartitionParams::default()
+        };
+        let fit = fit_sign_correlation(&z, &dx, 600, 8, 10, &mean, &params).unwrap();
+        assert_eq!(fit.rule.domain_count(), 2);
+        let bits: Vec<bool> = fit.assignment.iter().map(|&d| d == 1).collect();
+        let acc = two_way_accuracy(&bits, &label);
+        assert!(acc > 0.95, "accuracy {acc}");
+        // Without removing the similarity part, the translation factor wins the top pair.
+        let raw = PartitionParams {
+            remove_similarity: false,
+            ..params
+        };
+        let fit_raw = fit_sign_correlation(&z, &dx, 600, 8, 10, &mean, &raw).unwrap();
+        let bits: Vec<bool> = fit_raw.assignment.iter().map(|&d| d == 1).collect();
+        assert!(two_way_accuracy(&bits, &label) < 0.75);
+    }
+
+    #[test]
+    fn pca_rule_gives_eight_domains_and_uses_true_dx_in_training() {
+        let (z, dx, _, _) = planted(200, 4);
+        let fit = fit_pca(&z, &dx, 200, 8, 10).unwrap();
+        assert_eq!(fit.rule.domain_count(), 8);
+        assert!(fit.assignment.iter().all(|&d| d < 8));
+        let used: std::collections::BTreeSet<usize> = fit.assignment.iter().copied().collect();
+        assert!(used.len() >= 4, "{used:?}");
+    }
+
+    #[test]
+    fn two_way_accuracy_takes_the_better_labelling() {
+        let bits = [true, true, false, false];
+        assert_eq!(two_way_accuracy(&bits, &[false, false, true, true]), 1.0);
+        assert_eq!(two_way_accuracy(&bits, &[true, false, true, false]), 0.5);
+    }
+}
