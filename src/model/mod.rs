@@ -1,3 +1,4 @@
-//! Fitted models and their file format.
+//! Fitted models and the file container they are stored in.
 
 pub mod cascade;
+pub mod file;
