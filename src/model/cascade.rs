@@ -6,9 +6,13 @@
 //! descent domain chosen from features alone. The increment is mapped back to the image with
 //! the inverse of the similarity the feature extractor returned.
 
-use crate::shape::{Shape, Similarity2};
+use crate::features::HogParams;
+use crate::model::file::{ModelFile, ModelFileWriter};
+use crate::scheme::LandmarkScheme;
+use crate::shape::{BBox, Shape, Similarity2};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// `y = W x + b`; `w` is row-major `d_out x d_in` so each output is one contiguous dot product.
 #[derive(Clone, Debug, PartialEq)]
@@ -290,6 +294,412 @@ pub struct StageSummary {
     pub train_nme_median: f64,
     pub train_nme_std: f64,
     pub seconds: f64,
+}
+
+/// The box frame: origin at the box centre, unit = `sqrt(width * height)`.
+pub fn box_frame(bbox: &BBox) -> Similarity2 {
+    let size = (bbox.width * bbox.height).sqrt();
+    let c = bbox.centre();
+    Similarity2::from_parts(size, 0.0, c[0], c[1])
+}
+
+/// The mean shape (in the box frame) placed in an image box: the unperturbed initial shape.
+pub fn initial_shape(mean_in_box: &Shape, bbox: &BBox) -> Shape {
+    mean_in_box.transformed(&box_frame(bbox))
+}
+
+/// A box through a similarity without rotation (the crop transform).
+pub fn transform_box(b: &BBox, t: &Similarity2) -> BBox {
+    let p = t.apply([b.x, b.y]);
+    let s = t.scale();
+    BBox::new(p[0], p[1], b.width * s, b.height * s)
+}
+
+/// The normalised face crop every feature of a cascade is computed on: a square of side
+/// `margin * sqrt(w h)` about the box centre, resampled to `margin * face_size` pixels. Training
+/// and detection use the same crop, so the sampling statistics agree and detection cost does not
+/// grow with the image.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FaceCrop {
+    pub margin: f32,
+    /// Face box size in crop pixels.
+    pub face_size: f32,
+}
+
+impl Default for FaceCrop {
+    fn default() -> Self {
+        FaceCrop {
+            margin: 2.0,
+            face_size: 96.0,
+        }
+    }
+}
+
+impl FaceCrop {
+    pub fn check(&self) -> Result<FaceCrop> {
+        if !(self.margin.is_finite() && (1.0..=4.0).contains(&self.margin)) {
+            return Err(Error::invalid("crop.margin", self.margin, "must be in [1, 4]"));
+        }
+        if !(self.face_size.is_finite() && (16.0..=512.0).contains(&self.face_size)) {
+            return Err(Error::invalid(
+                "crop.face_size",
+                self.face_size,
+                "must be in [16, 512]",
+            ));
+        }
+        Ok(*self)
+    }
+
+    /// Crop side in pixels.
+    pub fn side(&self) -> usize {
+        (self.margin * self.face_size).round().max(8.0) as usize
+    }
+
+    /// The similarity from image pixels to crop pixels for a face box.
+    pub fn image_to_crop(&self, bbox: &BBox) -> Similarity2 {
+        let size = (bbox.width * bbox.height).sqrt().max(1e-3);
+        let s = self.face_size / size;
+        let c = bbox.centre();
+        let half = 0.5 * (self.side() as f32 - 1.0);
+        Similarity2::from_parts(s, 0.0, half - s * c[0], half - s * c[1])
+    }
+
+    /// Resamples the crop (bilinear, borders clamped) as row-major values in [0, 1].
+    pub fn sample(&self, image: &image::GrayImage, bbox: &BBox) -> (Vec<f32>, Similarity2) {
+        let t = self.image_to_crop(bbox);
+        let inv = t.inverse();
+        let n = self.side();
+        let (w, h) = (image.width() as usize, image.height() as usize);
+        let raw = image.as_raw();
+        let px = |x: usize, y: usize| raw[y * w + x] as f32 * (1.0 / 255.0);
+        let mut out = vec![0.0f32; n * n];
+        if w == 0 || h == 0 {
+            return (out, t);
+        }
+        let (wm, hm) = ((w - 1) as f32, (h - 1) as f32);
+        for (j, row) in out.chunks_exact_mut(n).enumerate() {
+            let start = inv.apply([0.0, j as f32]);
+            let step = inv.apply_linear([1.0, 0.0]);
+            for (i, o) in row.iter_mut().enumerate() {
+                let x = (start[0] + step[0] * i as f32).clamp(0.0, wm);
+                let y = (start[1] + step[1] * i as f32).clamp(0.0, hm);
+                let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+                let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+                let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+                let top = px(x0, y0) * (1.0 - fx) + px(x1, y0) * fx;
+                let bottom = px(x0, y1) * (1.0 - fx) + px(x1, y1) * fx;
+                *o = top * (1.0 - fy) + bottom * fy;
+            }
+        }
+        (out, t)
+    }
+}
+
+/// A fitted (G)SDM landmark detector: everything inference needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CascadeModel {
+    /// "sdm", "gsdm-pca" or "gsdm-sc".
+    pub kind: String,
+    pub scheme: LandmarkScheme,
+    /// The mean training shape in the box frame (`train::perturb::box_frame`): the initial shape.
+    pub mean_in_box: Shape,
+    pub hog: HogParams,
+    pub crop: FaceCrop,
+    pub cascade: Cascade,
+    /// Resolved training config, data summary and per-stage training logs.
+    pub info: serde_json::Value,
+}
+
+/// One named array of a model file, f16-eligible or kept in f32.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NamedArray {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+    /// Large weight arrays, stored in f16 unless f32 is asked for.
+    pub compressible: bool,
+}
+
+/// The layout header of a cascade in the model file's metadata.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CascadeLayout {
+    pub scheme: LandmarkScheme,
+    pub hog: HogParams,
+    pub crop: FaceCrop,
+    pub stages: Vec<StageLayout>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageLayout {
+    /// "none", "pca" or "sign-correlation".
+    pub rule: String,
+    pub components: usize,
+    pub projected: bool,
+    /// Which domains have their own map.
+    pub domains: Vec<bool>,
+}
+
+impl CascadeModel {
+    /// The layout header and the arrays, in a fixed order (see `from_parts`).
+    pub fn to_parts(&self) -> (CascadeLayout, Vec<NamedArray>) {
+        let mut arrays = vec![];
+        let mut push = |name: String, shape: Vec<usize>, data: &[f32], compressible: bool| {
+            arrays.push(NamedArray {
+                name,
+                shape,
+                data: data.to_vec(),
+                compressible,
+            })
+        };
+        push(
+            "mean_in_box".into(),
+            vec![self.mean_in_box.len(), 2],
+            self.mean_in_box.as_flat(),
+            false,
+        );
+        push(
+            "phi_star".into(),
+            vec![self.cascade.phi_star.len()],
+            &self.cascade.phi_star,
+            false,
+        );
+        let mut stages = vec![];
+        for (k, st) in self.cascade.stages.iter().enumerate() {
+            let pre = format!("stage{k}");
+            if let Some(p) = &st.projection {
+                push(format!("{pre}.basis"), vec![p.rows, p.d_in], &p.basis, true);
+            }
+            let mut map = |name: String, m: &LinearMap| {
+                push(format!("{name}.w"), vec![m.d_out, m.d_in], &m.w, true);
+                push(format!("{name}.b"), vec![m.d_out], &m.b, false);
+            };
+            map(format!("{pre}.global"), &st.global);
+            for (d, m) in st.domains.iter().enumerate() {
+                if let Some(m) = m {
+                    map(format!("{pre}.domain{d}"), m);
+                }
+            }
+            let components = match &st.rule {
+                DomainRule::Single => 0,
+                DomainRule::SignCorrelation { mean, inv_std, p, r } => {
+                    push(format!("{pre}.sc.mean"), vec![mean.len()], mean, false);
+                    push(format!("{pre}.sc.inv_std"), vec![inv_std.len()], inv_std, false);
+                    push(format!("{pre}.sc.p"), vec![*r, mean.len()], p, false);
+                    *r
+                }
+                DomainRule::Pca {
+                    shape_mean,
+                    shape_pcs,
+                    feature_mean,
+                    feature_pc,
+                } => {
+                    push(
+                        format!("{pre}.pca.shape_mean"),
+                        vec![shape_mean.len()],
+                        shape_mean,
+                        false,
+                    );
+                    push(
+                        format!("{pre}.pca.shape_pcs"),
+                        vec![2, shape_mean.len()],
+                        shape_pcs,
+                        false,
+                    );
+                    push(
+                        format!("{pre}.pca.feature_mean"),
+                        vec![feature_mean.len()],
+                        feature_mean,
+                        false,
+                    );
+                    push(
+                        format!("{pre}.pca.feature_pc"),
+                        vec![feature_pc.len()],
+                        feature_pc,
+                        false,
+                    );
+                    3
+                }
+            };
+            stages.push(StageLayout {
+                rule: st.rule.kind().into(),
+                components,
+                projected: st.projection.is_some(),
+                domains: st.domains.iter().map(|m| m.is_some()).collect(),
+            });
+        }
+        let layout = CascadeLayout {
+            scheme: self.scheme.clone(),
+            hog: self.hog.clone(),
+            crop: self.crop,
+            stages,
+        };
+        (layout, arrays)
+    }
+
+    /// Rebuilds a model from its layout and an array lookup (`get(name)` -> shape, values).
+    pub fn from_parts(
+        kind: &str,
+        layout: CascadeLayout,
+        info: serde_json::Value,
+        mut get: impl FnMut(&str) -> Result<(Vec<usize>, Vec<f32>)>,
+    ) -> Result<CascadeModel> {
+        layout.scheme.check()?;
+        let mut vector = |name: &str, len: Option<usize>| -> Result<Vec<f32>> {
+            let (_, v) = get(name)?;
+            if let Some(l) = len {
+                if v.len() != l {
+                    return Err(Error::Dimension {
+                        context: format!("model array `{name}`"),
+                        expected: l,
+                        got: v.len(),
+                    });
+                }
+            }
+            Ok(v)
+        };
+        let n = 2 * layout.scheme.n_points;
+        let mean = vector("mean_in_box", Some(n))?;
+        let phi_star = vector("phi_star", None)?;
+        let d = phi_star.len();
+        let mut stages = vec![];
+        for (k, sl) in layout.stages.iter().enumerate() {
+            let pre = format!("stage{k}");
+            let projection = if sl.projected {
+                let basis = vector(&format!("{pre}.basis"), None)?;
+                let rows = basis.len() / d.max(1);
+                if rows * d != basis.len() {
+                    return Err(Error::Dimension {
+                        context: format!("model array `{pre}.basis`"),
+                        expected: d,
+                        got: basis.len(),
+                    });
+                }
+                Some(Projection { d_in: d, rows, basis })
+            } else {
+                None
+            };
+            let m = projection.as_ref().map_or(d, |p| p.rows);
+            let mut map = |name: String| -> Result<LinearMap> {
+                let w = vector(&format!("{name}.w"), Some(n * m))?;
+                let b = vector(&format!("{name}.b"), Some(n))?;
+                LinearMap::new(m, n, w, b)
+            };
+            let global = map(format!("{pre}.global"))?;
+            let mut domains = vec![];
+            for (dd, &has) in sl.domains.iter().enumerate() {
+                domains.push(if has {
+                    Some(map(format!("{pre}.domain{dd}"))?)
+                } else {
+                    None
+                });
+            }
+            let rule = match sl.rule.as_str() {
+                "none" => DomainRule::Single,
+                "sign-correlation" => {
+                    let r = sl.components;
+                    DomainRule::SignCorrelation {
+                        mean: vector(&format!("{pre}.sc.mean"), Some(m))?,
+                        inv_std: vector(&format!("{pre}.sc.inv_std"), Some(m))?,
+                        p: vector(&format!("{pre}.sc.p"), Some(r * m))?,
+                        r,
+                    }
+                }
+                "pca" => DomainRule::Pca {
+                    shape_mean: vector(&format!("{pre}.pca.shape_mean"), Some(n))?,
+                    shape_pcs: vector(&format!("{pre}.pca.shape_pcs"), Some(2 * n))?,
+                    feature_mean: vector(&format!("{pre}.pca.feature_mean"), Some(m))?,
+                    feature_pc: vector(&format!("{pre}.pca.feature_pc"), Some(m))?,
+                },
+                other => {
+                    return Err(Error::invalid(
+                        "stage rule",
+                        other,
+                        "expected none, pca or sign-correlation",
+                    ));
+                }
+            };
+            if domains.len() != rule.domain_count() {
+                return Err(Error::Dimension {
+                    context: format!("{pre} domains"),
+                    expected: rule.domain_count(),
+                    got: domains.len(),
+                });
+            }
+            stages.push(CascadeStage {
+                projection,
+                rule,
+                global,
+                domains,
+            });
+        }
+        let mean_in_box =
+            Shape::from_flat(mean).ok_or_else(|| Error::invalid("mean_in_box", "odd", "coordinates"))?;
+        Ok(CascadeModel {
+            kind: kind.to_string(),
+            scheme: layout.scheme,
+            mean_in_box,
+            hog: layout.hog,
+            crop: layout.crop,
+            cascade: Cascade { phi_star, stages },
+            info,
+        })
+    }
+}
+
+/// Writes a model through the model-file container: metadata `{"layout": ..., "info": ...}`,
+/// weight arrays in f16 unless `full_precision`, small vectors always f32. Returns the bytes.
+pub fn write_model(model: &CascadeModel, path: &Path, full_precision: bool) -> Result<u64> {
+    let (layout, arrays) = model.to_parts();
+    let layout_json = serde_json::to_value(&layout).map_err(|e| Error::ModelFile {
+        path: path.to_path_buf(),
+        msg: format!("layout: {e}"),
+    })?;
+    let meta = serde_json::json!({ "layout": layout_json, "info": model.info });
+    let mut w = ModelFileWriter::new(&model.kind, meta);
+    for a in &arrays {
+        if a.compressible && !full_precision {
+            w.add_f16(&a.name, &a.shape, &a.data)?;
+        } else {
+            w.add_f32(&a.name, &a.shape, &a.data)?;
+        }
+    }
+    let bytes = w.to_bytes()?;
+    w.write(path)?;
+    Ok(bytes.len() as u64)
+}
+
+/// The kinds of cascade model files.
+pub const CASCADE_KINDS: [&str; 3] = ["sdm", "gsdm-pca", "gsdm-sc"];
+
+/// Reads a model written by [`write_model`].
+pub fn read_model(path: &Path) -> Result<CascadeModel> {
+    let file = ModelFile::read(path)?;
+    if !CASCADE_KINDS.contains(&file.kind()) {
+        return Err(Error::ModelFile {
+            path: path.to_path_buf(),
+            msg: format!(
+                "kind `{}` is not a landmark cascade (expected one of {CASCADE_KINDS:?})",
+                file.kind()
+            ),
+        });
+    }
+    let meta = file.metadata();
+    let layout: CascadeLayout = serde_json::from_value(meta.get("layout").cloned().unwrap_or_default())
+        .map_err(|e| Error::ModelFile {
+            path: path.to_path_buf(),
+            msg: format!("metadata key `layout`: {e}"),
+        })?;
+    let info = meta.get("info").cloned().unwrap_or_default();
+    CascadeModel::from_parts(file.kind(), layout, info, |name| file.array_f32(name)).map_err(|e| match e {
+        Error::ModelFile { .. } => e,
+        other => Error::ModelFile {
+            path: path.to_path_buf(),
+            msg: other.to_string(),
+        },
+    })
 }
 
 #[cfg(test)]

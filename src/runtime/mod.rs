@@ -1,1 +1,3 @@
-//! See the module's files.
+//! Inference: landmark detection with a fitted cascade (and 3D fitting, in `fit`).
+
+pub mod detector;

@@ -21,7 +21,7 @@ use std::time::Instant;
 /// `image` at `shape`, returning the similarity from the image to the mean-shape frame.
 pub trait ShapeFeatures: Sync {
     fn dim(&self) -> usize;
-    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Similarity2;
+    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2>;
 }
 
 /// One training sample: an image, its ground truth and one initial shape.
@@ -244,7 +244,7 @@ impl CascadeTrainer {
             });
         }
         let d = features.dim();
-        let phi_star = mean_truth_features(features, samples);
+        let phi_star = mean_truth_features(features, samples)?;
         let mut shapes: Vec<Shape> = samples.iter().map(|s| s.start.clone()).collect();
         let errors = |shapes: &[Shape]| -> Vec<f64> {
             shapes
@@ -270,7 +270,7 @@ impl CascadeTrainer {
                 None
             };
             let m = projection.as_ref().map_or(d, |pr| pr.rows);
-            let data = stage_data(features, samples, &shapes, &phi_star, projection.as_ref(), n, k);
+            let data = stage_data(features, samples, &shapes, &phi_star, projection.as_ref(), n, k)?;
             let rows = samples.len();
             let partition = match p.partition.kind {
                 PartitionKind::None => PartitionFit {
@@ -346,10 +346,11 @@ impl CascadeTrainer {
         let mut rows = vec![0.0f32; chosen.len() * d];
         rows.par_chunks_mut(d)
             .zip(chosen.par_iter())
-            .for_each(|(row, &i)| {
-                features.extract(samples[i].image, &shapes[i], row);
+            .try_for_each(|(row, &i)| -> Result<()> {
+                features.extract(samples[i].image, &shapes[i], row)?;
                 row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
-            });
+                Ok(())
+            })?;
         let pca = Pca::fit(&rows, chosen.len(), d, p.feature_components)?;
         Ok(Projection {
             d_in: d,
@@ -469,7 +470,7 @@ impl CascadeTrainer {
 }
 
 /// `phi_mean*`: the mean feature at the ground-truth shapes, one vote per image.
-fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample]) -> Vec<f32> {
+fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample]) -> Result<Vec<f32>> {
     let d = features.dim();
     let mut firsts: Vec<usize> = vec![];
     let mut seen = std::collections::HashSet::new();
@@ -478,26 +479,20 @@ fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample
             firsts.push(i);
         }
     }
-    let sum = firsts
-        .par_iter()
-        .fold(
-            || (vec![0.0f64; d], vec![0.0f32; d]),
-            |(mut acc, mut buf), &i| {
-                features.extract(samples[i].image, &samples[i].truth, &mut buf);
-                acc.iter_mut().zip(&buf).for_each(|(a, b)| *a += *b as f64);
-                (acc, buf)
-            },
-        )
-        .map(|(acc, _)| acc)
-        .reduce(
-            || vec![0.0f64; d],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                a
-            },
-        );
+    let mut all = vec![0.0f32; firsts.len() * d];
+    all.par_chunks_mut(d)
+        .zip(firsts.par_iter())
+        .try_for_each(|(row, &i)| {
+            features
+                .extract(samples[i].image, &samples[i].truth, row)
+                .map(|_| ())
+        })?;
+    let mut sum = vec![0.0f64; d];
+    for row in all.chunks_exact(d) {
+        sum.iter_mut().zip(row).for_each(|(a, b)| *a += *b as f64);
+    }
     let k = firsts.len().max(1) as f64;
-    sum.iter().map(|v| (v / k) as f32).collect()
+    Ok(sum.iter().map(|v| (v / k) as f32).collect())
 }
 
 /// Features at the current shapes, reduced, with the canonical-frame increments to the truth.
@@ -509,7 +504,7 @@ fn stage_data<F: ShapeFeatures>(
     projection: Option<&Projection>,
     n: usize,
     stage: usize,
-) -> StageData {
+) -> Result<StageData> {
     let d = features.dim();
     let m = projection.map_or(d, |p| p.rows);
     let rows = samples.len();
@@ -521,10 +516,10 @@ fn stage_data<F: ShapeFeatures>(
         .zip(dx.par_chunks_mut(n))
         .zip(to_canonical.par_iter_mut())
         .enumerate()
-        .for_each_init(
+        .try_for_each_init(
             || vec![0.0f32; d],
-            |buf, (i, ((zr, dr), t))| {
-                *t = features.extract(samples[i].image, &shapes[i], buf);
+            |buf, (i, ((zr, dr), t))| -> Result<()> {
+                *t = features.extract(samples[i].image, &shapes[i], buf)?;
                 buf.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
                 match projection {
                     Some(p) => p.apply(buf, zr),
@@ -540,10 +535,11 @@ fn stage_data<F: ShapeFeatures>(
                     o[1] = v[1];
                 }
                 bar.inc(1);
+                Ok(())
             },
-        );
+        )?;
     bar.finish_and_clear();
-    StageData { z, dx, to_canonical }
+    Ok(StageData { z, dx, to_canonical })
 }
 
 #[cfg(test)]

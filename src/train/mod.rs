@@ -3,7 +3,10 @@
 
 pub mod cascade;
 pub mod cca;
+pub mod config;
+pub mod data;
 pub mod partition;
 pub mod pca;
 pub mod perturb;
+pub mod pipeline;
 pub mod ridge;

@@ -7,12 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-/// The box frame: origin at the box centre, unit = `sqrt(width * height)`.
-pub fn box_frame(bbox: &BBox) -> Similarity2 {
-    let size = (bbox.width * bbox.height).sqrt();
-    let c = bbox.centre();
-    Similarity2::from_parts(size, 0.0, c[0], c[1])
-}
+pub use crate::model::cascade::{box_frame, initial_shape};
 
 /// The mean of the training shapes expressed in their boxes' frames.
 pub fn mean_shape_in_box(shapes: &[(&Shape, BBox)]) -> Result<Shape> {
@@ -39,11 +34,6 @@ pub fn mean_shape_in_box(shapes: &[(&Shape, BBox)]) -> Result<Shape> {
     let k = shapes.len() as f64;
     Shape::from_flat(acc.iter().map(|v| (v / k) as f32).collect())
         .ok_or_else(|| Error::numerical("mean shape", "odd coordinate count"))
-}
-
-/// The mean shape (in the box frame) placed in an image box: the unperturbed initial shape.
-pub fn initial_shape(mean_in_box: &Shape, bbox: &BBox) -> Shape {
-    mean_in_box.transformed(&box_frame(bbox))
 }
 
 /// Spread of the training perturbations (standard deviations, truncated at `truncate` sigma).

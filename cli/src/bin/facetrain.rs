@@ -1,3 +1,44 @@
+//! facetrain: train SDM / GSDM landmark cascades and predict with them.
+
+use clap::{Parser, Subcommand};
+use facecap_cli::facetrain::{predict, train};
+
+#[derive(Parser)]
+#[command(
+    name = "facetrain",
+    about = "Train SDM / GSDM landmark detectors and run them"
+)]
+struct Cli {
+    /// Hide progress bars.
+    #[arg(long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train a plain SDM cascade (partition = none).
+    Sdm(train::TrainArgs),
+    /// Train a GSDM cascade (partition from the config or --partition).
+    Gsdm(train::TrainArgs),
+    /// Predict landmarks for a dataset and write .pts files.
+    Predict(predict::PredictArgs),
+}
+
 fn main() {
-    println!("facetrain: not yet implemented");
+    let cli = Cli::parse();
+    facecap::progress::set_quiet(cli.quiet);
+    let result = match &cli.command {
+        Command::Sdm(a) => train::run(a, true),
+        Command::Gsdm(a) => train::run(a, false),
+        Command::Predict(a) => predict::run(a),
+    };
+    if let Err(e) = result {
+        eprintln!("facetrain: error: {e}");
+        for cause in e.chain().skip(1) {
+            eprintln!("  caused by: {cause}");
+        }
+        std::process::exit(1);
+    }
 }

@@ -1,0 +1,77 @@
+//! `facetrain predict --model M.bin --dataset DIR [--split test] --out DIR`: writes one `.pts`
+//! per image under `DIR`, at the image's key (mirroring the dataset's folders).
+
+use anyhow::{Context, Result};
+use facecap::io::{Dataset, DatasetOptions, SplitFilter};
+use facecap::runtime::detector::LandmarkDetector;
+use rayon::prelude::*;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Debug, clap::Args)]
+pub struct PredictArgs {
+    #[arg(long)]
+    pub model: PathBuf,
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// `train`, `test` or `all` (the folder's own split).
+    #[arg(long, default_value = "all")]
+    pub split: String,
+    /// Use a seeded share of a single folder instead: predict on the part *not* used for
+    /// training with `split = { fraction, seed }` (give both).
+    #[arg(long)]
+    pub holdout_fraction: Option<f64>,
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: &PredictArgs) -> Result<()> {
+    let det = LandmarkDetector::load(&args.model)
+        .with_context(|| format!("loading model {}", args.model.display()))?;
+    let split: SplitFilter = args.split.parse()?;
+    let opts = DatasetOptions::new().split(if args.holdout_fraction.is_some() {
+        SplitFilter::All
+    } else {
+        split
+    });
+    let ds = Dataset::open(&args.dataset, &opts)
+        .with_context(|| format!("opening dataset {}", args.dataset.display()))?;
+    let idx: Vec<usize> = match args.holdout_fraction {
+        Some(f) => ds.split_seeded(f, args.seed)?.1,
+        None => (0..ds.len()).collect(),
+    };
+    facecap::io::create_dir_all(&args.out)?;
+    let bar = facecap::progress::bar(idx.len() as u64, "predict");
+    let t0 = Instant::now();
+    let secs: Vec<f64> = idx
+        .par_iter()
+        .map(|&i| -> Result<f64> {
+            let s = &ds.samples[i];
+            let img = facecap::io::load_gray(&s.image_path)?;
+            let t = Instant::now();
+            let shape = det
+                .detect(&img, &s.bbox)
+                .with_context(|| format!("detecting in {}", s.image_path.display()))?;
+            let dt = t.elapsed().as_secs_f64();
+            let path = args.out.join(format!("{}.pts", s.key));
+            if let Some(dir) = path.parent() {
+                facecap::io::create_dir_all(dir)?;
+            }
+            facecap::io::write_pts(&path, &shape)?;
+            bar.inc(1);
+            Ok(dt)
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    let mean_ms = 1e3 * secs.iter().sum::<f64>() / secs.len().max(1) as f64;
+    println!(
+        "wrote {} predictions to {} in {:.1} s ({:.3} ms per face detection, excluding image loading)",
+        secs.len(),
+        args.out.display(),
+        t0.elapsed().as_secs_f64(),
+        mean_ms
+    );
+    Ok(())
+}

@@ -1,0 +1,370 @@
+//! Training configuration files (TOML) and their validation into a resolved run.
+//!
+//! Every table denies unknown keys; a bad key or value is reported with the file and the key
+//! before any image is read.
+
+use crate::features::HogParams;
+use crate::io::{Dataset, DatasetOptions};
+use crate::model::cascade::FaceCrop;
+use crate::train::cascade::{CascadeParams, CascadeSpec};
+use crate::train::cca::CcaParams;
+use crate::train::partition::{PartitionKind, PartitionParams};
+use crate::train::perturb::PerturbParams;
+use crate::train::ridge::{Lambda, RidgeParams};
+use crate::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Which samples of the dataset folder train the model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SplitConfig {
+    /// `split = "train"` / `"test"` / `"all"`: the folder's own split.
+    Named(String),
+    /// `split = { fraction = 0.8, seed = 7 }`: a seeded share of a single folder; training takes
+    /// the first part.
+    Seeded { fraction: f64, seed: u64 },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetConfig {
+    pub path: PathBuf,
+    #[serde(default = "default_split")]
+    pub split: SplitConfig,
+    /// Keep only samples tagged with one of these subsets (empty = all).
+    #[serde(default)]
+    pub subsets: Vec<String>,
+    /// Also train on horizontally mirrored faces.
+    #[serde(default)]
+    pub mirror: bool,
+}
+
+fn default_split() -> SplitConfig {
+    SplitConfig::Named("train".into())
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerturbConfig {
+    pub count: usize,
+    pub scale_std: f64,
+    pub translation_std: f64,
+    pub rotation_std_deg: f64,
+    pub truncate: f64,
+}
+
+impl Default for PerturbConfig {
+    fn default() -> Self {
+        let p = PerturbParams::default();
+        PerturbConfig {
+            count: p.count,
+            scale_std: p.scale_std,
+            translation_std: p.translation_std,
+            rotation_std_deg: p.rotation_std_deg,
+            truncate: p.truncate,
+        }
+    }
+}
+
+/// A number or the string "auto".
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum LambdaConfig {
+    Value(f64),
+    Word(String),
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub dataset: DatasetConfig,
+    /// "none" (SDM), "pca" (GSDM-PCA) or "sign-correlation" (GSDM-SC).
+    #[serde(default = "default_partition")]
+    pub partition: String,
+    #[serde(default = "default_components")]
+    pub components: usize,
+    #[serde(default = "default_stages")]
+    pub stages: usize,
+    #[serde(default = "default_lambda")]
+    pub lambda: LambdaConfig,
+    #[serde(default = "default_feature_components")]
+    pub feature_components: usize,
+    #[serde(default = "default_pca_samples")]
+    pub pca_samples: usize,
+    #[serde(default = "default_cca_reg")]
+    pub cca_regularisation: f64,
+    #[serde(default = "default_true")]
+    pub remove_similarity: bool,
+    #[serde(default = "default_min_domain")]
+    pub min_domain_samples: usize,
+    #[serde(default = "default_holdout")]
+    pub holdout_fraction: f64,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    pub output: PathBuf,
+    /// Store weights in f32 instead of f16.
+    #[serde(default)]
+    pub full_precision: bool,
+    #[serde(default)]
+    pub perturbations: PerturbConfig,
+    #[serde(default)]
+    pub features: HogParams,
+    #[serde(default)]
+    pub crop: FaceCrop,
+}
+
+fn default_partition() -> String {
+    "sign-correlation".into()
+}
+fn default_components() -> usize {
+    1
+}
+fn default_stages() -> usize {
+    4
+}
+fn default_lambda() -> LambdaConfig {
+    LambdaConfig::Word("auto".into())
+}
+fn default_feature_components() -> usize {
+    192
+}
+fn default_pca_samples() -> usize {
+    1500
+}
+fn default_cca_reg() -> f64 {
+    1e-3
+}
+fn default_true() -> bool {
+    true
+}
+fn default_min_domain() -> usize {
+    40
+}
+fn default_holdout() -> f64 {
+    0.15
+}
+fn default_seed() -> u64 {
+    7
+}
+
+/// A validated run: the config as read plus the specs derived from it.
+#[derive(Clone, Debug)]
+pub struct ResolvedConfig {
+    pub source: PathBuf,
+    pub config: TrainConfig,
+    pub cascade: CascadeSpec,
+    pub perturb: PerturbParams,
+}
+
+fn key_of_toml_error(msg: &str) -> String {
+    // serde names the field in backticks: "unknown field `foo`", "missing field `bar`".
+    msg.split('`').nth(1).unwrap_or("?").to_string()
+}
+
+impl TrainConfig {
+    pub fn read(path: &Path) -> Result<TrainConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    pub fn parse(text: &str, path: &Path) -> Result<TrainConfig> {
+        toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            Error::Config {
+                path: path.to_path_buf(),
+                key: key_of_toml_error(&msg),
+                msg: e.to_string().trim().replace('\n', " "),
+            }
+        })
+    }
+
+    /// Checks every value and that the dataset folder exists; `source` names the file in errors.
+    pub fn resolve(&self, source: &Path) -> Result<ResolvedConfig> {
+        let cfg_err = |key: &str, msg: String| Error::Config {
+            path: source.to_path_buf(),
+            key: key.to_string(),
+            msg,
+        };
+        let named = |e: Error| match e {
+            Error::InvalidParam { name, value, reason } => cfg_err(name, format!("{value}: {reason}")),
+            other => cfg_err("?", other.to_string()),
+        };
+        if !self.dataset.path.exists() {
+            return Err(cfg_err(
+                "dataset.path",
+                format!("dataset folder {} does not exist", self.dataset.path.display()),
+            ));
+        }
+        match &self.dataset.split {
+            SplitConfig::Named(s) => {
+                if !["train", "test", "all"].contains(&s.as_str()) {
+                    return Err(cfg_err(
+                        "dataset.split",
+                        format!("`{s}`: expected train, test, all or {{ fraction, seed }}"),
+                    ));
+                }
+            }
+            SplitConfig::Seeded { fraction, .. } => {
+                if !(*fraction > 0.0 && *fraction < 1.0) {
+                    return Err(cfg_err(
+                        "dataset.split.fraction",
+                        format!("{fraction}: must be in (0, 1)"),
+                    ));
+                }
+            }
+        }
+        let kind = PartitionKind::parse(&self.partition).ok_or_else(|| {
+            cfg_err(
+                "partition",
+                format!("`{}`: expected none, pca or sign-correlation", self.partition),
+            )
+        })?;
+        let lambda = match &self.lambda {
+            LambdaConfig::Value(v) => Lambda::Fixed(*v),
+            LambdaConfig::Word(w) if w == "auto" => Lambda::Auto,
+            LambdaConfig::Word(w) => {
+                return Err(cfg_err("lambda", format!("`{w}`: expected a number or \"auto\"")))
+            }
+        };
+        let params = CascadeParams {
+            stages: self.stages,
+            partition: PartitionParams {
+                kind,
+                cca: CcaParams {
+                    components: self.components,
+                    regularisation: self.cca_regularisation,
+                },
+                remove_similarity: self.remove_similarity,
+                min_domain_samples: self.min_domain_samples,
+            },
+            ridge: RidgeParams {
+                lambda,
+                ..RidgeParams::default()
+            },
+            feature_components: self.feature_components,
+            pca_samples: self.pca_samples,
+            holdout_fraction: self.holdout_fraction,
+            seed: self.seed,
+            verbose: true,
+        };
+        let cascade = params.check().map_err(named)?;
+        let p = &self.perturbations;
+        let perturb = PerturbParams {
+            count: p.count,
+            scale_std: p.scale_std,
+            translation_std: p.translation_std,
+            rotation_std_deg: p.rotation_std_deg,
+            truncate: p.truncate,
+        }
+        .check()
+        .map_err(named)?;
+        self.features.check().map_err(|e| match e {
+            Error::InvalidParam { name, value, reason } => {
+                cfg_err(&format!("features.{name}"), format!("{value}: {reason}"))
+            }
+            other => cfg_err("features", other.to_string()),
+        })?;
+        self.crop.check().map_err(named)?;
+        if self.output.as_os_str().is_empty() {
+            return Err(cfg_err("output", "must name a file".into()));
+        }
+        Ok(ResolvedConfig {
+            source: source.to_path_buf(),
+            config: self.clone(),
+            cascade,
+            perturb,
+        })
+    }
+}
+
+impl ResolvedConfig {
+    /// Opens the dataset and returns the indices of the training samples.
+    pub fn training_samples(&self) -> Result<(Dataset, Vec<usize>)> {
+        let d = &self.config.dataset;
+        let mut opts = DatasetOptions::new();
+        if let SplitConfig::Named(s) = &d.split {
+            opts = opts.split(s.parse()?);
+        }
+        let ds = Dataset::open(&d.path, &opts)?;
+        let mut idx = match &d.split {
+            SplitConfig::Seeded { fraction, seed } => ds.split_seeded(*fraction, *seed)?.0,
+            SplitConfig::Named(_) => (0..ds.len()).collect(),
+        };
+        if !d.subsets.is_empty() {
+            idx.retain(|&i| ds.samples[i].subsets.iter().any(|s| d.subsets.contains(s)));
+        }
+        if idx.is_empty() {
+            return Err(Error::Dataset {
+                path: d.path.clone(),
+                msg: "no training samples after the split and subset filters".into(),
+            });
+        }
+        Ok((ds, idx))
+    }
+
+    /// The model kind written to the file.
+    pub fn kind(&self) -> &'static str {
+        match self.cascade.params.partition.kind {
+            PartitionKind::None => "sdm",
+            PartitionKind::Pca => "gsdm-pca",
+            PartitionKind::SignCorrelation => "gsdm-sc",
+        }
+    }
+
+    /// The resolved config as TOML (printed before training and stored in the model).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(&self.config).unwrap_or_else(|e| format!("# cannot print config: {e}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base(dir: &Path) -> String {
+        format!(
+            "output = \"{}/m.bin\"\n[dataset]\npath = \"{}\"\nsplit = {{ fraction = 0.8, seed = 7 }}\n",
+            dir.display(),
+            dir.display()
+        )
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = base(dir.path()) + "[perturbations]\ncount = 3\nwobble = 1\n";
+        let e = TrainConfig::parse(&text, Path::new("c.toml")).unwrap_err();
+        let s = e.to_string();
+        assert!(s.contains("c.toml") && s.contains("wobble"), "{s}");
+    }
+
+    #[test]
+    fn missing_dataset_and_bad_values_are_named_before_work() {
+        let dir = tempfile::tempdir().unwrap();
+        let good = TrainConfig::parse(&base(dir.path()), Path::new("c.toml")).unwrap();
+        assert!(good.resolve(Path::new("c.toml")).is_ok());
+        let mut gone = good.clone();
+        gone.dataset.path = dir.path().join("nope");
+        let s = gone.resolve(Path::new("c.toml")).unwrap_err().to_string();
+        assert!(s.contains("dataset.path") && s.contains("nope"), "{s}");
+        let mut bad = good.clone();
+        bad.stages = 0;
+        assert!(bad
+            .resolve(Path::new("c.toml"))
+            .unwrap_err()
+            .to_string()
+            .contains("`stages`"));
+        let mut bad = good.clone();
+        bad.perturbations.rotation_std_deg = 90.0;
+        let s = bad.resolve(Path::new("c.toml")).unwrap_err().to_string();
+        assert!(s.contains("perturbations.rotation_std_deg"), "{s}");
+        let mut bad = good;
+        bad.partition = "kmeans".into();
+        assert!(bad
+            .resolve(Path::new("c.toml"))
+            .unwrap_err()
+            .to_string()
+            .contains("`partition`"));
+    }
+}

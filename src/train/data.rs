@@ -1,0 +1,126 @@
+//! Training faces in the model's normalised crop, and the HOG feature function over them.
+
+use crate::features::{PreparedImage, ShapeIndexedHog};
+use crate::io::Sample;
+use crate::model::cascade::{transform_box, FaceCrop};
+use crate::scheme::LandmarkScheme;
+use crate::shape::{BBox, Shape, Similarity2};
+use crate::train::cascade::ShapeFeatures;
+use crate::Result;
+use rayon::prelude::*;
+
+/// One face resampled into the crop: image, ground truth and box in crop pixels.
+#[derive(Clone, Debug)]
+pub struct CropFace {
+    pub image: PreparedImage,
+    pub truth: Shape,
+    pub bbox: BBox,
+    /// Whether this face is a horizontal mirror of its source.
+    pub mirrored: bool,
+    /// Index of the source sample.
+    pub source: usize,
+}
+
+/// Crops (and, with `mirror`, also horizontally flips) the given samples, in parallel.
+pub fn crop_faces(
+    samples: &[&Sample],
+    crop: &FaceCrop,
+    mirror: Option<&LandmarkScheme>,
+) -> Result<Vec<CropFace>> {
+    let side = crop.side();
+    let faces: Vec<Vec<CropFace>> = samples
+        .par_iter()
+        .enumerate()
+        .map(|(i, s)| -> Result<Vec<CropFace>> {
+            let img = crate::io::load_gray(&s.image_path)?;
+            let (data, t) = crop.sample(&img, &s.bbox);
+            let truth = s.shape.transformed(&t);
+            let bbox = transform_box(&s.bbox, &t);
+            let mut out = vec![];
+            if let Some(scheme) = mirror {
+                let (fd, ft, fb) = flip(&data, side, &truth, &bbox, scheme);
+                out.push(CropFace {
+                    image: PreparedImage::from_gray(side, side, fd)?,
+                    truth: ft,
+                    bbox: fb,
+                    mirrored: true,
+                    source: i,
+                });
+            }
+            out.insert(
+                0,
+                CropFace {
+                    image: PreparedImage::from_gray(side, side, data)?,
+                    truth,
+                    bbox,
+                    mirrored: false,
+                    source: i,
+                },
+            );
+            Ok(out)
+        })
+        .collect::<Result<_>>()?;
+    Ok(faces.into_iter().flatten().collect())
+}
+
+/// A horizontal flip of a square crop, its landmarks (renumbered by `scheme.mirror`) and box.
+pub fn flip(
+    data: &[f32],
+    side: usize,
+    truth: &Shape,
+    bbox: &BBox,
+    scheme: &LandmarkScheme,
+) -> (Vec<f32>, Shape, BBox) {
+    let mut out = vec![0.0f32; data.len()];
+    for (o, r) in out.chunks_exact_mut(side).zip(data.chunks_exact(side)) {
+        for (a, b) in o.iter_mut().zip(r.iter().rev()) {
+            *a = *b;
+        }
+    }
+    let w = side as f32 - 1.0;
+    let mut shape = truth.clone();
+    for i in 0..truth.len() {
+        let p = truth.point(i);
+        let j = scheme.mirror.get(i).copied().unwrap_or(i);
+        shape.set_point(j, [w - p[0], p[1]]);
+    }
+    let b = BBox::new(w - bbox.x - bbox.width, bbox.y, bbox.width, bbox.height);
+    (out, shape, b)
+}
+
+/// The shape-indexed HOG over a set of cropped faces.
+pub struct HogFeatures<'a> {
+    pub hog: &'a ShapeIndexedHog,
+    pub faces: &'a [CropFace],
+}
+
+impl ShapeFeatures for HogFeatures<'_> {
+    fn dim(&self) -> usize {
+        self.hog.dim()
+    }
+
+    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
+        self.hog.extract(&self.faces[image].image, shape, out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flipping_twice_is_the_identity() {
+        let scheme = LandmarkScheme::five_point();
+        let data: Vec<f32> = (0..16).map(|v| v as f32).collect();
+        let s = Shape::from_points(&[[0.5, 1.0], [2.5, 1.0], [1.5, 2.0], [1.0, 3.0], [2.0, 3.0]]);
+        let b = BBox::new(0.5, 1.0, 2.0, 2.0);
+        let (d1, s1, b1) = flip(&data, 4, &s, &b, &scheme);
+        assert_eq!(d1[0], 3.0);
+        // The image-left eye of the flip is the mirrored image-right eye.
+        assert_eq!(s1.point(0), [3.0 - 2.5, 1.0]);
+        let (d2, s2, b2) = flip(&d1, 4, &s1, &b1, &scheme);
+        assert_eq!(d2, data);
+        assert_eq!(s2, s);
+        assert_eq!(b2, b);
+    }
+}
