@@ -68,7 +68,11 @@ fn three_hundred_w_layout_gives_splits_and_subsets() {
 
     let test = Dataset::open(r, &DatasetOptions::new().split(SplitFilter::Test)).unwrap();
     let keys: Vec<&str> = test.samples.iter().map(|s| s.key.as_str()).collect();
-    assert_eq!(keys, ["helen/testset/c", "lfpw/testset/b"]);
+    assert_eq!(keys, ["helen/testset/c", "ibug/e", "lfpw/testset/b"]);
+    assert_eq!(test.subset("full"), [0, 1, 2]);
+    let train = Dataset::open(r, &DatasetOptions::new().split(SplitFilter::Train)).unwrap();
+    assert_eq!(train.len(), 3);
+    assert_eq!(train.samples[0].key, "afw/f");
     let train = Dataset::open(r.join("lfpw/trainset"), &DatasetOptions::default()).unwrap();
     assert_eq!(train.subset_names(), ["lfpw"]);
     assert_eq!(train.samples[0].split.as_deref(), Some("train"));
@@ -260,6 +264,10 @@ fn seeded_split_is_fixed_disjoint_and_complete() {
     all.sort();
     assert_eq!(all, (0..20).collect::<Vec<_>>());
     assert!(ds.split_seeded(1.0, 1).is_err());
+    let test_set = ds.select(&test).unwrap();
+    assert_eq!(test_set.len(), 4);
+    assert_eq!(test_set.samples[0], ds.samples[test[0]]);
+    assert!(ds.select(&[20]).is_err());
     assert!(ds.split_seeded(f64::NAN, 1).is_err());
 }
 
