@@ -1,1 +1,4 @@
-//! See the module's files.
+//! Fitted models and the file container they are stored in.
+
+pub mod cascade;
+pub mod file;
