@@ -273,11 +273,16 @@ fn seeded_split_is_fixed_disjoint_and_complete() {
 
 #[test]
 fn real_lfpw_trainset_opens_with_805_faces_of_68_points() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/lfpw/trainset");
-    if !root.is_dir() {
-        eprintln!("note: {} is absent; skipping the real-data test", root.display());
+    // `../shared` beside the checkout (CI), or two levels up for a worktree under `wt/`.
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let Some(root) = ["../shared", "../../shared"]
+        .iter()
+        .map(|s| repo.join(s).join("data/lfpw/trainset"))
+        .find(|p| p.is_dir())
+    else {
+        eprintln!("note: ../shared/data/lfpw/trainset is absent; skipping the real-data test");
         return;
-    }
+    };
     let ds = Dataset::open(&root, &DatasetOptions::default()).unwrap();
     assert_eq!(ds.len(), 805);
     assert_eq!(ds.n_points(), 68);
@@ -314,4 +319,21 @@ fn two_images_sharing_one_pts_are_both_reported() {
     let ds = Dataset::open(r, &DatasetOptions::new().skip_bad(true)).unwrap();
     assert_eq!(ds.len(), 1);
     assert_eq!(ds.skipped.len(), 2);
+}
+
+#[test]
+fn manifest_with_absolute_paths_keys_on_the_last_components() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("store/helen/testset");
+    let img = put(&data, "x.png", 5);
+    let m = dir.path().join("list");
+    std::fs::create_dir_all(&m).unwrap();
+    std::fs::write(
+        m.join("manifest.csv"),
+        format!("image,split\n{},test\n", img.display()),
+    )
+    .unwrap();
+    let ds = Dataset::open(&m, &DatasetOptions::default()).unwrap();
+    assert_eq!(ds.samples[0].key, "helen/testset/x");
+    assert_eq!(ds.samples[0].subsets, ["common", "full", "helen"]);
 }

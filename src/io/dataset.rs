@@ -428,13 +428,20 @@ fn root_components(root: &Path) -> Vec<String> {
     parts
 }
 
+/// Relative path without extension, `/`-separated; for an absolute manifest path only its
+/// last three components (`lfpw/testset/image_0001`), so keys stay short and no tags leak in
+/// from the folders above the dataset.
 fn key_of(rel: &Path) -> String {
     let no_ext = rel.with_extension("");
-    no_ext
+    let parts: Vec<String> = no_ext
         .components()
-        .map(|c| c.as_os_str().to_string_lossy().into_owned())
-        .collect::<Vec<_>>()
-        .join("/")
+        .filter_map(|c| match c {
+            std::path::Component::Normal(s) => Some(s.to_string_lossy().into_owned()),
+            _ => None,
+        })
+        .collect();
+    let keep = if rel.is_absolute() { 3 } else { parts.len() };
+    parts[parts.len().saturating_sub(keep)..].join("/")
 }
 
 /// Every image under `root`, sorted by path, hidden entries ignored.

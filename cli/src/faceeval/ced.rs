@@ -1,6 +1,6 @@
 //! `faceeval ced`: score prediction folders on a dataset.
 
-use super::{parse_pred_arg, run_job, EvalJob};
+use super::{parse_model_arg, parse_pred_arg, run_job, EvalJob};
 use anyhow::{Context, Result};
 use clap::Args;
 use facecap::eval::{EvalOptions, Normalisation};
@@ -15,9 +15,19 @@ pub struct CedArgs {
     /// Which split to score: train, test or all.
     #[arg(long, default_value = "all")]
     pub split: String,
+    /// Score only the held-out part of a seeded split of the dataset: FRACTION is the share
+    /// that was used for training (as in facetrain's `split = { fraction, seed }`).
+    #[arg(long)]
+    pub holdout_fraction: Option<f64>,
+    /// Seed of the held-out split.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
     /// A method's predictions: NAME=DIR, .pts files named like the dataset's images (repeatable).
     #[arg(long = "pred", value_name = "NAME=DIR")]
     pub preds: Vec<String>,
+    /// A landmark model to run on the dataset's face boxes: FILE or NAME=FILE (repeatable).
+    #[arg(long = "model", value_name = "[NAME=]FILE")]
+    pub models: Vec<String>,
     /// Normalising distance: inter-pupil, inter-ocular or bbox.
     #[arg(long, default_value = "inter-pupil")]
     pub norm: String,
@@ -48,15 +58,19 @@ pub fn run(args: &CedArgs) -> Result<()> {
     let mut options = EvalOptions::new().norm(norm).threshold(args.threshold);
     options.ced_max = args.ced_max;
     let spec = options.check().context("evaluation options")?;
-    let methods = args
+    let mut methods = args
         .preds
         .iter()
         .map(|p| parse_pred_arg(p))
         .collect::<Result<Vec<_>>>()?;
+    for m in &args.models {
+        methods.push(parse_model_arg(m)?);
+    }
     let job = EvalJob {
         title: args.title.clone(),
         dataset: args.dataset.clone(),
         options: DatasetOptions::new().split(split).skip_bad(args.skip_bad),
+        holdout: args.holdout_fraction.map(|f| (f, args.seed)),
         methods,
         spec,
         out: args.out.clone(),

@@ -7,6 +7,9 @@ use anyhow::{bail, Context, Result};
 use facecap::eval::report::{write_report, ReportContext};
 use facecap::eval::{evaluate, load_prediction_folder, table, EvalSpec, Evaluation, MethodPredictions};
 use facecap::io::{Dataset, DatasetOptions};
+use facecap::runtime::detector::LandmarkDetector;
+use facecap::Shape;
+use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -15,18 +18,23 @@ use std::path::{Path, PathBuf};
 pub enum MethodSource {
     /// A folder of `.pts` files.
     Predictions { name: String, dir: PathBuf },
+    /// A landmark model file run through the runtime detector on each sample's face box.
+    Model { name: String, path: PathBuf },
 }
 
 impl MethodSource {
     pub fn name(&self) -> &str {
         match self {
-            MethodSource::Predictions { name, .. } => name,
+            MethodSource::Predictions { name, .. } | MethodSource::Model { name, .. } => name,
         }
     }
 
     fn describe(&self) -> String {
         match self {
             MethodSource::Predictions { dir, .. } => format!("predictions in `{}`", dir.display()),
+            MethodSource::Model { path, .. } => {
+                format!("model `{}` run on the dataset's face boxes", path.display())
+            }
         }
     }
 }
@@ -46,11 +54,88 @@ pub fn parse_pred_arg(arg: &str) -> Result<MethodSource> {
     })
 }
 
+/// Parses `--model` as `NAME=FILE`, or `FILE` (named after its stem).
+pub fn parse_model_arg(arg: &str) -> Result<MethodSource> {
+    let (name, path) = match arg.split_once('=') {
+        Some((n, p)) => (n.trim().to_string(), PathBuf::from(p)),
+        None => {
+            let p = PathBuf::from(arg);
+            let stem = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (stem, p)
+        }
+    };
+    if name.is_empty() || path.as_os_str().is_empty() {
+        bail!("--model `{arg}`: expected FILE or NAME=FILE");
+    }
+    Ok(MethodSource::Model { name, path })
+}
+
+/// Runs a model on every sample's face box, in parallel. An image that cannot be read is an
+/// error; a detection that fails leaves that sample without a prediction (a failure), reported.
+fn run_model(
+    name: &str,
+    path: &Path,
+    dataset: &Dataset,
+    notes: &mut Vec<String>,
+) -> Result<MethodPredictions> {
+    let detector = LandmarkDetector::load(path)
+        .with_context(|| format!("loading model `{name}` from {}", path.display()))?;
+    let bar = facecap::progress::bar(dataset.len() as u64, &format!("running {name}"));
+    let start = std::time::Instant::now();
+    let results: Vec<Result<(Option<Shape>, Option<String>)>> = dataset
+        .samples
+        .par_iter()
+        .map(|s| {
+            let image = facecap::io::load_gray(&s.image_path)?;
+            let out = match detector.detect(&image, &s.bbox) {
+                Ok(shape) if shape.len() == dataset.n_points() => (Some(shape), None),
+                Ok(shape) => bail!(
+                    "model `{name}` predicts {} points but dataset {} has {}",
+                    shape.len(),
+                    dataset.root.display(),
+                    dataset.n_points()
+                ),
+                Err(e) => (None, Some(format!("{}: {e}", s.key))),
+            };
+            bar.inc(1);
+            Ok(out)
+        })
+        .collect();
+    bar.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+    let mut preds = Vec::with_capacity(results.len());
+    let mut failed = Vec::new();
+    for r in results {
+        let (p, f) = r?;
+        preds.push(p);
+        failed.extend(f);
+    }
+    for f in &failed {
+        eprintln!("warning: model `{name}`: detection failed on {f}");
+    }
+    notes.push(format!(
+        "model `{name}`: {} faces in {secs:.2} s including image loading ({:.1} faces/s); {} detections failed",
+        dataset.len(),
+        dataset.len() as f64 / secs.max(1e-9),
+        failed.len()
+    ));
+    Ok(MethodPredictions {
+        name: name.to_string(),
+        preds,
+    })
+}
+
 /// Everything one evaluation run needs, resolved.
 pub struct EvalJob {
     pub title: String,
     pub dataset: PathBuf,
     pub options: DatasetOptions,
+    /// Score only the held-out part of `Dataset::split_seeded(fraction, seed)` (the images a
+    /// model trained with `split = { fraction, seed }` did not see).
+    pub holdout: Option<(f64, u64)>,
     pub methods: Vec<MethodSource>,
     pub spec: EvalSpec,
     pub out: PathBuf,
@@ -59,10 +144,21 @@ pub struct EvalJob {
 /// Opens the dataset, loads every method, scores, writes the report and prints the tables.
 pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
     if job.methods.is_empty() {
-        bail!("no methods to evaluate: give at least one --pred NAME=DIR");
+        bail!("no methods to evaluate: give at least one --pred NAME=DIR or --model FILE");
     }
-    let dataset = Dataset::open(&job.dataset, &job.options)
+    let mut dataset = Dataset::open(&job.dataset, &job.options)
         .with_context(|| format!("opening dataset {}", job.dataset.display()))?;
+    let mut split_name = job.options.split.name().to_string();
+    if let Some((fraction, seed)) = job.holdout {
+        let (_, held_out) = dataset
+            .split_seeded(fraction, seed)
+            .context("--holdout-fraction")?;
+        dataset = dataset.select(&held_out)?;
+        split_name = format!(
+            "{split_name}, held-out {:.0} % of split_seeded({fraction}, {seed})",
+            100.0 * (1.0 - fraction)
+        );
+    }
     for s in &dataset.skipped {
         eprintln!("warning: skipped {}: {}", s.path.display(), s.reason);
     }
@@ -87,13 +183,14 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
                 }
                 preds.push(p);
             }
+            MethodSource::Model { name, path } => preds.push(run_model(name, path, &dataset, &mut notes)?),
         }
     }
     let eval = evaluate(&dataset, &preds, &job.spec).context("scoring predictions")?;
     let ctx = ReportContext {
         title: job.title.clone(),
         dataset: job.dataset.display().to_string(),
-        split: job.options.split.name().to_string(),
+        split: split_name,
         sources: job
             .methods
             .iter()

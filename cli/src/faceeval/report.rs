@@ -10,9 +10,13 @@
 //! threshold = 0.08
 //! ced_max = 0.1                # optional
 //! skip_bad = false
+//! holdout = { fraction = 0.8, seed = 7 }  # optional: score the 20 % a model did not train on
 //! [[method]]
 //! name = "SDM"
 //! pred = "preds/sdm"           # a folder of .pts predictions
+//! [[method]]
+//! name = "GSDM-SC"
+//! model = "models/gsdm-sc.bin" # or a model file, run on the dataset's face boxes
 //! ```
 
 use super::{resolve, run_job, EvalJob, MethodSource};
@@ -52,15 +56,28 @@ pub struct ReportConfig {
     pub ced_max: Option<f64>,
     #[serde(default)]
     pub skip_bad: bool,
+    /// Score only the held-out part of `split_seeded(fraction, seed)`.
+    pub holdout: Option<HoldoutConfig>,
     #[serde(default)]
     pub method: Vec<MethodConfig>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
+pub struct HoldoutConfig {
+    /// Share of the dataset used for training.
+    pub fraction: f64,
+    pub seed: u64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MethodConfig {
     pub name: String,
-    pub pred: PathBuf,
+    /// A folder of `.pts` predictions ...
+    pub pred: Option<PathBuf>,
+    /// ... or a model file run on the dataset's face boxes (exactly one of the two).
+    pub model: Option<PathBuf>,
 }
 
 fn default_split() -> String {
@@ -121,15 +138,27 @@ impl ReportConfig {
         let methods = self
             .method
             .iter()
-            .map(|m| MethodSource::Predictions {
-                name: m.name.clone(),
-                dir: resolve(base, &m.pred),
+            .map(|m| match (&m.pred, &m.model) {
+                (Some(dir), None) => Ok(MethodSource::Predictions {
+                    name: m.name.clone(),
+                    dir: resolve(base, dir),
+                }),
+                (None, Some(file)) => Ok(MethodSource::Model {
+                    name: m.name.clone(),
+                    path: resolve(base, file),
+                }),
+                _ => Err(config_error(
+                    path,
+                    "method.pred",
+                    format!("method `{}` needs exactly one of `pred` and `model`", m.name),
+                )),
             })
-            .collect();
+            .collect::<Result<Vec<_>, Error>>()?;
         Ok(EvalJob {
             title: self.title.clone().unwrap_or_else(|| self.name.clone()),
             dataset: resolve(base, &self.dataset),
             options: DatasetOptions::new().split(split).skip_bad(self.skip_bad),
+            holdout: self.holdout.as_ref().map(|h| (h.fraction, h.seed)),
             methods,
             spec,
             out: reports.join(&self.name),

@@ -1,0 +1,114 @@
+//! `faceeval ced --model` against the same model's `.pts` output: running a model inside the
+//! evaluator must score exactly like scoring its written predictions (the `.pts` round trip is
+//! exact). Trains a one-stage SDM on 40 real LFPW faces with the facetrain binary (~2 s).
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn run(bin: &str, args: &[&str], cwd: &Path) -> Output {
+    let out = Command::new(bin)
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("binary runs");
+    assert!(
+        out.status.success(),
+        "{bin} {args:?} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+#[test]
+fn model_scores_match_its_written_predictions() {
+    // `../shared` beside the checkout (CI), or two levels up for a worktree under `wt/`.
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let Some(lfpw) = ["../shared", "../../shared"]
+        .iter()
+        .map(|s| repo.join(s).join("data/lfpw/trainset"))
+        .find(|p| p.is_dir())
+    else {
+        eprintln!("note: ../shared/data/lfpw/trainset is absent; skipping the model test");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let r = dir.path();
+    let mut manifest = String::from("image,split\n");
+    let mut n_test = 0;
+    for i in 1..=52 {
+        let img = lfpw.join(format!("image_{i:04}.jpg"));
+        if img.is_file() {
+            let split = if i <= 40 { "train" } else { "test" };
+            n_test += (i > 40) as usize;
+            manifest += &format!("{},{split}\n", img.display());
+        }
+    }
+    std::fs::write(r.join("manifest.csv"), manifest).unwrap();
+    std::fs::write(
+        r.join("tiny.toml"),
+        "output = \"tiny.bin\"\nstages = 1\nlambda = 1.0\nfeature_components = 16\npca_samples = 80\n\
+         [dataset]\npath = \".\"\nsplit = \"train\"\n[perturbations]\ncount = 2\n",
+    )
+    .unwrap();
+    let facetrain = env!("CARGO_BIN_EXE_facetrain");
+    let faceeval = env!("CARGO_BIN_EXE_faceeval");
+    run(facetrain, &["--quiet", "sdm", "--config", "tiny.toml"], r);
+    run(
+        facetrain,
+        &[
+            "--quiet",
+            "predict",
+            "--model",
+            "tiny.bin",
+            "--dataset",
+            ".",
+            "--split",
+            "test",
+            "--out",
+            "pred",
+        ],
+        r,
+    );
+    let out = run(
+        faceeval,
+        &[
+            "ced",
+            "--dataset",
+            ".",
+            "--split",
+            "test",
+            "--model",
+            "run=tiny.bin",
+            "--pred",
+            "files=pred",
+            "--out",
+            "o",
+            "--quiet",
+        ],
+        r,
+    );
+    let csv = std::fs::read_to_string(r.join("o/per_image.csv")).unwrap();
+    let mut by_method: std::collections::BTreeMap<String, Vec<(String, f64)>> = Default::default();
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        by_method
+            .entry(f[1].to_string())
+            .or_default()
+            .push((f[0].to_string(), f[2].parse().unwrap()));
+    }
+    assert!(n_test >= 8);
+    assert_eq!(by_method["run"].len(), n_test, "{csv}");
+    assert_eq!(
+        by_method["run"], by_method["files"],
+        "model run and its .pts files must score identically"
+    );
+    // A one-stage model beats nothing in particular, but its errors are finite and sane.
+    assert!(by_method["run"]
+        .iter()
+        .all(|(_, e)| e.is_finite() && *e > 0.0 && *e < 1.0));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("| run ") && stdout.contains("| files "),
+        "{stdout}"
+    );
+}
