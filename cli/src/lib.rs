@@ -1,3 +1,4 @@
 //! Shared helpers of the facecap command-line tools.
 
 pub mod faceeval;
+pub mod facetrain;
