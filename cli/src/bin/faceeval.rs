@@ -1,7 +1,7 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, exit_with, report};
+use facecap_cli::faceeval::{ced, exit_with, partition, report};
 
 #[derive(Parser)]
 #[command(
@@ -20,6 +20,8 @@ enum Command {
     Ced(ced::CedArgs),
     /// Write a full benchmark report described by a TOML config into reports/<name>/.
     Report(report::ReportArgs),
+    /// Per stage, how GSDM descent domains split left- from right-facing faces.
+    Partition(partition::PartitionArgs),
 }
 
 fn main() {
@@ -27,6 +29,7 @@ fn main() {
     let result = match cli.command {
         Command::Ced(args) => ced::run(&args),
         Command::Report(args) => report::run(&args),
+        Command::Partition(args) => partition::run(&args),
     };
     exit_with(result);
 }

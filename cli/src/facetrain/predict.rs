@@ -43,6 +43,7 @@ pub fn run(args: &PredictArgs) -> Result<()> {
         None => (0..ds.len()).collect(),
     };
     facecap::io::create_dir_all(&args.out)?;
+    write_faces_csv(args, &ds, &idx)?;
     let bar = facecap::progress::bar(idx.len() as u64, "predict");
     let t0 = Instant::now();
     let secs: Vec<f64> = idx
@@ -73,5 +74,29 @@ pub fn run(args: &PredictArgs) -> Result<()> {
         t0.elapsed().as_secs_f64(),
         mean_ms
     );
+    Ok(())
+}
+
+/// `faces.csv`: every face of the dataset with its part (`predicted` = the faces predicted here,
+/// `other` = the rest, e.g. the training share of a seeded split) and its box, 0-based pixels,
+/// so an outside tool (scripts/dlib_ert.py) trains and tests on exactly the same faces and boxes.
+fn write_faces_csv(args: &PredictArgs, ds: &Dataset, predicted: &[usize]) -> Result<()> {
+    let mut text = String::from("image,pts,key,part,x,y,width,height\n");
+    let chosen: std::collections::HashSet<usize> = predicted.iter().copied().collect();
+    for (i, s) in ds.samples.iter().enumerate() {
+        let part = if chosen.contains(&i) { "predicted" } else { "other" };
+        text.push_str(&format!(
+            "{},{},{},{},{},{},{},{}\n",
+            s.image_path.display(),
+            s.pts_path.display(),
+            s.key,
+            part,
+            s.bbox.x,
+            s.bbox.y,
+            s.bbox.width,
+            s.bbox.height
+        ));
+    }
+    facecap::io::write_atomic_bytes(args.out.join("faces.csv"), text.as_bytes())?;
     Ok(())
 }
