@@ -125,7 +125,7 @@ impl ErrorStats {
         let mut sorted = values.to_vec();
         sorted.sort_by(|a, b| a.total_cmp(b));
         let mid = sorted.len() / 2;
-        let median = if sorted.len() % 2 == 0 {
+        let median = if sorted.len().is_multiple_of(2) {
             0.5 * (sorted[mid - 1] + sorted[mid])
         } else {
             sorted[mid]
@@ -382,7 +382,7 @@ impl CascadeTrainer {
                 let lo = b * BLOCK;
                 let hi = (lo + BLOCK).min(rows);
                 // One block per (domain, held-out) pair keeps the f64 products in big GEMMs.
-                for dom in 0..domains {
+                for (dom, trainer) in acc.iter_mut().enumerate() {
                     for held in [false, true] {
                         let idx: Vec<usize> = (lo..hi)
                             .filter(|&i| {
@@ -402,7 +402,7 @@ impl CascadeTrainer {
                             .iter()
                             .flat_map(|&i| data.dx[i * n..(i + 1) * n].iter().copied())
                             .collect();
-                        acc[dom].add_rows(&x, &y, idx.len(), held);
+                        trainer.add_rows(&x, &y, idx.len(), held);
                     }
                 }
                 acc
@@ -551,7 +551,7 @@ mod tests {
         let s = ErrorStats::of(&[1.0, 2.0, 3.0, 10.0]);
         assert_eq!(s.mean, 4.0);
         assert_eq!(s.median, 2.5);
-        assert!((s.std - (((9.0 + 4.0 + 1.0 + 36.0) / 4.0) as f64).sqrt()).abs() < 1e-12);
+        assert!((s.std - ((9.0f64 + 4.0 + 1.0 + 36.0) / 4.0).sqrt()).abs() < 1e-12);
     }
 
     #[test]
