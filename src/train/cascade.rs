@@ -296,7 +296,7 @@ impl CascadeTrainer {
             report.seconds = ts.elapsed().as_secs_f64();
             if p.verbose {
                 eprintln!(
-                    "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}; {:.1} s",
+                    "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}{}; lambda {:?}; {:.1} s",
                     k + 1,
                     p.partition.kind.name(),
                     report.nme.mean,
@@ -312,6 +312,12 @@ impl CascadeTrainer {
                         "; feature-only rule agrees on {:.1} %",
                         100.0 * a
                     )),
+                    if report.canonical_correlations.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; canonical correlations {:.3?}", report.canonical_correlations)
+                    },
+                    report.lambdas,
                     report.seconds
                 );
             }
