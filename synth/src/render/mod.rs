@@ -12,6 +12,7 @@ pub mod degrade;
 pub mod lighting;
 pub mod noise;
 pub mod occluder;
+pub mod primitives;
 pub mod raster;
 pub mod shade;
 
@@ -76,7 +77,7 @@ pub(crate) fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     ]
 }
 
-pub(crate) fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+pub fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 

@@ -1,0 +1,585 @@
+//! One synthetic shot: sampling its parameters (identity, expression, pose, camera, light,
+//! appearance, background, occluders, degradations) and rendering it with all ground truth.
+//!
+//! Faces come from a bilinear model `V = C x2 u x3 e` (thesis Eq. 3.15) behind the
+//! [`FaceSource`] trait, and the ground-truth `(u, e)` are recorded in the core's own
+//! coefficient space, so SCDM and the fitter estimate exactly these numbers later.
+
+pub mod test_head;
+
+use crate::render::{
+    self, background, degrade, occluder, raster, shade, Appearance, Canvas, Intrinsics, Light, Material,
+    Occluder, OccluderShape, RasterParams, RenderMesh,
+};
+use facecap::Shape;
+use nalgebra::{Rotation3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// What the renderer needs from a face model. Row 0 of the expression rows is the neutral face.
+pub trait FaceSource: Sync {
+    /// Length of the identity coefficient vector `u`.
+    fn n_id(&self) -> usize;
+    /// Length of the expression coefficient vector `e`.
+    fn n_exp(&self) -> usize;
+    /// Number of data identities (rows of `U_id`).
+    fn n_identity_rows(&self) -> usize;
+    fn identity_row(&self, i: usize) -> Vec<f32>;
+    /// Number of data expressions (rows of `U_exp`).
+    fn n_expression_rows(&self) -> usize;
+    fn expression_row(&self, j: usize) -> Vec<f32>;
+    /// Vertices in model space (x to the subject's left, y down, z to the back of the head).
+    fn mesh(&self, u: &[f32], e: &[f32]) -> Vec<[f32; 3]>;
+    fn triangles(&self) -> &[[u32; 3]];
+    fn materials(&self) -> &[Material];
+    /// Landmark -> vertex for the current projection (contour landmarks follow the silhouette).
+    fn landmark_vertices(&self, project: &dyn Fn(usize) -> [f32; 2]) -> Vec<usize>;
+}
+
+/// Ranges the sampler draws from; validated by `config` before any rendering starts.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneRanges {
+    pub width: u32,
+    pub height: u32,
+    pub yaw_deg: [f32; 2],
+    pub pitch_deg: [f32; 2],
+    pub roll_deg: [f32; 2],
+    /// Horizontal field of view of the camera, degrees.
+    pub fov_deg: [f32; 2],
+    pub k1: [f32; 2],
+    pub k2: [f32; 2],
+    /// Principal point offset from the image centre, as a fraction of the width.
+    pub principal_jitter: f32,
+    /// Face width (ear to ear) as a fraction of the image width.
+    pub face_fraction: [f32; 2],
+    /// Face centre offset from the image centre, as a fraction of the width.
+    pub centre_jitter: f32,
+    /// Number of data identities mixed into one `u`.
+    pub identity_mix: usize,
+    /// Standard deviation of the Gaussian added to `u`, relative to the rows' spread.
+    pub identity_noise: f32,
+    /// Largest total weight of non-neutral expression rows in `e`.
+    pub expression_max: f32,
+    /// At most this many non-neutral expression rows are mixed.
+    pub expression_mix: usize,
+    /// Expression weight above which a shot is tagged "extreme expression".
+    pub extreme_threshold: f32,
+    pub specular: bool,
+    pub occluder_probability: f32,
+    pub max_occluders: usize,
+    pub blur_probability: f32,
+    pub blur_sigma: [f32; 2],
+    pub noise_sigma: [f32; 2],
+    pub jpeg_probability: f32,
+    pub jpeg_quality: [u8; 2],
+    /// Depth tolerance (model units) for the landmark visibility test.
+    pub visibility_tolerance: f32,
+}
+
+impl Default for SceneRanges {
+    fn default() -> Self {
+        SceneRanges {
+            width: 256,
+            height: 256,
+            yaw_deg: [-75.0, 75.0],
+            pitch_deg: [-30.0, 30.0],
+            roll_deg: [-30.0, 30.0],
+            fov_deg: [25.0, 55.0],
+            k1: [-0.05, 0.05],
+            k2: [0.0, 0.0],
+            principal_jitter: 0.02,
+            face_fraction: [0.45, 0.7],
+            centre_jitter: 0.06,
+            identity_mix: 3,
+            identity_noise: 0.1,
+            expression_max: 1.0,
+            expression_mix: 2,
+            extreme_threshold: 0.75,
+            specular: true,
+            occluder_probability: 0.25,
+            max_occluders: 2,
+            blur_probability: 0.3,
+            blur_sigma: [0.3, 1.5],
+            noise_sigma: [0.0, 0.02],
+            jpeg_probability: 0.5,
+            jpeg_quality: [30, 95],
+            visibility_tolerance: 6.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Degradation {
+    pub blur_sigma: f32,
+    pub noise_sigma: f32,
+    pub jpeg_quality: Option<u8>,
+}
+
+/// Accessories outside the morphable model, drawn into the image and the depth map only.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Accessories {
+    pub glasses: bool,
+    pub fringe: bool,
+}
+
+/// Every parameter of one shot. With the face source, `render` reproduces the shot exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneParams {
+    pub seed: u64,
+    pub width: u32,
+    pub height: u32,
+    /// Model -> camera rotation (row-major) and translation: `X = R V + t` (Eq. 3.16).
+    pub rotation: [[f32; 3]; 3],
+    pub translation: [f32; 3],
+    /// Head pose in degrees (yaw left-positive, pitch up-positive, roll clockwise-positive,
+    /// `R = R_roll R_pitch R_yaw`, as `facecap::face3d::Pose::from_euler`).
+    pub yaw: f32,
+    pub pitch: f32,
+    pub roll: f32,
+    pub camera: Intrinsics,
+    /// Identity coefficients `u` in the bilinear core's space.
+    pub identity: Vec<f32>,
+    /// Expression coefficients `e` in the bilinear core's space.
+    pub expression: Vec<f32>,
+    /// The non-neutral expression rows mixed into `e` and their weights.
+    pub expression_rows: Vec<(usize, f32)>,
+    pub extreme_expression: bool,
+    pub light: Light,
+    pub appearance: Appearance,
+    pub background_seed: u64,
+    pub occluders: Vec<Occluder>,
+    pub degradation: Degradation,
+    pub accessories: Accessories,
+}
+
+/// The result of rendering a shot.
+#[derive(Clone, Debug)]
+pub struct Render {
+    pub image: image::RgbImage,
+    /// The 68 ground-truth landmarks, 0-based pixels.
+    pub landmarks: Shape,
+    /// Per landmark: inside the image, not behind the mesh, not under an occluder.
+    pub visible: Vec<bool>,
+    /// The vertex each landmark sits on.
+    pub landmark_vertices: Vec<usize>,
+    /// Camera-space z per pixel, row-major; `+inf` on the background. Includes accessories and
+    /// occluders.
+    pub depth: Vec<f32>,
+    /// Material seen at each pixel before occluders (`None` on the background).
+    pub materials: Vec<Option<Material>>,
+    /// Pixels covered by an occluder.
+    pub occluded: Vec<bool>,
+    /// The model's vertices in camera space (no accessories).
+    pub mesh_camera: Vec<[f32; 3]>,
+    pub params: SceneParams,
+}
+
+impl Render {
+    pub fn width(&self) -> usize {
+        self.params.width as usize
+    }
+
+    pub fn height(&self) -> usize {
+        self.params.height as usize
+    }
+
+    /// Whether any landmark is hidden by an occluder.
+    pub fn is_occluded(&self) -> bool {
+        !self.params.occluders.is_empty()
+    }
+}
+
+fn uniform<R: Rng>(rng: &mut R, r: [f32; 2]) -> f32 {
+    if r[1] > r[0] {
+        rng.gen_range(r[0]..r[1])
+    } else {
+        r[0]
+    }
+}
+
+/// `R = R_roll R_pitch R_yaw` with the axis conventions of `facecap::face3d::Pose::from_euler`.
+pub fn rotation_from_euler(yaw_deg: f32, pitch_deg: f32, roll_deg: f32) -> Rotation3<f32> {
+    Rotation3::from_axis_angle(&Vector3::z_axis(), roll_deg.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), -pitch_deg.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), -yaw_deg.to_radians())
+}
+
+fn rows(r: &Rotation3<f32>) -> [[f32; 3]; 3] {
+    let m = r.matrix();
+    [0, 1, 2].map(|i| [m[(i, 0)], m[(i, 1)], m[(i, 2)]])
+}
+
+/// Applies `X = R V + t`.
+pub fn to_camera(rotation: &[[f32; 3]; 3], t: &[f32; 3], v: [f32; 3]) -> [f32; 3] {
+    [0, 1, 2].map(|i| render::dot(rotation[i], v) + t[i])
+}
+
+/// Samples `u`: a random convex mix of a few data identities plus a little Gaussian spread.
+fn sample_identity<R: Rng>(rng: &mut R, face: &dyn FaceSource, ranges: &SceneRanges) -> Vec<f32> {
+    let n_rows = face.n_identity_rows();
+    let k = ranges.identity_mix.clamp(1, n_rows.max(1));
+    let mut u = vec![0.0f32; face.n_id()];
+    let weights: Vec<f32> = (0..k).map(|_| -rng.gen_range(1e-6f32..1.0).ln()).collect();
+    let total: f32 = weights.iter().sum();
+    let mut spread = vec![0.0f32; face.n_id()];
+    for w in &weights {
+        let row = face.identity_row(rng.gen_range(0..n_rows));
+        for (i, r) in row.iter().enumerate() {
+            u[i] += w / total * r;
+            spread[i] = spread[i].max(r.abs());
+        }
+    }
+    let normal = rand_distr::StandardNormal;
+    for (ui, s) in u.iter_mut().zip(&spread) {
+        let g: f32 = rng.sample(normal);
+        *ui += ranges.identity_noise * s * g;
+    }
+    u
+}
+
+/// Samples `e`: the neutral row blended with up to `expression_mix` other rows.
+fn sample_expression<R: Rng>(
+    rng: &mut R,
+    face: &dyn FaceSource,
+    ranges: &SceneRanges,
+) -> (Vec<f32>, Vec<(usize, f32)>, bool) {
+    let neutral = face.expression_row(0);
+    let n_rows = face.n_expression_rows();
+    let mut mix = Vec::new();
+    if n_rows > 1 && ranges.expression_mix > 0 {
+        let n = rng.gen_range(1..=ranges.expression_mix);
+        // Squaring skews towards mild expressions, as in real photo collections.
+        let total = ranges.expression_max * rng.gen_range(0.0f32..1.0).sqrt();
+        let mut left = total;
+        for k in 0..n {
+            let w = if k + 1 == n {
+                left
+            } else {
+                rng.gen_range(0.0..=left)
+            };
+            left -= w;
+            mix.push((rng.gen_range(1..n_rows), w));
+        }
+    }
+    let mut e = neutral.clone();
+    for &(j, w) in &mix {
+        let row = face.expression_row(j);
+        for i in 0..e.len() {
+            e[i] += w * (row[i] - neutral[i]);
+        }
+    }
+    let strongest = mix.iter().map(|m| m.1).fold(0.0f32, f32::max);
+    (e, mix, strongest > ranges.extreme_threshold)
+}
+
+/// Samples every parameter of shot `seed`.
+pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> SceneParams {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (w, h) = (ranges.width, ranges.height);
+    let identity = sample_identity(&mut rng, face, ranges);
+    let (expression, expression_rows, extreme_expression) = sample_expression(&mut rng, face, ranges);
+    let yaw = uniform(&mut rng, ranges.yaw_deg);
+    let pitch = uniform(&mut rng, ranges.pitch_deg);
+    let roll = uniform(&mut rng, ranges.roll_deg);
+    let fov = uniform(&mut rng, ranges.fov_deg);
+    let focal = 0.5 * w as f32 / (0.5 * fov.to_radians()).tan();
+    let mut camera = Intrinsics::centred(focal, w, h);
+    camera.cx += ranges.principal_jitter * w as f32 * rng.gen_range(-1.0f32..1.0);
+    camera.cy += ranges.principal_jitter * w as f32 * rng.gen_range(-1.0f32..1.0);
+    camera.k1 = uniform(&mut rng, ranges.k1);
+    camera.k2 = uniform(&mut rng, ranges.k2);
+    let rotation = rows(&rotation_from_euler(yaw, pitch, roll));
+    // Place the face: its width sets the distance, its centre lands near the image centre.
+    let verts = face.mesh(&identity, &expression);
+    let (lo, hi) = bounds(&verts);
+    let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let face_width = (hi[0] - lo[0]).max(1e-3);
+    let fraction = uniform(&mut rng, ranges.face_fraction);
+    let z = focal * face_width / (fraction * w as f32);
+    let target = [
+        0.5 * (w as f32 - 1.0) + ranges.centre_jitter * w as f32 * rng.gen_range(-1.0f32..1.0),
+        0.5 * (h as f32 - 1.0) + ranges.centre_jitter * w as f32 * rng.gen_range(-1.0f32..1.0),
+    ];
+    let rc = to_camera(&rotation, &[0.0; 3], centre);
+    let translation = [
+        (target[0] - camera.cx) / focal * z - rc[0],
+        (target[1] - camera.cy) / focal * z - rc[1],
+        z - rc[2],
+    ];
+    let light = Light::sample(&mut rng, ranges.specular);
+    let appearance = Appearance::sample(&mut rng);
+    let background_seed = rng.gen();
+    let degradation = Degradation {
+        blur_sigma: if rng.gen_bool(ranges.blur_probability.clamp(0.0, 1.0) as f64) {
+            uniform(&mut rng, ranges.blur_sigma)
+        } else {
+            0.0
+        },
+        noise_sigma: uniform(&mut rng, ranges.noise_sigma),
+        jpeg_quality: rng
+            .gen_bool(ranges.jpeg_probability.clamp(0.0, 1.0) as f64)
+            .then(|| {
+                rng.gen_range(ranges.jpeg_quality[0]..=ranges.jpeg_quality[1].max(ranges.jpeg_quality[0]))
+            }),
+    };
+    let mut params = SceneParams {
+        seed,
+        width: w,
+        height: h,
+        rotation,
+        translation,
+        yaw,
+        pitch,
+        roll,
+        camera,
+        identity,
+        expression,
+        expression_rows,
+        extreme_expression,
+        light,
+        appearance,
+        background_seed,
+        occluders: Vec::new(),
+        degradation,
+        accessories: Accessories::default(),
+    };
+    if ranges.max_occluders > 0 && rng.gen_bool(ranges.occluder_probability.clamp(0.0, 1.0) as f64) {
+        let n = rng.gen_range(1..=ranges.max_occluders);
+        params.occluders = sample_occluders(&mut rng, face, &verts, &params, n, face_width);
+    }
+    params
+}
+
+fn bounds(v: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in v {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
+/// Occluders placed over a random inner landmark (an eye, the nose, the mouth) so they hide
+/// some of the face, and in front of its nearest point.
+fn sample_occluders<R: Rng>(
+    rng: &mut R,
+    face: &dyn FaceSource,
+    verts: &[[f32; 3]],
+    params: &SceneParams,
+    n: usize,
+    face_width: f32,
+) -> Vec<Occluder> {
+    let cam: Vec<[f32; 3]> = verts
+        .iter()
+        .map(|&v| to_camera(&params.rotation, &params.translation, v))
+        .collect();
+    let project = |i: usize| params.camera.project(cam[i]).unwrap_or([f32::NAN; 2]);
+    let lm = face.landmark_vertices(&project);
+    let z_min = cam.iter().map(|p| p[2]).fold(f32::INFINITY, f32::min);
+    let face_px = params.camera.fx * face_width / (z_min + 0.5 * face_width);
+    (0..n)
+        .map(|_| {
+            let anchor = project(lm[rng.gen_range(17..lm.len().max(18)).min(lm.len() - 1)]);
+            let jitter = 0.15 * face_px;
+            let c = [
+                anchor[0] + rng.gen_range(-jitter..jitter),
+                anchor[1] + rng.gen_range(-jitter..jitter),
+            ];
+            let hand = rng.gen_bool(0.6);
+            let shape = if hand {
+                OccluderShape::Hand {
+                    centre: c,
+                    scale: face_px * rng.gen_range(0.3..0.5),
+                    angle: rng.gen_range(-2.5f32..2.5),
+                }
+            } else {
+                let a = rng.gen_range(0.0f32..std::f32::consts::PI);
+                let len = face_px * rng.gen_range(0.5..1.4);
+                let d = [a.cos() * len, a.sin() * len];
+                OccluderShape::Bar {
+                    a: [c[0] - d[0], c[1] - d[1]],
+                    b: [c[0] + d[0], c[1] + d[1]],
+                    half_width: face_px * rng.gen_range(0.03..0.09),
+                }
+            };
+            let colour = if hand {
+                let a = Appearance::sample(rng);
+                a.skin.map(|v| v * 0.95)
+            } else {
+                [
+                    rng.gen_range(0.02..0.8),
+                    rng.gen_range(0.02..0.8),
+                    rng.gen_range(0.02..0.8),
+                ]
+            };
+            Occluder {
+                shape,
+                colour,
+                depth: (z_min - rng.gen_range(0.1f32..0.6) * face_width).max(1.0),
+            }
+        })
+        .collect()
+}
+
+/// Draws the shot. `extra` is geometry outside the model (accessories) in camera space; it is
+/// drawn and enters the depth map and visibility test but not the landmarks.
+pub fn render(
+    face: &dyn FaceSource,
+    params: &SceneParams,
+    extra: Option<&RenderMesh>,
+    ranges: &SceneRanges,
+) -> facecap::Result<Render> {
+    let (w, h) = (params.width as usize, params.height as usize);
+    let verts = face.mesh(&params.identity, &params.expression);
+    let mesh_camera: Vec<[f32; 3]> = verts
+        .iter()
+        .map(|&v| to_camera(&params.rotation, &params.translation, v))
+        .collect();
+    let mut mesh = RenderMesh {
+        positions: mesh_camera.clone(),
+        triangles: face.triangles().to_vec(),
+        materials: face.materials().to_vec(),
+        texcoords: verts,
+    };
+    if let Some(extra) = extra {
+        mesh.append(extra);
+    }
+    let gb = raster::rasterize(&mesh, &params.camera, w, h, &RasterParams::default());
+    let mut canvas = Canvas::new(w, h, [0.0; 3]);
+    background::paint(params.background_seed, &mut canvas);
+    let normals = mesh.vertex_normals();
+    shade::shade(
+        &gb,
+        &shade::ShadeInputs {
+            mesh: &mesh,
+            normals: &normals,
+            appearance: &params.appearance,
+            light: &params.light,
+        },
+        &mut canvas,
+    );
+    let materials = shade::material_map(&gb, &mesh);
+    let surface_depth = gb.depth;
+    let mut depth = surface_depth.clone();
+    let occluded = occluder::paint(&params.occluders, &mut canvas, &mut depth);
+
+    let project = |i: usize| params.camera.project(mesh_camera[i]).unwrap_or([f32::NAN; 2]);
+    let landmark_vertices = face.landmark_vertices(&project);
+    let points: Vec<[f32; 2]> = landmark_vertices.iter().map(|&v| project(v)).collect();
+    let visible = landmark_vertices
+        .iter()
+        .zip(&points)
+        .map(|(&v, &p)| {
+            visible_at(
+                p,
+                mesh_camera[v][2],
+                &surface_depth,
+                &occluded,
+                w,
+                h,
+                ranges.visibility_tolerance,
+            )
+        })
+        .collect();
+
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0xD1B5_4A32_D192_ED03);
+    degrade::gaussian_blur(&mut canvas, params.degradation.blur_sigma);
+    degrade::sensor_noise(&mut canvas, params.degradation.noise_sigma, &mut rng);
+    let mut image = canvas.to_rgb8();
+    if let Some(q) = params.degradation.jpeg_quality {
+        image = degrade::jpeg_round_trip(&image, q)?;
+    }
+    Ok(Render {
+        image,
+        landmarks: Shape::from_points(&points),
+        visible,
+        landmark_vertices,
+        depth,
+        materials,
+        occluded,
+        mesh_camera,
+        params: params.clone(),
+    })
+}
+
+/// A landmark at pixel `p` and depth `z` is visible when it is inside the image, no occluder
+/// covers its pixel, and the farthest surface in its 3x3 neighbourhood is not in front of it
+/// (the farthest, so that silhouette points next to the background count as seen).
+pub fn visible_at(
+    p: [f32; 2],
+    z: f32,
+    depth: &[f32],
+    occluded: &[bool],
+    w: usize,
+    h: usize,
+    tolerance: f32,
+) -> bool {
+    if !(p[0].is_finite() && p[1].is_finite()) {
+        return false;
+    }
+    let (x, y) = (p[0].round(), p[1].round());
+    if x < 0.0 || y < 0.0 || x > (w - 1) as f32 || y > (h - 1) as f32 {
+        return false;
+    }
+    let (x, y) = (x as usize, y as usize);
+    if occluded[y * w + x] {
+        return false;
+    }
+    let mut farthest = f32::NEG_INFINITY;
+    for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+        for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
+            farthest = farthest.max(depth[yy * w + xx]);
+        }
+    }
+    farthest >= z - tolerance
+}
+
+/// The subset tags of 300-W: `common` = |yaw| <= 30 and no occluder; `challenging` =
+/// |yaw| > 45, occluded, or an extreme expression. A shot may be neither (it is in "full").
+pub fn subset_tags(yaw_deg: f32, occluded: bool, extreme_expression: bool) -> Vec<&'static str> {
+    let mut tags = Vec::new();
+    if yaw_deg.abs() <= 30.0 && !occluded {
+        tags.push("common");
+    }
+    if yaw_deg.abs() > 45.0 || occluded || extreme_expression {
+        tags.push("challenging");
+    }
+    tags
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subset_rule() {
+        assert_eq!(subset_tags(10.0, false, false), vec!["common"]);
+        assert_eq!(subset_tags(-30.0, false, false), vec!["common"]);
+        assert_eq!(subset_tags(10.0, false, true), vec!["common", "challenging"]);
+        assert_eq!(subset_tags(10.0, true, false), vec!["challenging"]);
+        assert_eq!(subset_tags(40.0, false, false), Vec::<&str>::new());
+        assert_eq!(subset_tags(-46.0, false, false), vec!["challenging"]);
+    }
+
+    #[test]
+    fn euler_rotation_is_orthonormal_and_yaw_moves_the_nose_to_image_right() {
+        let r = rows(&rotation_from_euler(30.0, -12.0, 7.0));
+        for i in 0..3 {
+            for j in 0..3 {
+                let d = render::dot(r[i], r[j]);
+                assert!((d - if i == j { 1.0 } else { 0.0 }).abs() < 1e-5);
+            }
+        }
+        // The nose tip points to -z in model space; a positive yaw moves it to +x.
+        let nose = to_camera(
+            &rows(&rotation_from_euler(30.0, 0.0, 0.0)),
+            &[0.0; 3],
+            [0.0, 0.0, -1.0],
+        );
+        assert!(nose[0] > 0.4);
+    }
+}
