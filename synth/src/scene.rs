@@ -8,9 +8,10 @@
 pub mod test_head;
 
 use crate::render::{
-    self, background, degrade, occluder, raster, shade, Appearance, Canvas, Intrinsics, Light, Material,
+    self, background, degrade, occluder, raster, shade, Appearance, Camera, Canvas, Light, Material,
     Occluder, OccluderShape, RasterParams, RenderMesh,
 };
+use facecap::face3d::Pose;
 use facecap::Shape;
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -137,7 +138,7 @@ pub struct SceneParams {
     pub yaw: f32,
     pub pitch: f32,
     pub roll: f32,
-    pub camera: Intrinsics,
+    pub camera: Camera,
     /// Identity coefficients `u` in the bilinear core's space.
     pub identity: Vec<f32>,
     /// Expression coefficients `e` in the bilinear core's space.
@@ -198,11 +199,10 @@ fn uniform<R: Rng>(rng: &mut R, r: [f32; 2]) -> f32 {
     }
 }
 
-/// `R = R_roll R_pitch R_yaw` with the axis conventions of `facecap::face3d::Pose::from_euler`.
+/// The rotation of `facecap::face3d::Pose::from_euler` (`R = R_roll R_pitch R_yaw`), so the
+/// recorded angles mean what the fitter's angles mean.
 pub fn rotation_from_euler(yaw_deg: f32, pitch_deg: f32, roll_deg: f32) -> Rotation3<f32> {
-    Rotation3::from_axis_angle(&Vector3::z_axis(), roll_deg.to_radians())
-        * Rotation3::from_axis_angle(&Vector3::x_axis(), -pitch_deg.to_radians())
-        * Rotation3::from_axis_angle(&Vector3::y_axis(), -yaw_deg.to_radians())
+    Pose::from_euler(yaw_deg, pitch_deg, roll_deg, Vector3::zeros()).rotation
 }
 
 fn rows(r: &Rotation3<f32>) -> [[f32; 3]; 3] {
@@ -284,7 +284,7 @@ pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> ScenePa
     let roll = uniform(&mut rng, ranges.roll_deg);
     let fov = uniform(&mut rng, ranges.fov_deg);
     let focal = 0.5 * w as f32 / (0.5 * fov.to_radians()).tan();
-    let mut camera = Intrinsics::centred(focal, w, h);
+    let mut camera = Camera::pinhole(focal, w, h);
     camera.cx += ranges.principal_jitter * w as f32 * rng.gen_range(-1.0f32..1.0);
     camera.cy += ranges.principal_jitter * w as f32 * rng.gen_range(-1.0f32..1.0);
     camera.k1 = uniform(&mut rng, ranges.k1);
@@ -377,7 +377,7 @@ fn sample_occluders<R: Rng>(
         .iter()
         .map(|&v| to_camera(&params.rotation, &params.translation, v))
         .collect();
-    let project = |i: usize| params.camera.project(cam[i]).unwrap_or([f32::NAN; 2]);
+    let project = |i: usize| params.camera.project_checked(cam[i]).unwrap_or([f32::NAN; 2]);
     let lm = face.landmark_vertices(&project);
     let z_min = cam.iter().map(|p| p[2]).fold(f32::INFINITY, f32::min);
     let face_px = params.camera.fx * face_width / (z_min + 0.5 * face_width);
@@ -467,7 +467,12 @@ pub fn render(
     let mut depth = surface_depth.clone();
     let occluded = occluder::paint(&params.occluders, &mut canvas, &mut depth);
 
-    let project = |i: usize| params.camera.project(mesh_camera[i]).unwrap_or([f32::NAN; 2]);
+    let project = |i: usize| {
+        params
+            .camera
+            .project_checked(mesh_camera[i])
+            .unwrap_or([f32::NAN; 2])
+    };
     let landmark_vertices = face.landmark_vertices(&project);
     let points: Vec<[f32; 2]> = landmark_vertices.iter().map(|&v| project(v)).collect();
     let visible = landmark_vertices

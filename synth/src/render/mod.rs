@@ -7,7 +7,6 @@
 
 pub mod albedo;
 pub mod background;
-pub mod camera;
 pub mod degrade;
 pub mod lighting;
 pub mod noise;
@@ -17,7 +16,7 @@ pub mod raster;
 pub mod shade;
 
 pub use albedo::{Appearance, Material};
-pub use camera::Intrinsics;
+pub use facecap::face3d::Camera;
 pub use lighting::Light;
 pub use occluder::{Occluder, OccluderShape};
 pub use raster::{Cull, GBuffer, RasterParams, NO_TRIANGLE};

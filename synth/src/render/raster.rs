@@ -2,8 +2,8 @@
 //! band triangles are drawn in index order with a strict depth test, so the result does not
 //! depend on the thread count.
 
-use super::camera::Intrinsics;
 use super::{cross, dot, sub, RenderMesh};
+use facecap::face3d::Camera;
 use rayon::prelude::*;
 
 /// Marks a pixel that no triangle covers.
@@ -153,7 +153,7 @@ fn setup(
 /// Rasterises `mesh` (positions in camera space) into a `width x height` G-buffer.
 pub fn rasterize(
     mesh: &RenderMesh,
-    cam: &Intrinsics,
+    cam: &Camera,
     width: usize,
     height: usize,
     params: &RasterParams,
@@ -162,7 +162,7 @@ pub fn rasterize(
     if width == 0 || height == 0 {
         return gb;
     }
-    let screen: Vec<Option<[f32; 2]>> = mesh.positions.iter().map(|&q| cam.project(q)).collect();
+    let screen: Vec<Option<[f32; 2]>> = mesh.positions.iter().map(|&q| cam.project_checked(q)).collect();
     let setups: Vec<Option<Setup>> = mesh
         .triangles
         .iter()
@@ -259,8 +259,8 @@ mod tests {
     }
 
     /// A camera with focal length = depth maps camera-space units 1:1 onto pixels at that depth.
-    fn unit_cam(z: f32) -> Intrinsics {
-        Intrinsics {
+    fn unit_cam(z: f32) -> Camera {
+        Camera {
             fx: z,
             fy: z,
             cx: 0.0,
@@ -336,7 +336,7 @@ mod tests {
     #[test]
     fn perspective_correct_depth_on_a_tilted_plane() {
         // Plane z = 100 + 0.5 x through a real pinhole; depth at each pixel must satisfy the plane.
-        let cam = Intrinsics::centred(80.0, 64, 64);
+        let cam = Camera::pinhole(80.0, 64, 64);
         let corners = [[-40.0f32, -40.0], [40.0, -40.0], [40.0, 40.0], [-40.0, 40.0]];
         let pos: Vec<[f32; 3]> = corners.iter().map(|c| [c[0], c[1], 100.0 + 0.5 * c[0]]).collect();
         let m = mesh(pos, vec![[0, 1, 2], [0, 2, 3]]);
@@ -369,7 +369,7 @@ mod tests {
     fn nearer_triangle_wins_and_back_faces_are_culled() {
         let z_far = 200.0;
         let z_near = 100.0;
-        let cam = Intrinsics::centred(100.0, 32, 32);
+        let cam = Camera::pinhole(100.0, 32, 32);
         // Far square facing the camera (counter-clockwise seen from the camera in y-down space).
         let s = |z: f32, h: f32| vec![[-h, -h, z], [-h, h, z], [h, h, z], [h, -h, z]];
         let mut pos = s(z_far, 20.0);
@@ -388,7 +388,7 @@ mod tests {
 
     #[test]
     fn triangles_crossing_the_near_plane_are_skipped() {
-        let cam = Intrinsics::centred(100.0, 32, 32);
+        let cam = Camera::pinhole(100.0, 32, 32);
         let m = mesh(
             vec![[-10.0, -10.0, 0.5], [10.0, -10.0, 50.0], [0.0, 10.0, 50.0]],
             vec![[0, 1, 2]],
@@ -408,7 +408,7 @@ mod tests {
 
     #[test]
     fn barycentrics_reproduce_the_surface_point() {
-        let cam = Intrinsics::centred(120.0, 48, 48);
+        let cam = Camera::pinhole(120.0, 48, 48);
         let v = vec![[-30.0, -25.0, 90.0], [35.0, -10.0, 140.0], [-5.0, 30.0, 110.0]];
         let m = mesh(v.clone(), vec![[0, 1, 2]]);
         let gb = rasterize(
@@ -432,7 +432,7 @@ mod tests {
                 let p: Vec<f32> = (0..3)
                     .map(|k| b[0] * v[0][k] + b[1] * v[1][k] + b[2] * v[2][k])
                     .collect();
-                let q = cam.project([p[0], p[1], p[2]]).unwrap_or([f32::NAN; 2]);
+                let q = cam.project_checked([p[0], p[1], p[2]]).unwrap_or([f32::NAN; 2]);
                 assert!((q[0] - x as f32).abs() < 1e-2 && (q[1] - y as f32).abs() < 1e-2);
                 assert!((p[2] - gb.depth[i]).abs() < 1e-2);
                 n += 1;

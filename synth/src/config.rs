@@ -1,0 +1,444 @@
+//! `facesynth` configuration files: TOML with every key documented in `configs/synth-*.toml`,
+//! unknown keys rejected, and every value checked (naming its key) before any work starts.
+
+use crate::scene::SceneRanges;
+use facecap::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Which face the shots are rendered from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaceKind {
+    /// The procedural morphable model (bilinear core); what datasets are for.
+    Morphable,
+    /// The ellipsoid stand-in head (smoke tests of the pipeline only).
+    TestHead,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DatasetSection {
+    pub train: usize,
+    pub test: usize,
+    pub size: u32,
+    pub seed: u64,
+    pub face: FaceKind,
+    pub model_seed: u64,
+    pub model_identities: usize,
+    pub model_expressions: usize,
+    pub bbox_jitter: f32,
+}
+
+impl Default for DatasetSection {
+    fn default() -> Self {
+        DatasetSection {
+            train: 200,
+            test: 100,
+            size: 256,
+            seed: 1,
+            face: FaceKind::Morphable,
+            model_seed: 7,
+            model_identities: 50,
+            model_expressions: 25,
+            bbox_jitter: 0.05,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PoseSection {
+    pub yaw: [f32; 2],
+    pub pitch: [f32; 2],
+    pub roll: [f32; 2],
+}
+
+impl Default for PoseSection {
+    fn default() -> Self {
+        let r = SceneRanges::default();
+        PoseSection {
+            yaw: r.yaw_deg,
+            pitch: r.pitch_deg,
+            roll: r.roll_deg,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraSection {
+    pub fov: [f32; 2],
+    pub k1: [f32; 2],
+    pub k2: [f32; 2],
+    pub principal_jitter: f32,
+    pub face_fraction: [f32; 2],
+    pub centre_jitter: f32,
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        let r = SceneRanges::default();
+        CameraSection {
+            fov: r.fov_deg,
+            k1: r.k1,
+            k2: r.k2,
+            principal_jitter: r.principal_jitter,
+            face_fraction: r.face_fraction,
+            centre_jitter: r.centre_jitter,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FaceSection {
+    pub identity_mix: usize,
+    pub identity_noise: f32,
+    pub expression_max: f32,
+    pub expression_mix: usize,
+    pub extreme_threshold: f32,
+    pub specular: bool,
+    pub visibility_tolerance: f32,
+}
+
+impl Default for FaceSection {
+    fn default() -> Self {
+        let r = SceneRanges::default();
+        FaceSection {
+            identity_mix: r.identity_mix,
+            identity_noise: r.identity_noise,
+            expression_max: r.expression_max,
+            expression_mix: r.expression_mix,
+            extreme_threshold: r.extreme_threshold,
+            specular: r.specular,
+            visibility_tolerance: r.visibility_tolerance,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OcclusionSection {
+    pub probability: f32,
+    pub max_count: usize,
+}
+
+impl Default for OcclusionSection {
+    fn default() -> Self {
+        let r = SceneRanges::default();
+        OcclusionSection {
+            probability: r.occluder_probability,
+            max_count: r.max_occluders,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DegradeSection {
+    pub blur_probability: f32,
+    pub blur_sigma: [f32; 2],
+    pub noise_sigma: [f32; 2],
+    pub jpeg_probability: f32,
+    pub jpeg_quality: [u8; 2],
+}
+
+impl Default for DegradeSection {
+    fn default() -> Self {
+        let r = SceneRanges::default();
+        DegradeSection {
+            blur_probability: r.blur_probability,
+            blur_sigma: r.blur_sigma,
+            noise_sigma: r.noise_sigma,
+            jpeg_probability: r.jpeg_probability,
+            jpeg_quality: r.jpeg_quality,
+        }
+    }
+}
+
+/// How the video's depth ground truth is stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepthFormat {
+    /// 16-bit grey PNG, millimetres, 0 on the background.
+    Png16,
+    /// Little-endian f32 per pixel, row-major, `+inf` on the background.
+    RawF32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VideoSection {
+    pub frames: usize,
+    pub fps: f32,
+    pub seed: u64,
+    pub yaw_amplitude: f32,
+    pub pitch_amplitude: f32,
+    pub roll_amplitude: f32,
+    /// Largest weight of each animated expression row.
+    pub expression_amplitude: f32,
+    /// Number of expression rows animated together.
+    pub expressions: usize,
+    /// Slowest and fastest component of the trajectories, cycles per 100 frames.
+    pub cycles_per_100_frames: [f32; 2],
+    pub glasses: bool,
+    pub fringe: bool,
+    pub depth: DepthFormat,
+}
+
+impl Default for VideoSection {
+    fn default() -> Self {
+        VideoSection {
+            frames: 120,
+            fps: 30.0,
+            seed: 1,
+            yaw_amplitude: 35.0,
+            pitch_amplitude: 12.0,
+            roll_amplitude: 8.0,
+            expression_amplitude: 0.9,
+            expressions: 3,
+            cycles_per_100_frames: [0.3, 1.5],
+            glasses: true,
+            fringe: true,
+            depth: DepthFormat::Png16,
+        }
+    }
+}
+
+/// A whole `facesynth` config file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SynthConfig {
+    pub dataset: DatasetSection,
+    pub pose: PoseSection,
+    pub camera: CameraSection,
+    pub face: FaceSection,
+    pub occlusion: OcclusionSection,
+    pub degrade: DegradeSection,
+    pub video: VideoSection,
+}
+
+/// The key (`section.name`) on the line holding byte `offset` of `text`.
+fn key_at(text: &str, offset: usize) -> (usize, String) {
+    let offset = offset.min(text.len());
+    let line_no = text[..offset].matches('\n').count() + 1;
+    let mut section = String::new();
+    let mut key = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if i + 1 > line_no {
+            break;
+        }
+        if t.starts_with('[') {
+            section = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            key.clear();
+        }
+        if i + 1 == line_no {
+            key = t.split('=').next().unwrap_or("").trim().to_string();
+        }
+    }
+    let full = match (section.is_empty(), key.is_empty() || key.starts_with('[')) {
+        (_, true) => section,
+        (true, false) => key,
+        (false, false) => format!("{section}.{key}"),
+    };
+    (line_no, full)
+}
+
+impl SynthConfig {
+    /// Parses TOML text; `path` is only used in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        toml::from_str(text).map_err(|e| {
+            let msg = e.message().to_string();
+            // serde names an unknown key in backticks; otherwise find it from the error span.
+            let (line, at_span) = e
+                .span()
+                .map(|s| key_at(text, s.start))
+                .unwrap_or((0, String::new()));
+            let key = if msg.starts_with("unknown field") {
+                let named = msg.split('`').nth(1).unwrap_or("").to_string();
+                match at_span.rsplit_once('.') {
+                    Some((section, _)) => format!("{section}.{named}"),
+                    None if at_span.is_empty() || at_span == named => named,
+                    None => format!("{at_span}.{named}"),
+                }
+            } else {
+                at_span
+            };
+            Error::Config {
+                path: path.to_path_buf(),
+                key,
+                msg: format!("line {line}: {msg}"),
+            }
+        })
+    }
+
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&text, path)
+    }
+
+    /// Checks every value and returns the scene ranges for images of `size` pixels.
+    pub fn check(&self, path: &Path) -> Result<SceneRanges> {
+        let bad = |key: &str, msg: String| Error::Config {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            msg,
+        };
+        let range = |key: &str, r: [f32; 2], lo: f32, hi: f32| -> Result<()> {
+            if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] || r[0] < lo || r[1] > hi {
+                return Err(bad(
+                    key,
+                    format!(
+                        "[{}, {}] must be an ordered range within [{lo}, {hi}]",
+                        r[0], r[1]
+                    ),
+                ));
+            }
+            Ok(())
+        };
+        let within = |key: &str, v: f32, lo: f32, hi: f32| -> Result<()> {
+            if !v.is_finite() || v < lo || v > hi {
+                return Err(bad(key, format!("{v} must be within [{lo}, {hi}]")));
+            }
+            Ok(())
+        };
+        let d = &self.dataset;
+        if !(32..=4096).contains(&d.size) {
+            return Err(bad(
+                "dataset.size",
+                format!("{} must be within [32, 4096] pixels", d.size),
+            ));
+        }
+        if d.train + d.test == 0 {
+            return Err(bad("dataset.train", "train + test must be at least 1".into()));
+        }
+        if d.model_identities < 2 || d.model_expressions < 2 {
+            return Err(bad(
+                "dataset.model_identities",
+                "the model needs at least 2 identities and 2 expressions".into(),
+            ));
+        }
+        within("dataset.bbox_jitter", d.bbox_jitter, 0.0, 0.5)?;
+        range("pose.yaw", self.pose.yaw, -90.0, 90.0)?;
+        range("pose.pitch", self.pose.pitch, -60.0, 60.0)?;
+        range("pose.roll", self.pose.roll, -90.0, 90.0)?;
+        let c = &self.camera;
+        range("camera.fov", c.fov, 5.0, 120.0)?;
+        range("camera.k1", c.k1, -0.5, 0.5)?;
+        range("camera.k2", c.k2, -0.5, 0.5)?;
+        within("camera.principal_jitter", c.principal_jitter, 0.0, 0.2)?;
+        range("camera.face_fraction", c.face_fraction, 0.05, 1.0)?;
+        within("camera.centre_jitter", c.centre_jitter, 0.0, 0.3)?;
+        let f = &self.face;
+        if f.identity_mix == 0 {
+            return Err(bad("face.identity_mix", "must be at least 1".into()));
+        }
+        within("face.identity_noise", f.identity_noise, 0.0, 1.0)?;
+        within("face.expression_max", f.expression_max, 0.0, 2.0)?;
+        within("face.extreme_threshold", f.extreme_threshold, 0.0, 2.0)?;
+        within("face.visibility_tolerance", f.visibility_tolerance, 0.0, 100.0)?;
+        within("occlusion.probability", self.occlusion.probability, 0.0, 1.0)?;
+        if self.occlusion.max_count > 8 {
+            return Err(bad(
+                "occlusion.max_count",
+                format!("{} must be at most 8", self.occlusion.max_count),
+            ));
+        }
+        let g = &self.degrade;
+        within("degrade.blur_probability", g.blur_probability, 0.0, 1.0)?;
+        range("degrade.blur_sigma", g.blur_sigma, 0.0, 10.0)?;
+        range("degrade.noise_sigma", g.noise_sigma, 0.0, 0.5)?;
+        within("degrade.jpeg_probability", g.jpeg_probability, 0.0, 1.0)?;
+        let q = g.jpeg_quality;
+        if q[0] < 1 || q[1] > 100 || q[0] > q[1] {
+            return Err(bad(
+                "degrade.jpeg_quality",
+                format!("[{}, {}] must be an ordered range within [1, 100]", q[0], q[1]),
+            ));
+        }
+        let v = &self.video;
+        if v.frames == 0 {
+            return Err(bad("video.frames", "must be at least 1".into()));
+        }
+        within("video.fps", v.fps, 1.0, 1000.0)?;
+        within("video.yaw_amplitude", v.yaw_amplitude, 0.0, 90.0)?;
+        within("video.pitch_amplitude", v.pitch_amplitude, 0.0, 60.0)?;
+        within("video.roll_amplitude", v.roll_amplitude, 0.0, 90.0)?;
+        within("video.expression_amplitude", v.expression_amplitude, 0.0, 2.0)?;
+        range("video.cycles_per_100_frames", v.cycles_per_100_frames, 0.0, 50.0)?;
+        Ok(SceneRanges {
+            width: d.size,
+            height: d.size,
+            yaw_deg: self.pose.yaw,
+            pitch_deg: self.pose.pitch,
+            roll_deg: self.pose.roll,
+            fov_deg: c.fov,
+            k1: c.k1,
+            k2: c.k2,
+            principal_jitter: c.principal_jitter,
+            face_fraction: c.face_fraction,
+            centre_jitter: c.centre_jitter,
+            identity_mix: f.identity_mix,
+            identity_noise: f.identity_noise,
+            expression_max: f.expression_max,
+            expression_mix: f.expression_mix,
+            extreme_threshold: f.extreme_threshold,
+            specular: f.specular,
+            occluder_probability: self.occlusion.probability,
+            max_occluders: self.occlusion.max_count,
+            blur_probability: g.blur_probability,
+            blur_sigma: g.blur_sigma,
+            noise_sigma: g.noise_sigma,
+            jpeg_probability: g.jpeg_probability,
+            jpeg_quality: g.jpeg_quality,
+            visibility_tolerance: f.visibility_tolerance,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key_of(err: Error) -> String {
+        match err {
+            Error::Config { key, .. } => key,
+            other => format!("not a config error: {other}"),
+        }
+    }
+
+    #[test]
+    fn unknown_keys_are_named_with_their_section() {
+        let p = Path::new("x.toml");
+        let e = SynthConfig::parse("[dataset]\ntrain = 3\nbogus = 1\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("dataset.bogus"));
+        let e = SynthConfig::parse("[nosuch]\na = 1\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("nosuch"));
+    }
+
+    #[test]
+    fn wrong_types_and_bad_ranges_name_the_key() {
+        let p = Path::new("x.toml");
+        let e = SynthConfig::parse("[pose]\nyaw = \"wide\"\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("pose.yaw"));
+        let c = SynthConfig::parse("[pose]\nyaw = [40, -40]\n", p).unwrap_or_default();
+        assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("pose.yaw"));
+        let c = SynthConfig::parse("[degrade]\njpeg_quality = [0, 90]\n", p).unwrap_or_default();
+        assert_eq!(
+            c.check(p).err().map(key_of).as_deref(),
+            Some("degrade.jpeg_quality")
+        );
+        let c = SynthConfig::parse("[dataset]\nsize = 8\n", p).unwrap_or_default();
+        assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("dataset.size"));
+    }
+
+    #[test]
+    fn defaults_are_valid_and_sections_map_onto_the_ranges() {
+        let p = Path::new("x.toml");
+        let c = SynthConfig::parse("[dataset]\nsize = 128\n[pose]\nyaw = [-10, 20]\n", p).unwrap_or_default();
+        let r = c.check(p).unwrap_or_default();
+        assert_eq!((r.width, r.yaw_deg), (128, [-10.0, 20.0]));
+    }
+}
