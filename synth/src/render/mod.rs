@@ -5,6 +5,7 @@
 //! the face model's units (millimetres). Pixels follow facecap's convention: 0-based, the centre
 //! of the top-left pixel is (0, 0).
 
+pub mod accessories;
 pub mod albedo;
 pub mod background;
 pub mod degrade;

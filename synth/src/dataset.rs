@@ -1,0 +1,194 @@
+//! 300-W-style synthetic datasets: `trainset/` and `testset/` folders of PNG images with 1-based
+//! iBUG `.pts` files, a JSON sidecar per image (every scene parameter, the subset tags and a
+//! face-detector-like box), and a `manifest.csv` that `facecap::io::Dataset` reads.
+
+use crate::scene::{self, FaceSource, Render, SceneParams, SceneRanges};
+use facecap::io::atomic::{create_dir_all, write_atomic_bytes};
+use facecap::io::pts::write_pts;
+use facecap::{BBox, Error, Result};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A validated dataset job.
+#[derive(Clone, Debug)]
+pub struct DatasetSpec {
+    pub out: PathBuf,
+    pub train: usize,
+    pub test: usize,
+    pub seed: u64,
+    pub ranges: SceneRanges,
+    /// Face-detector-like box noise: centre shift and size change, as a fraction of the box.
+    pub bbox_jitter: f32,
+}
+
+/// The sidecar written beside each image.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Sidecar {
+    pub image: String,
+    pub split: String,
+    /// `common` / `challenging` (300-W rule, see `scene::subset_tags`) and always `full`.
+    pub subsets: Vec<String>,
+    /// Face box `[x, y, w, h]`, 0-based pixels.
+    pub bbox: [f32; 4],
+    /// Per landmark: visible (not self-occluded, not under an occluder, inside the image).
+    pub visible: Vec<bool>,
+    pub landmark_vertices: Vec<usize>,
+    pub params: SceneParams,
+}
+
+/// One row of `manifest.csv`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ManifestRow {
+    pub image: String,
+    pub pts: String,
+    pub split: String,
+    pub subsets: Vec<String>,
+    pub bbox: BBox,
+}
+
+/// The seed of image `index` of a dataset seeded `seed` (SplitMix64, so neighbours differ).
+pub fn image_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A face-detector-like square box: the landmarks' box enlarged, shifted and rescaled at random.
+pub fn detector_box(landmarks: &facecap::Shape, jitter: f32, seed: u64) -> BBox {
+    let tight = landmarks.bbox();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xB0B5);
+    let side = tight.width.max(tight.height) * 1.1 * (1.0 + jitter * rng.gen_range(-1.0f32..1.0));
+    let c = tight.centre();
+    let cx = c[0] + jitter * side * rng.gen_range(-1.0f32..1.0);
+    let cy = c[1] + jitter * side * rng.gen_range(-1.0f32..1.0);
+    BBox::new(cx - 0.5 * side, cy - 0.5 * side, side, side)
+}
+
+/// The subset tags of a rendered shot, `full` included.
+pub fn subsets_of(r: &Render) -> Vec<String> {
+    let mut tags: Vec<String> =
+        scene::subset_tags(r.params.yaw, r.is_occluded(), r.params.extreme_expression)
+            .into_iter()
+            .map(String::from)
+            .collect();
+    tags.push("full".into());
+    tags
+}
+
+/// PNG bytes of an image (fast compression: datasets are big, disks are cheap).
+pub fn png_bytes(img: &image::RgbImage, path: &Path) -> Result<Vec<u8>> {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    use image::ImageEncoder;
+    let mut buf = Vec::new();
+    PngEncoder::new_with_quality(&mut buf, CompressionType::Fast, FilterType::Sub)
+        .write_image(
+            img.as_raw(),
+            img.width(),
+            img.height(),
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| Error::Image {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
+    Ok(buf)
+}
+
+fn json_bytes<T: Serialize>(v: &T, path: &Path) -> Result<Vec<u8>> {
+    serde_json::to_vec_pretty(v).map_err(|e| Error::Dataset {
+        path: path.to_path_buf(),
+        msg: format!("cannot encode JSON: {e}"),
+    })
+}
+
+/// Renders and writes image `index` (its split is decided by `index < spec.train`).
+pub fn write_one(face: &dyn FaceSource, spec: &DatasetSpec, index: usize) -> Result<ManifestRow> {
+    let split = if index < spec.train { "train" } else { "test" };
+    let folder = if index < spec.train { "trainset" } else { "testset" };
+    let seed = image_seed(spec.seed, index);
+    let params = scene::sample(seed, face, &spec.ranges);
+    let r = scene::render(face, &params, None, &spec.ranges)?;
+    let stem = format!("synth_{index:05}");
+    let dir = spec.out.join(folder);
+    let png = dir.join(format!("{stem}.png"));
+    write_atomic_bytes(&png, &png_bytes(&r.image, &png)?)?;
+    write_pts(dir.join(format!("{stem}.pts")), &r.landmarks)?;
+    let bbox = detector_box(&r.landmarks, spec.bbox_jitter, seed);
+    let subsets = subsets_of(&r);
+    let image = format!("{folder}/{stem}.png");
+    let sidecar = Sidecar {
+        image: image.clone(),
+        split: split.into(),
+        subsets: subsets.clone(),
+        bbox: [bbox.x, bbox.y, bbox.width, bbox.height],
+        visible: r.visible,
+        landmark_vertices: r.landmark_vertices,
+        params: r.params,
+    };
+    let json = dir.join(format!("{stem}.json"));
+    write_atomic_bytes(&json, &json_bytes(&sidecar, &json)?)?;
+    Ok(ManifestRow {
+        image,
+        pts: format!("{folder}/{stem}.pts"),
+        split: split.into(),
+        subsets,
+        bbox,
+    })
+}
+
+/// The manifest as CSV text (columns of `facecap::io::manifest`).
+pub fn manifest_csv(rows: &[ManifestRow]) -> String {
+    let mut s = String::from("image,pts,split,subsets,x,y,w,h\n");
+    for r in rows {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{}\n",
+            r.image,
+            r.pts,
+            r.split,
+            r.subsets.join(";"),
+            r.bbox.x,
+            r.bbox.y,
+            r.bbox.width,
+            r.bbox.height
+        ));
+    }
+    s
+}
+
+/// Counts of what was written.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct DatasetSummary {
+    pub train: usize,
+    pub test: usize,
+    pub common: usize,
+    pub challenging: usize,
+}
+
+/// Renders the whole dataset in parallel (a progress bar unless quiet) and writes the manifest.
+pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSummary> {
+    create_dir_all(spec.out.join("trainset"))?;
+    create_dir_all(spec.out.join("testset"))?;
+    let total = spec.train + spec.test;
+    let bar = facecap::progress::bar(total as u64, "rendering faces");
+    let rows: Vec<ManifestRow> = (0..total)
+        .into_par_iter()
+        .map(|i| {
+            let row = write_one(face, spec, i);
+            bar.inc(1);
+            row
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    write_atomic_bytes(spec.out.join("manifest.csv"), manifest_csv(&rows).as_bytes())?;
+    let has = |r: &ManifestRow, t: &str| r.subsets.iter().any(|s| s == t);
+    Ok(DatasetSummary {
+        train: spec.train,
+        test: spec.test,
+        common: rows.iter().filter(|r| has(r, "common")).count(),
+        challenging: rows.iter().filter(|r| has(r, "challenging")).count(),
+    })
+}
