@@ -219,7 +219,7 @@ pub fn generate(face: &dyn FaceSource, spec: &VideoSpec) -> Result<usize> {
     still.occluder_probability = 0.0;
     still.expression_mix = 0;
     let base = scene::sample(spec.seed, face, &still);
-    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x7669_6465_6F);
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed ^ 0x0076_6964_656F);
     let n_rows = face.n_expression_rows();
     let expression_rows: Vec<usize> = (0..spec.expressions.min(n_rows.saturating_sub(1)))
         .map(|_| rng.gen_range(1..n_rows))
