@@ -1,1 +1,2 @@
 //! Shared helpers of the facecap command-line tools.
+pub mod facesynth;

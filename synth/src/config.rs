@@ -25,8 +25,8 @@ pub struct DatasetSection {
     pub seed: u64,
     pub face: FaceKind,
     pub model_seed: u64,
-    pub model_identities: usize,
-    pub model_expressions: usize,
+    pub n_id: usize,
+    pub n_exp: usize,
     pub bbox_jitter: f32,
 }
 
@@ -39,8 +39,8 @@ impl Default for DatasetSection {
             seed: 1,
             face: FaceKind::Morphable,
             model_seed: 7,
-            model_identities: 50,
-            model_expressions: 25,
+            n_id: 50,
+            n_exp: 25,
             bbox_jitter: 0.05,
         }
     }
@@ -314,10 +314,16 @@ impl SynthConfig {
         if d.train + d.test == 0 {
             return Err(bad("dataset.train", "train + test must be at least 1".into()));
         }
-        if d.model_identities < 2 || d.model_expressions < 2 {
+        if d.n_id < 2 {
             return Err(bad(
-                "dataset.model_identities",
-                "the model needs at least 2 identities and 2 expressions".into(),
+                "dataset.n_id",
+                format!("{} must be at least 2 identity knobs", d.n_id),
+            ));
+        }
+        if d.n_exp < 2 {
+            return Err(bad(
+                "dataset.n_exp",
+                format!("{} must be at least 2 expression knobs", d.n_exp),
             ));
         }
         within("dataset.bbox_jitter", d.bbox_jitter, 0.0, 0.5)?;
