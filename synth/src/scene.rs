@@ -5,6 +5,7 @@
 //! [`FaceSource`] trait, and the ground-truth `(u, e)` are recorded in the core's own
 //! coefficient space, so SCDM and the fitter estimate exactly these numbers later.
 
+pub mod morphable_face;
 pub mod test_head;
 
 use crate::render::{
@@ -52,7 +53,7 @@ pub struct SceneRanges {
     pub k2: [f32; 2],
     /// Principal point offset from the image centre, as a fraction of the width.
     pub principal_jitter: f32,
-    /// Face width (ear to ear) as a fraction of the image width.
+    /// Landmark box size (the larger side, frontal) as a fraction of the image width.
     pub face_fraction: [f32; 2],
     /// Face centre offset from the image centre, as a fraction of the width.
     pub centre_jitter: f32,
@@ -90,7 +91,7 @@ impl Default for SceneRanges {
             k1: [-0.05, 0.05],
             k2: [0.0, 0.0],
             principal_jitter: 0.02,
-            face_fraction: [0.45, 0.7],
+            face_fraction: [0.35, 0.55],
             centre_jitter: 0.06,
             identity_mix: 3,
             identity_noise: 0.1,
@@ -290,11 +291,15 @@ pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> ScenePa
     camera.k1 = uniform(&mut rng, ranges.k1);
     camera.k2 = uniform(&mut rng, ranges.k2);
     let rotation = rows(&rotation_from_euler(yaw, pitch, roll));
-    // Place the face: its width sets the distance, its centre lands near the image centre.
+    // Place the face: the landmarks' extent sets the distance (as a detector box would), their
+    // centroid lands near the image centre. A frontal projection names the contour vertices.
     let verts = face.mesh(&identity, &expression);
-    let (lo, hi) = bounds(&verts);
-    let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
-    let face_width = (hi[0] - lo[0]).max(1e-3);
+    let lm = face.landmark_vertices(&|i| [verts[i][0], verts[i][1]]);
+    let lm3: Vec<[f32; 3]> = lm.iter().map(|&i| verts[i]).collect();
+    let (lo, hi) = bounds(&lm3);
+    let n_lm = lm3.len().max(1) as f32;
+    let centre = [0, 1, 2].map(|k| lm3.iter().map(|p| p[k]).sum::<f32>() / n_lm);
+    let face_width = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-3);
     let fraction = uniform(&mut rng, ranges.face_fraction);
     let z = focal * face_width / (fraction * w as f32);
     let target = [

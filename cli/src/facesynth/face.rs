@@ -1,14 +1,17 @@
 //! Building the face the shots are rendered from, as the config's `[dataset]` section says.
 
 use facecap_synth::config::{DatasetSection, FaceKind};
+use facecap_synth::scene::morphable_face::MorphableFace;
 use facecap_synth::scene::test_head::TestHead;
 use facecap_synth::scene::FaceSource;
 
 pub fn build(section: &DatasetSection) -> anyhow::Result<Box<dyn FaceSource>> {
     match section.face {
         FaceKind::TestHead => Ok(Box::new(TestHead::default())),
-        FaceKind::Morphable => anyhow::bail!(
-            "the morphable face model is not merged into this build yet; use face = \"test-head\""
-        ),
+        FaceKind::Morphable => Ok(Box::new(MorphableFace::new(
+            section.n_id,
+            section.n_exp,
+            section.model_seed,
+        )?)),
     }
 }
