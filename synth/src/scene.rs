@@ -9,7 +9,7 @@ pub mod morphable_face;
 pub mod test_head;
 
 use crate::render::{
-    self, background, degrade, occluder, raster, shade, Appearance, Camera, Canvas, Light, Material,
+    self, background, degrade, occluder, raster, shade, Appearance, Camera, Canvas, Cull, Light, Material,
     Occluder, OccluderShape, RasterParams, RenderMesh,
 };
 use facecap::face3d::Pose;
@@ -453,7 +453,13 @@ pub fn render(
     if let Some(extra) = extra {
         mesh.append(extra);
     }
-    let gb = raster::rasterize(&mesh, &params.camera, w, h, &RasterParams::default());
+    // Both sides are drawn: the inside of the head, seen through the eye and mouth slits, must
+    // hide the background (it is shaded as a dark cavity).
+    let raster = RasterParams {
+        cull: Cull::None,
+        ..RasterParams::default()
+    };
+    let gb = raster::rasterize(&mesh, &params.camera, w, h, &raster);
     let mut canvas = Canvas::new(w, h, [0.0; 3]);
     background::paint(params.background_seed, &mut canvas);
     let normals = mesh.vertex_normals();
@@ -517,8 +523,9 @@ pub fn render(
 }
 
 /// A landmark at pixel `p` and depth `z` is visible when it is inside the image, no occluder
-/// covers its pixel, and the farthest surface in its 3x3 neighbourhood is not in front of it
-/// (the farthest, so that silhouette points next to the background count as seen).
+/// covers its pixel, and some pixel of its 3x3 neighbourhood shows a surface at its depth
+/// (within `tolerance`). The neighbourhood lets silhouette points count as seen although the
+/// pixel centre nearest to them may lie on the surface in front of the rim.
 pub fn visible_at(
     p: [f32; 2],
     z: f32,
@@ -539,13 +546,13 @@ pub fn visible_at(
     if occluded[y * w + x] {
         return false;
     }
-    let mut farthest = f32::NEG_INFINITY;
+    let mut closest = f32::INFINITY;
     for yy in y.saturating_sub(1)..=(y + 1).min(h - 1) {
         for xx in x.saturating_sub(1)..=(x + 1).min(w - 1) {
-            farthest = farthest.max(depth[yy * w + xx]);
+            closest = closest.min((depth[yy * w + xx] - z).abs());
         }
     }
-    farthest >= z - tolerance
+    closest <= tolerance
 }
 
 /// The subset tags of 300-W: `common` = |yaw| <= 30 and no occluder; `challenging` =

@@ -4,7 +4,10 @@
 use super::albedo::{Appearance, Material};
 use super::lighting::Light;
 use super::raster::{GBuffer, NO_TRIANGLE};
-use super::{normalize, Canvas, RenderMesh};
+use super::{cross, dot, normalize, sub, Canvas, RenderMesh};
+
+/// How much light reaches the inside of the head through a gap.
+const CAVITY: f32 = 0.25;
 use rayon::prelude::*;
 
 /// Everything the shading pass needs that does not change per pixel.
@@ -54,6 +57,14 @@ pub fn shade(gb: &GBuffer, inputs: &ShadeInputs, canvas: &mut Canvas) {
                 }
                 let tri = mesh.triangles[t as usize];
                 let b = gb.bary[i];
+                let [v0, v1, v2] = tri.map(|v| mesh.positions[v as usize]);
+                if dot(cross(sub(v1, v0), sub(v2, v0)), v0) >= 0.0 {
+                    // Seen from inside (through a slit or gap in the mesh): a dark cavity.
+                    let m = mesh.materials[tri[0] as usize];
+                    let a = inputs.appearance.albedo(m, mesh.texcoords[tri[0] as usize]);
+                    *out = a.map(|c| c * CAVITY * inputs.light.ambient);
+                    continue;
+                }
                 let lerp3 = |f: &dyn Fn(usize) -> [f32; 3]| {
                     let (a, c, d) = (f(tri[0] as usize), f(tri[1] as usize), f(tri[2] as usize));
                     [0, 1, 2].map(|k| b[0] * a[k] + b[1] * c[k] + b[2] * d[k])
