@@ -1,0 +1,473 @@
+//! Box-constrained linear coefficients (expression with identity fixed, Eq. 4.9-4.11 / 4.16-4.17;
+//! identity over several frames, Eq. 4.13 / 4.18), solved by LM on the Huber loss.
+//!
+//! The box is enforced by the tanh reparametrisation of Eq. 5.4: the solver moves a free variable
+//! `x` and the coefficient is `c = m + h tanh((x - m) / h)` with `m = (u + l) / 2`,
+//! `h = (u - l) / 2`, so every iterate lies strictly inside `[l, u]` whatever the target. Its
+//! derivative is `dc/dx = 1 - tanh^2((x - m) / h)` (Eq. 5.5 as printed multiplies by `x`; the
+//! chain rule gives the factor 1).
+
+use super::camera::PinholeCamera;
+use super::huber::{huber_loss, huber_weight};
+use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal};
+use super::rigid::Rigid;
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector, Vector2, Vector3};
+
+/// Per-coefficient lower and upper bounds, `lower < upper` everywhere.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CoefficientBox {
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+/// How far inside the box a starting coefficient is pulled so `atanh` stays finite.
+const INTERIOR: f64 = 1e-9;
+
+impl CoefficientBox {
+    pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Self> {
+        if lower.len() != upper.len() {
+            return Err(Error::Dimension {
+                context: "coefficient box".into(),
+                expected: lower.len(),
+                got: upper.len(),
+            });
+        }
+        for (i, (l, u)) in lower.iter().zip(&upper).enumerate() {
+            if !(l.is_finite() && u.is_finite() && l < u) {
+                return Err(Error::invalid(
+                    "coefficient bounds",
+                    format!("[{l}, {u}] at {i}"),
+                    "need finite lower < upper",
+                ));
+            }
+        }
+        Ok(CoefficientBox { lower, upper })
+    }
+
+    /// The same interval for every coefficient.
+    pub fn uniform(n: usize, lower: f64, upper: f64) -> Result<Self> {
+        Self::new(vec![lower; n], vec![upper; n])
+    }
+
+    pub fn len(&self) -> usize {
+        self.lower.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.lower.is_empty()
+    }
+
+    pub fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+
+    pub fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+
+    pub fn contains(&self, c: &[f64]) -> bool {
+        c.len() == self.len()
+            && c.iter()
+                .zip(self.lower.iter().zip(&self.upper))
+                .all(|(v, (l, u))| *l <= *v && *v <= *u)
+    }
+
+    fn mid_half(&self, i: usize) -> (f64, f64) {
+        (
+            0.5 * (self.upper[i] + self.lower[i]),
+            0.5 * (self.upper[i] - self.lower[i]),
+        )
+    }
+
+    /// Eq. 5.4: the coefficient of a free variable.
+    pub fn coefficients(&self, x: &DVector<f64>) -> Vec<f64> {
+        (0..self.len())
+            .map(|i| {
+                let (m, h) = self.mid_half(i);
+                m + h * ((x[i] - m) / h).tanh()
+            })
+            .collect()
+    }
+
+    /// `dc/dx` at a free variable.
+    pub fn slopes(&self, x: &DVector<f64>) -> Vec<f64> {
+        (0..self.len())
+            .map(|i| {
+                let (m, h) = self.mid_half(i);
+                let t = ((x[i] - m) / h).tanh();
+                1.0 - t * t
+            })
+            .collect()
+    }
+
+    /// The free variable of a coefficient vector, clamped strictly inside the box first.
+    pub fn free(&self, c: &[f64]) -> DVector<f64> {
+        DVector::from_iterator(
+            self.len(),
+            c.iter().enumerate().map(|(i, &v)| {
+                let (m, h) = self.mid_half(i);
+                let s = ((v - m) / h).clamp(-1.0 + INTERIOR, 1.0 - INTERIOR);
+                m + h * s.atanh()
+            }),
+        )
+    }
+}
+
+/// One frame of a linear coefficient solve: landmark `j` sits at `base_j + B_j c` in model space
+/// (`B_j` = rows `3j..3j+3` of `basis`) and is seen through `pose` and `camera`.
+pub struct LinearFrame<'a> {
+    pub base: &'a [Vector3<f64>],
+    pub basis: &'a DMatrix<f64>,
+    pub pose: Rigid,
+    pub camera: PinholeCamera,
+    pub targets: &'a [Vector2<f64>],
+}
+
+impl LinearFrame<'_> {
+    fn check(&self, k: usize) -> Result<()> {
+        let n = self.targets.len();
+        if self.base.len() != n || self.basis.nrows() != 3 * n || self.basis.ncols() != k {
+            return Err(Error::Dimension {
+                context: "linear coefficient frame (base, 3 x landmarks basis rows, coefficient columns)"
+                    .into(),
+                expected: 3 * n,
+                got: self.basis.nrows(),
+            });
+        }
+        Ok(())
+    }
+
+    fn point(&self, j: usize, c: &[f64]) -> Vector3<f64> {
+        let mut p = self.base[j];
+        for (k, ck) in c.iter().enumerate() {
+            p.x += self.basis[(3 * j, k)] * ck;
+            p.y += self.basis[(3 * j + 1, k)] * ck;
+            p.z += self.basis[(3 * j + 2, k)] * ck;
+        }
+        p
+    }
+}
+
+/// A quadratic pull `sum_i weights_i / 2 (c_i - mean_i)^2` (regularises directions the landmarks
+/// barely see).
+#[derive(Clone, Debug)]
+pub struct CoefficientPrior {
+    pub mean: Vec<f64>,
+    pub weights: Vec<f64>,
+}
+
+pub struct CoefficientProblem<'a> {
+    pub frames: &'a [LinearFrame<'a>],
+    pub bounds: &'a CoefficientBox,
+    pub delta: f64,
+    pub prior: Option<&'a CoefficientPrior>,
+}
+
+impl CoefficientProblem<'_> {
+    fn prior_cost(&self, c: &[f64]) -> f64 {
+        self.prior.map_or(0.0, |p| {
+            0.5 * c
+                .iter()
+                .zip(&p.mean)
+                .zip(&p.weights)
+                .map(|((a, b), w)| w * (a - b) * (a - b))
+                .sum::<f64>()
+        })
+    }
+
+    /// Residuals and the Jacobian with respect to the coefficients `c` (not the free variable).
+    pub fn residuals_and_jacobian(&self, c: &[f64]) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        let k = self.bounds.len();
+        let rows: usize = self.frames.iter().map(|f| 2 * f.targets.len()).sum();
+        let mut r = DVector::zeros(rows);
+        let mut jac = DMatrix::zeros(rows, k);
+        let mut row = 0;
+        for f in self.frames {
+            for j in 0..f.targets.len() {
+                let (pixel, jp) = f.camera.project_with_jacobian(&f.pose.apply(&f.point(j, c)))?;
+                // Eq. 4.11 / 4.17: d pixel / d c = Jproj R B_j
+                let jr = jp * f.pose.rotation;
+                let b = f.basis.fixed_rows::<3>(3 * j);
+                for col in 0..k {
+                    let (b0, b1, b2) = (b[(0, col)], b[(1, col)], b[(2, col)]);
+                    jac[(row, col)] = jr[(0, 0)] * b0 + jr[(0, 1)] * b1 + jr[(0, 2)] * b2;
+                    jac[(row + 1, col)] = jr[(1, 0)] * b0 + jr[(1, 1)] * b1 + jr[(1, 2)] * b2;
+                }
+                r[row] = pixel.x - f.targets[j].x;
+                r[row + 1] = pixel.y - f.targets[j].y;
+                row += 2;
+            }
+        }
+        Some((r, jac))
+    }
+}
+
+impl LeastSquares for CoefficientProblem<'_> {
+    type State = DVector<f64>;
+
+    fn normal_equations(&self, x: &DVector<f64>) -> Result<Normal> {
+        let c = self.bounds.coefficients(x);
+        let (r, mut jac) = self
+            .residuals_and_jacobian(&c)
+            .ok_or_else(|| Error::numerical("coefficient fit", "a landmark lies behind the camera"))?;
+        let mut cost = self.prior_cost(&c);
+        let slopes = self.bounds.slopes(x);
+        for (col, s) in slopes.iter().enumerate() {
+            jac.column_mut(col).scale_mut(*s);
+        }
+        // IRLS: scale both rows of a landmark by the square root of its Huber weight
+        let mut rw = r.clone();
+        for l in 0..r.len() / 2 {
+            let a = (r[2 * l] * r[2 * l] + r[2 * l + 1] * r[2 * l + 1]).sqrt();
+            cost += huber_loss(a, self.delta);
+            let sw = huber_weight(a, self.delta).sqrt();
+            rw[2 * l] *= sw;
+            rw[2 * l + 1] *= sw;
+            jac.row_mut(2 * l).scale_mut(sw);
+            jac.row_mut(2 * l + 1).scale_mut(sw);
+        }
+        let mut hessian = jac.tr_mul(&jac);
+        let mut gradient = jac.tr_mul(&rw);
+        if let Some(p) = self.prior {
+            for i in 0..c.len() {
+                hessian[(i, i)] += p.weights[i] * slopes[i] * slopes[i];
+                gradient[i] += p.weights[i] * (c[i] - p.mean[i]) * slopes[i];
+            }
+        }
+        Ok(Normal {
+            cost,
+            hessian,
+            gradient,
+        })
+    }
+
+    fn cost(&self, x: &DVector<f64>) -> f64 {
+        let c = self.bounds.coefficients(x);
+        let mut cost = self.prior_cost(&c);
+        for f in self.frames {
+            for (j, l) in f.targets.iter().enumerate() {
+                match f.camera.project(&f.pose.apply(&f.point(j, &c))) {
+                    Some(px) => cost += huber_loss((px - l).norm(), self.delta),
+                    None => return f64::INFINITY,
+                }
+            }
+        }
+        cost
+    }
+
+    fn retract(&self, x: &DVector<f64>, delta: &DVector<f64>) -> DVector<f64> {
+        x + delta
+    }
+}
+
+/// Solve the coefficients shared by `frames` inside `bounds`, starting from `init`.
+pub fn solve_coefficients(
+    frames: &[LinearFrame<'_>],
+    bounds: &CoefficientBox,
+    init: &[f64],
+    delta: f64,
+    prior: Option<&CoefficientPrior>,
+    settings: &LmSettings,
+) -> Result<LmOutcome<Vec<f64>>> {
+    let k = bounds.len();
+    if init.len() != k {
+        return Err(Error::Dimension {
+            context: "initial coefficients".into(),
+            expected: k,
+            got: init.len(),
+        });
+    }
+    if let Some(p) = prior {
+        if p.mean.len() != k || p.weights.len() != k {
+            return Err(Error::Dimension {
+                context: "coefficient prior (mean, weights)".into(),
+                expected: k,
+                got: p.mean.len().min(p.weights.len()),
+            });
+        }
+    }
+    if frames.is_empty() {
+        return Err(Error::numerical("coefficient fit", "no frames to fit"));
+    }
+    for f in frames {
+        f.check(k)?;
+    }
+    let problem = CoefficientProblem {
+        frames,
+        bounds,
+        delta,
+        prior,
+    };
+    let out = minimise(&problem, bounds.free(init), settings)?;
+    Ok(LmOutcome {
+        state: bounds.coefficients(&out.state),
+        cost: out.cost,
+        iterations: out.iterations,
+        converged: out.converged,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    fn random_model(n: usize, k: usize, seed: u64) -> (Vec<Vector3<f64>>, DMatrix<f64>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let base = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.gen_range(-70.0..70.0),
+                    rng.gen_range(-90.0..90.0),
+                    rng.gen_range(-40.0..40.0),
+                )
+            })
+            .collect();
+        let basis = DMatrix::from_fn(3 * n, k, |_, _| rng.gen_range(-10.0..10.0));
+        (base, basis)
+    }
+
+    fn project_all(
+        base: &[Vector3<f64>],
+        basis: &DMatrix<f64>,
+        c: &[f64],
+        pose: &Rigid,
+        cam: &PinholeCamera,
+    ) -> Vec<Vector2<f64>> {
+        let frame = LinearFrame {
+            base,
+            basis,
+            pose: *pose,
+            camera: *cam,
+            targets: &vec![Vector2::zeros(); base.len()],
+        };
+        (0..base.len())
+            .map(|j| cam.project(&pose.apply(&frame.point(j, c))).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn tanh_box_round_trips_and_its_slope_matches_differences() {
+        let b = CoefficientBox::new(vec![0.0, -2.0], vec![1.0, 3.0]).unwrap();
+        let c = [0.3, 2.2];
+        let x = b.free(&c);
+        let back = b.coefficients(&x);
+        assert!((back[0] - 0.3).abs() < 1e-12 && (back[1] - 2.2).abs() < 1e-12);
+        let s = b.slopes(&x);
+        let h = 1e-6;
+        for i in 0..2 {
+            let mut hi = x.clone();
+            let mut lo = x.clone();
+            hi[i] += h;
+            lo[i] -= h;
+            let num = (b.coefficients(&hi)[i] - b.coefficients(&lo)[i]) / (2.0 * h);
+            assert!((num - s[i]).abs() < 1e-8);
+        }
+        assert!(CoefficientBox::new(vec![1.0], vec![1.0]).is_err());
+    }
+
+    #[test]
+    fn coefficient_jacobian_matches_central_differences_with_and_without_distortion() {
+        let (base, basis) = random_model(6, 4, 2);
+        let pose = Rigid::from_euler(0.2, 0.7, -0.1, Vector3::new(3.0, -2.0, 450.0));
+        let plain = PinholeCamera::centred(500.0, 256, 256);
+        let distorted = PinholeCamera {
+            k1: -0.2,
+            k2: 0.05,
+            ..plain
+        };
+        let targets = vec![Vector2::new(128.0, 128.0); 6];
+        let bounds = CoefficientBox::uniform(4, -1.0, 1.0).unwrap();
+        for camera in [plain, distorted] {
+            let frames = [LinearFrame {
+                base: &base,
+                basis: &basis,
+                pose,
+                camera,
+                targets: &targets,
+            }];
+            let problem = CoefficientProblem {
+                frames: &frames,
+                bounds: &bounds,
+                delta: 1.0,
+                prior: None,
+            };
+            let c = [0.1, -0.4, 0.6, 0.2];
+            let (_, jac) = problem.residuals_and_jacobian(&c).unwrap();
+            let h = 1e-6;
+            for k in 0..4 {
+                let mut hi = c;
+                let mut lo = c;
+                hi[k] += h;
+                lo[k] -= h;
+                let num = (problem.residuals_and_jacobian(&hi).unwrap().0
+                    - problem.residuals_and_jacobian(&lo).unwrap().0)
+                    / (2.0 * h);
+                assert!((num - jac.column(k)).amax() < 1e-5 * (1.0 + jac.column(k).amax()));
+            }
+        }
+    }
+
+    #[test]
+    fn noise_free_coefficients_are_recovered_exactly() {
+        let (base, basis) = random_model(20, 5, 4);
+        let pose = Rigid::from_euler(-0.2, 0.9, 0.1, Vector3::new(0.0, 5.0, 500.0));
+        let camera = PinholeCamera::centred(500.0, 256, 256);
+        let truth = [0.3, -0.5, 0.8, 0.0, -0.9];
+        let targets = project_all(&base, &basis, &truth, &pose, &camera);
+        let frames = [LinearFrame {
+            base: &base,
+            basis: &basis,
+            pose,
+            camera,
+            targets: &targets,
+        }];
+        let bounds = CoefficientBox::uniform(5, -1.0, 1.0).unwrap();
+        let settings = LmSettings {
+            max_iterations: 100,
+            tolerance: 1e-16,
+            lambda0: 1e-3,
+        };
+        let out = solve_coefficients(&frames, &bounds, &[0.0; 5], 2.0, None, &settings).unwrap();
+        for (a, b) in out.state.iter().zip(&truth) {
+            assert!((a - b).abs() < 1e-6, "{:?}", out.state);
+        }
+    }
+
+    #[test]
+    fn box_constraints_hold_on_adversarial_targets() {
+        let (base, basis) = random_model(20, 5, 6);
+        let pose = Rigid::from_euler(0.1, -0.4, 0.0, Vector3::new(0.0, 0.0, 500.0));
+        let camera = PinholeCamera::centred(500.0, 256, 256);
+        // targets made by coefficients far outside the box, plus a wild offset
+        let targets: Vec<_> = project_all(&base, &basis, &[6.0, -9.0, 4.0, 12.0, -7.0], &pose, &camera)
+            .into_iter()
+            .map(|p| p + Vector2::new(40.0, -25.0))
+            .collect();
+        let frames = [LinearFrame {
+            base: &base,
+            basis: &basis,
+            pose,
+            camera,
+            targets: &targets,
+        }];
+        let bounds =
+            CoefficientBox::new(vec![0.0, -0.5, 0.0, -1.0, 0.2], vec![1.0, 0.5, 0.3, 1.0, 0.4]).unwrap();
+        let settings = LmSettings {
+            max_iterations: 200,
+            tolerance: 1e-14,
+            lambda0: 1e-3,
+        };
+        let init = [0.5, 0.0, 0.15, 0.0, 0.3];
+        let out = solve_coefficients(&frames, &bounds, &init, 2.0, None, &settings).unwrap();
+        assert!(bounds.contains(&out.state), "{:?}", out.state);
+        let problem = CoefficientProblem {
+            frames: &frames,
+            bounds: &bounds,
+            delta: 2.0,
+            prior: None,
+        };
+        assert!(out.cost < problem.cost(&bounds.free(&init)));
+    }
+}

@@ -1,0 +1,461 @@
+//! The landmark fitter: one frame (DLT, then pose / expression alternation with contour
+//! re-association) and a sequence (Algorithm 1: identity and focal length over well-fitting,
+//! distinctive frames, then the per-frame fits again).
+
+use super::camera::PinholeCamera;
+use super::coeffs::{solve_coefficients, CoefficientBox, CoefficientPrior, LinearFrame};
+use super::core::LandmarkCore;
+use super::dlt::dlt_pose;
+use super::focal::{solve_focal, FocalObservation};
+use super::huber::huber_weight;
+use super::params::{FitParams, FitSpec};
+use super::pose::refine_pose;
+use super::rigid::{exp_so3, Rigid};
+use super::smooth::dct_smooth;
+use crate::face3d::{FaceModel, Pose};
+use crate::{Error, Result, Shape};
+use nalgebra::{Rotation3, Vector2, Vector3};
+use rayon::prelude::*;
+
+/// The fitted parameters of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitResult {
+    pub pose: Rigid,
+    pub expression: Vec<f64>,
+    pub identity: Vec<f64>,
+    /// The camera used (its `fx` is the focal length).
+    pub camera: PinholeCamera,
+    /// The mesh vertex each landmark was associated with at the end.
+    pub landmark_vertices: Vec<usize>,
+    /// Reprojection distance of every landmark, pixels.
+    pub residuals: Vec<f64>,
+    /// LM steps taken over all solves.
+    pub iterations: usize,
+    /// Every solve of the last alternation stopped on its tolerance.
+    pub converged: bool,
+}
+
+impl FitResult {
+    pub fn focal(&self) -> f64 {
+        self.camera.fx
+    }
+
+    pub fn mean_residual(&self) -> f64 {
+        self.residuals.iter().sum::<f64>() / self.residuals.len().max(1) as f64
+    }
+
+    pub fn rms_residual(&self) -> f64 {
+        (self.residuals.iter().map(|r| r * r).sum::<f64>() / self.residuals.len().max(1) as f64).sqrt()
+    }
+
+    /// The pose in face3d's vocabulary (for mesh output and Euler angles).
+    pub fn face3d_pose(&self) -> Pose {
+        let r = self.pose.rotation.map(|v| v as f32);
+        let t = self.pose.translation.map(|v| v as f32);
+        Pose::new(Rotation3::from_matrix_unchecked(r), t)
+    }
+}
+
+/// The result of a sequence fit.
+#[derive(Clone, Debug)]
+pub struct SequenceFit {
+    /// Per input frame; `None` where the frame could not be fitted.
+    pub frames: Vec<Option<FitResult>>,
+    pub identity: Vec<f64>,
+    pub camera: PinholeCamera,
+    /// Frames that entered the last identity solve.
+    pub identity_frames: Vec<usize>,
+}
+
+/// Fits a face model to 2D landmarks; holds the model and a validated spec, only predicts.
+pub struct LandmarkFitter {
+    model: FaceModel,
+    core: LandmarkCore,
+    expression_box: CoefficientBox,
+    spec: FitSpec,
+}
+
+impl LandmarkFitter {
+    pub fn new(model: FaceModel, params: &FitParams) -> Result<Self> {
+        let spec = params.check()?;
+        let core = LandmarkCore::from_model(&model)?;
+        let expression_box = match spec.params.expression_bounds {
+            Some([l, u]) => CoefficientBox::uniform(core.n_exp(), l, u)?,
+            None => core.expression_box.clone(),
+        };
+        if model.landmarks.inner.len() < 6 {
+            return Err(Error::invalid(
+                "landmark map",
+                model.landmarks.inner.len(),
+                "needs at least 6 inner (fixed-vertex) landmarks for the DLT",
+            ));
+        }
+        Ok(LandmarkFitter { model, core, expression_box, spec })
+    }
+
+    pub fn model(&self) -> &FaceModel {
+        &self.model
+    }
+
+    pub fn spec(&self) -> &FitSpec {
+        &self.spec
+    }
+
+    pub fn core(&self) -> &LandmarkCore {
+        &self.core
+    }
+
+    pub fn n_landmarks(&self) -> usize {
+        self.model.landmarks.n_landmarks
+    }
+
+    pub fn expression_box(&self) -> &CoefficientBox {
+        &self.expression_box
+    }
+
+    fn targets(&self, shape: &Shape) -> Result<Vec<Vector2<f64>>> {
+        if shape.len() != self.n_landmarks() {
+            return Err(Error::Dimension {
+                context: "landmarks to fit (the model's landmark scheme)".into(),
+                expected: self.n_landmarks(),
+                got: shape.len(),
+            });
+        }
+        if !shape.is_finite() {
+            return Err(Error::numerical("landmark fit", "landmarks contain NaN or infinity"));
+        }
+        Ok(shape.points().map(|p| Vector2::new(p[0] as f64, p[1] as f64)).collect())
+    }
+
+    fn locals(&self, vertices: &[usize]) -> Result<Vec<usize>> {
+        vertices
+            .iter()
+            .map(|&v| {
+                self.core
+                    .local(v)
+                    .ok_or_else(|| Error::invalid("landmark vertex", v, "not among the landmark candidates"))
+            })
+            .collect()
+    }
+
+    /// Landmark -> mesh vertex for the current parameters: the inner landmarks are fixed, the
+    /// contour ones follow the convex hull of the projected contour rows (Fig. 4.1).
+    pub fn associate(&self, pose: &Rigid, u: &[f64], e: &[f64], camera: &PinholeCamera) -> Vec<usize> {
+        self.model.landmarks.vertices_for(|v| match self.core.local(v) {
+            Some(l) => camera
+                .project(&pose.apply(&self.core.point(l, u, e)))
+                .map_or([f32::NAN; 2], |p| [p.x as f32, p.y as f32]),
+            None => [f32::NAN; 2],
+        })
+    }
+
+    fn points(&self, locals: &[usize], u: &[f64], e: &[f64]) -> Vec<Vector3<f64>> {
+        locals.iter().map(|&l| self.core.point(l, u, e)).collect()
+    }
+
+    fn prior(&self, mean: &[f64], bounds: &CoefficientBox, weight: f64, n_residuals: usize) -> Option<CoefficientPrior> {
+        // per knob, normalised by its half-range so the weight means "pixels^2 per full swing"
+        (weight > 0.0).then(|| CoefficientPrior {
+            mean: mean.to_vec(),
+            weights: bounds
+                .lower()
+                .iter()
+                .zip(bounds.upper())
+                .map(|(l, u)| weight * n_residuals as f64 / (0.5 * (u - l)).powi(2))
+                .collect(),
+        })
+    }
+
+    /// Fit pose and expression to one frame with the identity fixed (`None`: the mean identity).
+    /// `init` warm-starts from a previous frame's result (tracking).
+    pub fn fit_frame(
+        &self,
+        landmarks: &Shape,
+        camera: &PinholeCamera,
+        identity: Option<&[f64]>,
+        init: Option<&FitResult>,
+    ) -> Result<FitResult> {
+        let targets = self.targets(landmarks)?;
+        let p = &self.spec.params;
+        let delta = p.huber_delta;
+        let u: Vec<f64> = identity.map_or_else(|| self.core.mean_identity.clone(), <[f64]>::to_vec);
+        if u.len() != self.core.n_id() {
+            return Err(Error::Dimension {
+                context: "identity coefficients".into(),
+                expected: self.core.n_id(),
+                got: u.len(),
+            });
+        }
+        let mut e = init.map_or_else(|| self.core.neutral_expression.clone(), |r| r.expression.clone());
+        let mut pose = match init {
+            Some(r) => r.pose,
+            None => {
+                let inner = &self.model.landmarks.inner;
+                let verts: Vec<usize> = inner.iter().map(|&(_, v)| v).collect();
+                let pts = self.points(&self.locals(&verts)?, &u, &e);
+                let px: Vec<Vector2<f64>> = inner.iter().map(|&(l, _)| targets[l]).collect();
+                dlt_pose(&pts, &px, camera)?
+            }
+        };
+        let mut vertices = match init {
+            Some(r) if !p.contour_reassociation => r.landmark_vertices.clone(),
+            _ => self.associate(&pose, &u, &e, camera),
+        };
+        let prior = self.prior(&self.core.neutral_expression, &self.expression_box, p.expression_prior, targets.len());
+        let mut iterations = 0;
+        let mut converged = false;
+        let zeros = vec![Vector3::zeros(); targets.len()];
+        for _ in 0..p.n_alternations {
+            let pts = self.points(&self.locals(&vertices)?, &u, &e);
+            let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
+            pose = fit.state;
+            iterations += fit.iterations;
+            if p.contour_reassociation {
+                vertices = self.associate(&pose, &u, &e, camera);
+            }
+            let basis = self.core.expression_basis(&u, &self.locals(&vertices)?);
+            let frame = [LinearFrame { base: &zeros, basis: &basis, pose, camera: *camera, targets: &targets }];
+            let ex = solve_coefficients(&frame, &self.expression_box, &e, delta, prior.as_ref(), &self.spec.expression_lm)?;
+            e = ex.state;
+            iterations += ex.iterations;
+            converged = fit.converged && ex.converged;
+            if p.contour_reassociation {
+                vertices = self.associate(&pose, &u, &e, camera);
+            }
+        }
+        // a last pose step so the pose matches the final expression and contour
+        let pts = self.points(&self.locals(&vertices)?, &u, &e);
+        let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
+        pose = fit.state;
+        iterations += fit.iterations;
+        converged &= fit.converged;
+        let residuals = self.residuals(&pose, &u, &e, &vertices, camera, &targets)?;
+        Ok(FitResult {
+            pose,
+            expression: e,
+            identity: u,
+            camera: *camera,
+            landmark_vertices: vertices,
+            residuals,
+            iterations,
+            converged,
+        })
+    }
+
+    fn residuals(
+        &self,
+        pose: &Rigid,
+        u: &[f64],
+        e: &[f64],
+        vertices: &[usize],
+        camera: &PinholeCamera,
+        targets: &[Vector2<f64>],
+    ) -> Result<Vec<f64>> {
+        let locals = self.locals(vertices)?;
+        locals
+            .iter()
+            .zip(targets)
+            .map(|(&l, t)| {
+                camera
+                    .project(&pose.apply(&self.core.point(l, u, e)))
+                    .map(|px| (px - t).norm())
+                    .ok_or_else(|| Error::numerical("landmark fit", "a fitted landmark lies behind the camera"))
+            })
+            .collect()
+    }
+
+    /// Eq. 4.13 / 4.18: the identity shared by `frames` with their poses and expressions fixed.
+    pub fn solve_identity(&self, frames: &[(&FitResult, &Shape)], init: &[f64]) -> Result<Vec<f64>> {
+        let p = &self.spec.params;
+        let mut data = Vec::with_capacity(frames.len());
+        for (r, shape) in frames {
+            let targets = self.targets(shape)?;
+            let basis = self.core.identity_basis(&r.expression, &self.locals(&r.landmark_vertices)?);
+            data.push((targets, basis, r.pose, r.camera));
+        }
+        let zeros = vec![Vector3::zeros(); self.n_landmarks()];
+        let linear: Vec<LinearFrame<'_>> = data
+            .iter()
+            .map(|(targets, basis, pose, camera)| LinearFrame { base: &zeros, basis, pose: *pose, camera: *camera, targets })
+            .collect();
+        let n_residuals = self.n_landmarks() * frames.len();
+        let prior = self.prior(&self.core.mean_identity, &self.core.identity_box, p.identity_prior, n_residuals);
+        let out = solve_coefficients(&linear, &self.core.identity_box, init, p.huber_delta, prior.as_ref(), &self.spec.identity_lm)?;
+        Ok(out.state)
+    }
+
+    /// Eq. 4.14 / 4.19: the focal length over the given frames, IRLS-weighted by their residuals.
+    pub fn solve_focal(&self, frames: &[(&FitResult, &Shape)], camera: &PinholeCamera) -> Result<f64> {
+        let mut data = Vec::with_capacity(frames.len());
+        for (r, shape) in frames {
+            let targets = self.targets(shape)?;
+            let points: Vec<Vector3<f64>> = self
+                .locals(&r.landmark_vertices)?
+                .iter()
+                .map(|&l| r.pose.apply(&self.core.point(l, &r.identity, &r.expression)))
+                .collect();
+            let weights: Vec<f64> = r.residuals.iter().map(|&a| huber_weight(a, self.spec.params.huber_delta)).collect();
+            data.push((points, targets, weights));
+        }
+        let obs: Vec<FocalObservation<'_>> = data
+            .iter()
+            .map(|(points, targets, weights)| FocalObservation { points, targets, weights })
+            .collect();
+        solve_focal(&obs, camera)
+    }
+
+    /// Algorithm 1 over a whole sequence: per-frame pose and expression with the current
+    /// identity, then identity (and focal length) from the well-fitting distinctive frames, repeated.
+    pub fn fit_sequence(&self, landmarks: &[Shape], camera: &PinholeCamera) -> Result<SequenceFit> {
+        if landmarks.is_empty() {
+            return Err(Error::numerical("sequence fit", "no frames"));
+        }
+        let p = &self.spec.params;
+        let mut u = self.core.mean_identity.clone();
+        let mut cam = *camera;
+        let mut frames: Vec<Option<FitResult>> = landmarks
+            .par_iter()
+            .map(|s| self.fit_frame(s, &cam, Some(&u), None).ok())
+            .collect();
+        let mut identity_frames = Vec::new();
+        for _ in 0..p.identity_rounds {
+            identity_frames = self.select_identity_frames(&frames);
+            if identity_frames.is_empty() {
+                return Err(Error::numerical("sequence fit", "no frame could be fitted"));
+            }
+            let chosen: Vec<(&FitResult, &Shape)> = identity_frames
+                .iter()
+                .filter_map(|&i| frames[i].as_ref().map(|r| (r, &landmarks[i])))
+                .collect();
+            u = self.solve_identity(&chosen, &u)?;
+            if p.solve_focal {
+                let with_u: Vec<FitResult> = chosen.iter().map(|(r, _)| FitResult { identity: u.clone(), ..(*r).clone() }).collect();
+                let pairs: Vec<(&FitResult, &Shape)> = with_u.iter().zip(&chosen).map(|(r, (_, s))| (r, *s)).collect();
+                let f = self.solve_focal(&pairs, &cam)?;
+                let aspect = cam.fy / cam.fx;
+                cam.fx = f;
+                cam.fy = f * aspect;
+            }
+            frames = landmarks
+                .par_iter()
+                .zip(frames.par_iter())
+                .map(|(s, prev)| {
+                    // warm start keeps the contour association close to the previous round's
+                    self.fit_frame(s, &cam, Some(&u), prev.as_ref())
+                        .or_else(|_| self.fit_frame(s, &cam, Some(&u), None))
+                        .ok()
+                })
+                .collect();
+        }
+        if p.smoothing > 0.0 {
+            self.smooth(&mut frames, landmarks)?;
+        }
+        Ok(SequenceFit { frames, identity: u, camera: cam, identity_frames })
+    }
+
+    /// Frames that fit well (RMS below median + k MAD), thinned to the most distinctive ones by
+    /// farthest-point sampling on rotation and expression.
+    fn select_identity_frames(&self, frames: &[Option<FitResult>]) -> Vec<usize> {
+        let p = &self.spec.params;
+        let fitted: Vec<(usize, f64)> = frames
+            .iter()
+            .enumerate()
+            .filter_map(|(i, r)| r.as_ref().map(|r| (i, r.rms_residual())))
+            .collect();
+        if fitted.is_empty() {
+            return Vec::new();
+        }
+        let mut rms: Vec<f64> = fitted.iter().map(|f| f.1).collect();
+        let median = median(&mut rms);
+        let mut dev: Vec<f64> = fitted.iter().map(|f| (f.1 - median).abs()).collect();
+        let mad = median(&mut dev);
+        let threshold = median + p.outlier_mad_factor * 1.4826 * mad.max(1e-6 * median.max(1e-12));
+        let good: Vec<usize> = fitted.iter().filter(|f| f.1 <= threshold).map(|f| f.0).collect();
+        if good.len() <= p.max_identity_frames {
+            return good;
+        }
+        let feature = |i: usize| -> Vec<f64> {
+            let r = frames[i].as_ref().map(|r| (r.pose.rotation_vector(), r.expression.clone()));
+            r.map_or_else(Vec::new, |(w, e)| w.iter().copied().chain(e).collect())
+        };
+        let feats: Vec<Vec<f64>> = good.iter().map(|&i| feature(i)).collect();
+        let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+        let mut chosen = vec![0usize];
+        let mut nearest: Vec<f64> = feats.iter().map(|f| dist(f, &feats[0])).collect();
+        while chosen.len() < p.max_identity_frames {
+            let (k, _) = nearest
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap_or((0, &0.0));
+            chosen.push(k);
+            for (n, f) in nearest.iter_mut().zip(&feats) {
+                *n = n.min(dist(f, &feats[k]));
+            }
+        }
+        chosen.sort_unstable();
+        chosen.dedup();
+        chosen.into_iter().map(|k| good[k]).collect()
+    }
+
+    /// DCT-smooth rotation (as a rotation vector about the mean), translation and expression
+    /// tracks over runs of consecutive fitted frames (Eq. 5.7-5.8), then refresh the residuals.
+    fn smooth(&self, frames: &mut [Option<FitResult>], landmarks: &[Shape]) -> Result<()> {
+        let s = self.spec.params.smoothing;
+        let mut start = 0;
+        while start < frames.len() {
+            if frames[start].is_none() {
+                start += 1;
+                continue;
+            }
+            let mut end = start;
+            while end < frames.len() && frames[end].is_some() {
+                end += 1;
+            }
+            let run: Vec<FitResult> = frames[start..end].iter().flatten().cloned().collect();
+            let reference = run[run.len() / 2].pose.rotation;
+            let n_exp = self.core.n_exp();
+            // rows: 3 rotation, 3 translation, n_exp expression
+            let mut tracks = vec![Vec::with_capacity(run.len()); 6 + n_exp];
+            for r in &run {
+                let w = super::rigid::log_so3(&(reference.transpose() * r.pose.rotation));
+                for k in 0..3 {
+                    tracks[k].push(w[k]);
+                    tracks[3 + k].push(r.pose.translation[k]);
+                }
+                for (k, v) in r.expression.iter().enumerate() {
+                    tracks[6 + k].push(*v);
+                }
+            }
+            let smoothed: Vec<Vec<f64>> = tracks.iter().map(|t| dct_smooth(t, s)).collect::<Result<_>>()?;
+            for (k, slot) in frames[start..end].iter_mut().enumerate() {
+                let Some(r) = slot.as_mut() else { continue };
+                let w = Vector3::new(smoothed[0][k], smoothed[1][k], smoothed[2][k]);
+                r.pose.rotation = reference * exp_so3(&w);
+                r.pose.translation = Vector3::new(smoothed[3][k], smoothed[4][k], smoothed[5][k]);
+                let lo = self.expression_box.lower();
+                let hi = self.expression_box.upper();
+                for j in 0..n_exp {
+                    r.expression[j] = smoothed[6 + j][k].clamp(lo[j], hi[j]);
+                }
+                let targets = self.targets(&landmarks[start + k])?;
+                r.residuals = self.residuals(&r.pose, &r.identity, &r.expression, &r.landmark_vertices, &r.camera, &targets)?;
+            }
+            start = end;
+        }
+        Ok(())
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}

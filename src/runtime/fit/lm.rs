@@ -1,0 +1,171 @@
+//! A small dense Levenberg-Marquardt driver shared by the pose, expression and identity solves.
+//! The robust loss enters through IRLS: each linearisation reweights the residuals by the Huber
+//! weight at the current estimate, so the normal equations carry the Huber gradient while the
+//! acceptance test uses the Huber cost itself.
+
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+
+/// Iteration limits and tolerances of one LM solve.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LmSettings {
+    /// Accepted steps at most (the early stop of Sec. 4.2.2 when small).
+    pub max_iterations: usize,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub tolerance: f64,
+    /// Initial damping, relative to the diagonal of the normal matrix.
+    pub lambda0: f64,
+}
+
+/// The Gauss-Newton normal equations `H = J^T W J`, `g = J^T W r` at a state, and its cost.
+pub struct Normal {
+    pub cost: f64,
+    pub hessian: DMatrix<f64>,
+    pub gradient: DVector<f64>,
+}
+
+/// A robust least-squares problem on a state that may live on a manifold (a rotation).
+pub trait LeastSquares {
+    type State: Clone;
+    /// The normal equations at `state`; an error when the state cannot be evaluated.
+    fn normal_equations(&self, state: &Self::State) -> Result<Normal>;
+    /// The robust cost at `state`; infinite when it cannot be evaluated (behind the camera).
+    fn cost(&self, state: &Self::State) -> f64;
+    /// The state moved by the increment `delta`.
+    fn retract(&self, state: &Self::State, delta: &DVector<f64>) -> Self::State;
+}
+
+#[derive(Clone, Debug)]
+pub struct LmOutcome<S> {
+    pub state: S,
+    pub cost: f64,
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+const LAMBDA_MAX: f64 = 1e12;
+
+/// Minimise `problem` from `init`; every accepted step lowers the cost.
+pub fn minimise<P: LeastSquares>(
+    problem: &P,
+    init: P::State,
+    settings: &LmSettings,
+) -> Result<LmOutcome<P::State>> {
+    let mut state = init;
+    let mut normal = problem.normal_equations(&state)?;
+    if !normal.cost.is_finite() {
+        return Err(Error::numerical(
+            "Levenberg-Marquardt",
+            "the initial estimate has a non-finite cost",
+        ));
+    }
+    let mut lambda = settings.lambda0;
+    let mut iterations = 0;
+    let n = normal.gradient.len();
+    while iterations < settings.max_iterations {
+        if normal.gradient.amax() <= 1e-14 * normal.cost.max(1e-300) || normal.cost == 0.0 {
+            return Ok(LmOutcome {
+                state,
+                cost: normal.cost,
+                iterations,
+                converged: true,
+            });
+        }
+        let scale = normal.hessian.diagonal().amax().max(1e-300);
+        let mut accepted = None;
+        while lambda <= LAMBDA_MAX {
+            let mut damped = normal.hessian.clone();
+            for i in 0..n {
+                // Marquardt scaling, floored so unobservable directions stay solvable
+                damped[(i, i)] += lambda * normal.hessian[(i, i)].max(1e-9 * scale);
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let delta = -chol.solve(&normal.gradient);
+            let candidate = problem.retract(&state, &delta);
+            let cost = problem.cost(&candidate);
+            if cost.is_finite() && cost < normal.cost {
+                accepted = Some((candidate, cost));
+                lambda = (lambda * 0.1).max(1e-12);
+                break;
+            }
+            lambda *= 10.0;
+        }
+        let Some((candidate, cost)) = accepted else {
+            // no damping lowers the cost: a (local) minimum to working precision
+            return Ok(LmOutcome {
+                state,
+                cost: normal.cost,
+                iterations,
+                converged: true,
+            });
+        };
+        iterations += 1;
+        let decrease = (normal.cost - cost) / normal.cost.max(1e-300);
+        state = candidate;
+        normal = problem.normal_equations(&state)?;
+        if decrease < settings.tolerance {
+            return Ok(LmOutcome {
+                state,
+                cost: normal.cost,
+                iterations,
+                converged: true,
+            });
+        }
+    }
+    Ok(LmOutcome {
+        state,
+        cost: normal.cost,
+        iterations,
+        converged: false,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rosenbrock as residuals r = (10 (y - x^2), 1 - x): minimum 0 at (1, 1).
+    struct Rosenbrock;
+
+    impl LeastSquares for Rosenbrock {
+        type State = DVector<f64>;
+        fn normal_equations(&self, s: &DVector<f64>) -> Result<Normal> {
+            let (x, y) = (s[0], s[1]);
+            let r = DVector::from_vec(vec![10.0 * (y - x * x), 1.0 - x]);
+            let j = DMatrix::from_row_slice(2, 2, &[-20.0 * x, 10.0, -1.0, 0.0]);
+            Ok(Normal {
+                cost: 0.5 * r.norm_squared(),
+                hessian: j.tr_mul(&j),
+                gradient: j.tr_mul(&r),
+            })
+        }
+        fn cost(&self, s: &DVector<f64>) -> f64 {
+            0.5 * ((10.0 * (s[1] - s[0] * s[0])).powi(2) + (1.0 - s[0]).powi(2))
+        }
+        fn retract(&self, s: &DVector<f64>, d: &DVector<f64>) -> DVector<f64> {
+            s + d
+        }
+    }
+
+    #[test]
+    fn lm_solves_rosenbrock_and_never_increases_the_cost() {
+        let settings = LmSettings {
+            max_iterations: 200,
+            tolerance: 1e-15,
+            lambda0: 1e-3,
+        };
+        let init = DVector::from_vec(vec![-1.2, 1.0]);
+        let start = Rosenbrock.cost(&init);
+        let out = minimise(&Rosenbrock, init, &settings).unwrap();
+        assert!(out.cost < start);
+        assert!(
+            (out.state[0] - 1.0).abs() < 1e-6 && (out.state[1] - 1.0).abs() < 1e-6,
+            "{}",
+            out.state
+        );
+        assert!(out.converged);
+    }
+}
