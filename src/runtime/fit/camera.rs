@@ -96,6 +96,32 @@ impl PinholeCamera {
     }
 }
 
+impl From<&crate::face3d::Camera> for PinholeCamera {
+    fn from(c: &crate::face3d::Camera) -> Self {
+        PinholeCamera {
+            fx: c.fx as f64,
+            fy: c.fy as f64,
+            cx: c.cx as f64,
+            cy: c.cy as f64,
+            k1: c.k1 as f64,
+            k2: c.k2 as f64,
+        }
+    }
+}
+
+impl From<&PinholeCamera> for crate::face3d::Camera {
+    fn from(c: &PinholeCamera) -> Self {
+        crate::face3d::Camera {
+            fx: c.fx as f32,
+            fy: c.fy as f32,
+            cx: c.cx as f32,
+            cy: c.cy as f32,
+            k1: c.k1 as f32,
+            k2: c.k2 as f32,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

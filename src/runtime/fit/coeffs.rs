@@ -138,7 +138,8 @@ impl LinearFrame<'_> {
         Ok(())
     }
 
-    fn point(&self, j: usize, c: &[f64]) -> Vector3<f64> {
+    /// Landmark `j` in model space for coefficients `c`.
+    pub fn point(&self, j: usize, c: &[f64]) -> Vector3<f64> {
         let mut p = self.base[j];
         for (k, ck) in c.iter().enumerate() {
             p.x += self.basis[(3 * j, k)] * ck;

@@ -31,7 +31,11 @@ impl LandmarkCore {
         vertices.dedup();
         let n_vertices = core.n_vertices();
         if let Some(&v) = vertices.iter().find(|&&v| v >= n_vertices) {
-            return Err(Error::invalid("landmark vertex", v, format!("mesh has {n_vertices} vertices")));
+            return Err(Error::invalid(
+                "landmark vertex",
+                v,
+                format!("mesh has {n_vertices} vertices"),
+            ));
         }
         let restricted = core.restrict(&vertices);
         let tensor = restricted.core();

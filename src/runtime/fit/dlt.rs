@@ -205,6 +205,6 @@ mod tests {
             .collect();
         assert!(dlt_pose(&few, &px, &camera).is_err());
         let same = vec![Vector3::new(1.0, 2.0, 3.0); 8];
-        assert!(dlt_pose(&same, &vec![Vector2::new(5.0, 5.0); 8], &camera).is_err());
+        assert!(dlt_pose(&same, &[Vector2::new(5.0, 5.0); 8], &camera).is_err());
     }
 }

@@ -8,6 +8,7 @@ use super::core::LandmarkCore;
 use super::dlt::dlt_pose;
 use super::focal::{solve_focal, FocalObservation};
 use super::huber::huber_weight;
+use super::joint::refine_pose_and_coefficients;
 use super::params::{FitParams, FitSpec};
 use super::pose::refine_pose;
 use super::rigid::{exp_so3, Rigid};
@@ -72,6 +73,9 @@ pub struct LandmarkFitter {
     model: FaceModel,
     core: LandmarkCore,
     expression_box: CoefficientBox,
+    /// Landmark vertices of the mean face seen frontally: the fixed contour used when
+    /// re-association is off.
+    frontal_vertices: Vec<usize>,
     spec: FitSpec,
 }
 
@@ -90,7 +94,32 @@ impl LandmarkFitter {
                 "needs at least 6 inner (fixed-vertex) landmarks for the DLT",
             ));
         }
-        Ok(LandmarkFitter { model, core, expression_box, spec })
+        let frontal = Rigid {
+            rotation: nalgebra::Matrix3::identity(),
+            translation: Vector3::new(0.0, 0.0, 1000.0),
+        };
+        let mut fitter = LandmarkFitter {
+            model,
+            core,
+            expression_box,
+            frontal_vertices: Vec::new(),
+            spec,
+        };
+        let camera = PinholeCamera {
+            fx: 1000.0,
+            fy: 1000.0,
+            cx: 0.0,
+            cy: 0.0,
+            k1: 0.0,
+            k2: 0.0,
+        };
+        fitter.frontal_vertices = fitter.associate(
+            &frontal,
+            &fitter.core.mean_identity,
+            &fitter.core.neutral_expression,
+            &camera,
+        );
+        Ok(fitter)
     }
 
     pub fn model(&self) -> &FaceModel {
@@ -122,9 +151,15 @@ impl LandmarkFitter {
             });
         }
         if !shape.is_finite() {
-            return Err(Error::numerical("landmark fit", "landmarks contain NaN or infinity"));
+            return Err(Error::numerical(
+                "landmark fit",
+                "landmarks contain NaN or infinity",
+            ));
         }
-        Ok(shape.points().map(|p| Vector2::new(p[0] as f64, p[1] as f64)).collect())
+        Ok(shape
+            .points()
+            .map(|p| Vector2::new(p[0] as f64, p[1] as f64))
+            .collect())
     }
 
     fn locals(&self, vertices: &[usize]) -> Result<Vec<usize>> {
@@ -153,7 +188,13 @@ impl LandmarkFitter {
         locals.iter().map(|&l| self.core.point(l, u, e)).collect()
     }
 
-    fn prior(&self, mean: &[f64], bounds: &CoefficientBox, weight: f64, n_residuals: usize) -> Option<CoefficientPrior> {
+    fn prior(
+        &self,
+        mean: &[f64],
+        bounds: &CoefficientBox,
+        weight: f64,
+        n_residuals: usize,
+    ) -> Option<CoefficientPrior> {
         // per knob, normalised by its half-range so the weight means "pixels^2 per full swing"
         (weight > 0.0).then(|| CoefficientPrior {
             mean: mean.to_vec(),
@@ -187,22 +228,49 @@ impl LandmarkFitter {
             });
         }
         let mut e = init.map_or_else(|| self.core.neutral_expression.clone(), |r| r.expression.clone());
+        let prior = self.prior(
+            &self.core.neutral_expression,
+            &self.expression_box,
+            p.expression_prior,
+            targets.len(),
+        );
+        let mut iterations = 0;
         let mut pose = match init {
             Some(r) => r.pose,
             None => {
+                // cold start on the fixed-vertex landmarks only: a contour associated at a poor
+                // pose slides along the hull and can hold the fit in a wrong minimum
                 let inner = &self.model.landmarks.inner;
-                let verts: Vec<usize> = inner.iter().map(|&(_, v)| v).collect();
-                let pts = self.points(&self.locals(&verts)?, &u, &e);
+                let locals = self.locals(&inner.iter().map(|&(_, v)| v).collect::<Vec<_>>())?;
                 let px: Vec<Vector2<f64>> = inner.iter().map(|&(l, _)| targets[l]).collect();
-                dlt_pose(&pts, &px, camera)?
+                let pose0 = dlt_pose(&self.points(&locals, &u, &e), &px, camera)?;
+                let basis = self.core.expression_basis(&u, &locals);
+                let base = vec![Vector3::zeros(); px.len()];
+                let frame = LinearFrame {
+                    base: &base,
+                    basis: &basis,
+                    pose: pose0,
+                    camera: *camera,
+                    targets: &px,
+                };
+                let fit = refine_pose_and_coefficients(
+                    &frame,
+                    &self.expression_box,
+                    &e,
+                    delta,
+                    prior.as_ref(),
+                    &self.spec.pose_lm,
+                )?;
+                iterations += fit.iterations;
+                e = fit.state.1;
+                fit.state.0
             }
         };
-        let mut vertices = match init {
-            Some(r) if !p.contour_reassociation => r.landmark_vertices.clone(),
-            _ => self.associate(&pose, &u, &e, camera),
+        let mut vertices = if p.contour_reassociation {
+            self.associate(&pose, &u, &e, camera)
+        } else {
+            self.frontal_vertices.clone()
         };
-        let prior = self.prior(&self.core.neutral_expression, &self.expression_box, p.expression_prior, targets.len());
-        let mut iterations = 0;
         let mut converged = false;
         let zeros = vec![Vector3::zeros(); targets.len()];
         for _ in 0..p.n_alternations {
@@ -214,8 +282,21 @@ impl LandmarkFitter {
                 vertices = self.associate(&pose, &u, &e, camera);
             }
             let basis = self.core.expression_basis(&u, &self.locals(&vertices)?);
-            let frame = [LinearFrame { base: &zeros, basis: &basis, pose, camera: *camera, targets: &targets }];
-            let ex = solve_coefficients(&frame, &self.expression_box, &e, delta, prior.as_ref(), &self.spec.expression_lm)?;
+            let frame = [LinearFrame {
+                base: &zeros,
+                basis: &basis,
+                pose,
+                camera: *camera,
+                targets: &targets,
+            }];
+            let ex = solve_coefficients(
+                &frame,
+                &self.expression_box,
+                &e,
+                delta,
+                prior.as_ref(),
+                &self.spec.expression_lm,
+            )?;
             e = ex.state;
             iterations += ex.iterations;
             converged = fit.converged && ex.converged;
@@ -223,12 +304,45 @@ impl LandmarkFitter {
                 vertices = self.associate(&pose, &u, &e, camera);
             }
         }
-        // a last pose step so the pose matches the final expression and contour
-        let pts = self.points(&self.locals(&vertices)?, &u, &e);
-        let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
-        pose = fit.state;
-        iterations += fit.iterations;
-        converged &= fit.converged;
+        if p.joint_refinement {
+            // two rounds, so the contour found after the first joint step is refitted too
+            for _ in 0..2 {
+                let basis = self.core.expression_basis(&u, &self.locals(&vertices)?);
+                let frame = LinearFrame {
+                    base: &zeros,
+                    basis: &basis,
+                    pose,
+                    camera: *camera,
+                    targets: &targets,
+                };
+                let fit = refine_pose_and_coefficients(
+                    &frame,
+                    &self.expression_box,
+                    &e,
+                    delta,
+                    prior.as_ref(),
+                    &self.spec.pose_lm,
+                )?;
+                (pose, e) = fit.state;
+                iterations += fit.iterations;
+                converged = fit.converged;
+                if !p.contour_reassociation {
+                    break;
+                }
+                let next = self.associate(&pose, &u, &e, camera);
+                if next == vertices {
+                    break;
+                }
+                vertices = next;
+            }
+        } else {
+            // a last pose step so the pose matches the final expression and contour
+            let pts = self.points(&self.locals(&vertices)?, &u, &e);
+            let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
+            pose = fit.state;
+            iterations += fit.iterations;
+            converged &= fit.converged;
+        }
         let residuals = self.residuals(&pose, &u, &e, &vertices, camera, &targets)?;
         Ok(FitResult {
             pose,
@@ -259,7 +373,9 @@ impl LandmarkFitter {
                 camera
                     .project(&pose.apply(&self.core.point(l, u, e)))
                     .map(|px| (px - t).norm())
-                    .ok_or_else(|| Error::numerical("landmark fit", "a fitted landmark lies behind the camera"))
+                    .ok_or_else(|| {
+                        Error::numerical("landmark fit", "a fitted landmark lies behind the camera")
+                    })
             })
             .collect()
     }
@@ -270,17 +386,37 @@ impl LandmarkFitter {
         let mut data = Vec::with_capacity(frames.len());
         for (r, shape) in frames {
             let targets = self.targets(shape)?;
-            let basis = self.core.identity_basis(&r.expression, &self.locals(&r.landmark_vertices)?);
+            let basis = self
+                .core
+                .identity_basis(&r.expression, &self.locals(&r.landmark_vertices)?);
             data.push((targets, basis, r.pose, r.camera));
         }
         let zeros = vec![Vector3::zeros(); self.n_landmarks()];
         let linear: Vec<LinearFrame<'_>> = data
             .iter()
-            .map(|(targets, basis, pose, camera)| LinearFrame { base: &zeros, basis, pose: *pose, camera: *camera, targets })
+            .map(|(targets, basis, pose, camera)| LinearFrame {
+                base: &zeros,
+                basis,
+                pose: *pose,
+                camera: *camera,
+                targets,
+            })
             .collect();
         let n_residuals = self.n_landmarks() * frames.len();
-        let prior = self.prior(&self.core.mean_identity, &self.core.identity_box, p.identity_prior, n_residuals);
-        let out = solve_coefficients(&linear, &self.core.identity_box, init, p.huber_delta, prior.as_ref(), &self.spec.identity_lm)?;
+        let prior = self.prior(
+            &self.core.mean_identity,
+            &self.core.identity_box,
+            p.identity_prior,
+            n_residuals,
+        );
+        let out = solve_coefficients(
+            &linear,
+            &self.core.identity_box,
+            init,
+            p.huber_delta,
+            prior.as_ref(),
+            &self.spec.identity_lm,
+        )?;
         Ok(out.state)
     }
 
@@ -294,12 +430,20 @@ impl LandmarkFitter {
                 .iter()
                 .map(|&l| r.pose.apply(&self.core.point(l, &r.identity, &r.expression)))
                 .collect();
-            let weights: Vec<f64> = r.residuals.iter().map(|&a| huber_weight(a, self.spec.params.huber_delta)).collect();
+            let weights: Vec<f64> = r
+                .residuals
+                .iter()
+                .map(|&a| huber_weight(a, self.spec.params.huber_delta))
+                .collect();
             data.push((points, targets, weights));
         }
         let obs: Vec<FocalObservation<'_>> = data
             .iter()
-            .map(|(points, targets, weights)| FocalObservation { points, targets, weights })
+            .map(|(points, targets, weights)| FocalObservation {
+                points,
+                targets,
+                weights,
+            })
             .collect();
         solve_focal(&obs, camera)
     }
@@ -329,8 +473,15 @@ impl LandmarkFitter {
                 .collect();
             u = self.solve_identity(&chosen, &u)?;
             if p.solve_focal {
-                let with_u: Vec<FitResult> = chosen.iter().map(|(r, _)| FitResult { identity: u.clone(), ..(*r).clone() }).collect();
-                let pairs: Vec<(&FitResult, &Shape)> = with_u.iter().zip(&chosen).map(|(r, (_, s))| (r, *s)).collect();
+                let with_u: Vec<FitResult> = chosen
+                    .iter()
+                    .map(|(r, _)| FitResult {
+                        identity: u.clone(),
+                        ..(*r).clone()
+                    })
+                    .collect();
+                let pairs: Vec<(&FitResult, &Shape)> =
+                    with_u.iter().zip(&chosen).map(|(r, (_, s))| (r, *s)).collect();
                 let f = self.solve_focal(&pairs, &cam)?;
                 let aspect = cam.fy / cam.fx;
                 cam.fx = f;
@@ -350,7 +501,12 @@ impl LandmarkFitter {
         if p.smoothing > 0.0 {
             self.smooth(&mut frames, landmarks)?;
         }
-        Ok(SequenceFit { frames, identity: u, camera: cam, identity_frames })
+        Ok(SequenceFit {
+            frames,
+            identity: u,
+            camera: cam,
+            identity_frames,
+        })
     }
 
     /// Frames that fit well (RMS below median + k MAD), thinned to the most distinctive ones by
@@ -366,16 +522,18 @@ impl LandmarkFitter {
             return Vec::new();
         }
         let mut rms: Vec<f64> = fitted.iter().map(|f| f.1).collect();
-        let median = median(&mut rms);
-        let mut dev: Vec<f64> = fitted.iter().map(|f| (f.1 - median).abs()).collect();
+        let mid = median(&mut rms);
+        let mut dev: Vec<f64> = fitted.iter().map(|f| (f.1 - mid).abs()).collect();
         let mad = median(&mut dev);
-        let threshold = median + p.outlier_mad_factor * 1.4826 * mad.max(1e-6 * median.max(1e-12));
+        let threshold = mid + p.outlier_mad_factor * 1.4826 * mad.max(1e-6 * mid.max(1e-12));
         let good: Vec<usize> = fitted.iter().filter(|f| f.1 <= threshold).map(|f| f.0).collect();
         if good.len() <= p.max_identity_frames {
             return good;
         }
         let feature = |i: usize| -> Vec<f64> {
-            let r = frames[i].as_ref().map(|r| (r.pose.rotation_vector(), r.expression.clone()));
+            let r = frames[i]
+                .as_ref()
+                .map(|r| (r.pose.rotation_vector(), r.expression.clone()));
             r.map_or_else(Vec::new, |(w, e)| w.iter().copied().chain(e).collect())
         };
         let feats: Vec<Vec<f64>> = good.iter().map(|&i| feature(i)).collect();
@@ -439,7 +597,14 @@ impl LandmarkFitter {
                     r.expression[j] = smoothed[6 + j][k].clamp(lo[j], hi[j]);
                 }
                 let targets = self.targets(&landmarks[start + k])?;
-                r.residuals = self.residuals(&r.pose, &r.identity, &r.expression, &r.landmark_vertices, &r.camera, &targets)?;
+                r.residuals = self.residuals(
+                    &r.pose,
+                    &r.identity,
+                    &r.expression,
+                    &r.landmark_vertices,
+                    &r.camera,
+                    &targets,
+                )?;
             }
             start = end;
         }

@@ -9,9 +9,12 @@
 
 pub mod camera;
 pub mod coeffs;
+pub mod core;
 pub mod dlt;
+pub mod fitter;
 pub mod focal;
 pub mod huber;
+pub mod joint;
 pub mod lm;
 pub mod params;
 pub mod pose;
@@ -20,7 +23,9 @@ pub mod smooth;
 
 pub use camera::PinholeCamera;
 pub use coeffs::{CoefficientBox, CoefficientPrior, LinearFrame};
+pub use core::LandmarkCore;
 pub use dlt::dlt_pose;
+pub use fitter::{FitResult, LandmarkFitter, SequenceFit};
 pub use lm::LmSettings;
 pub use params::{FitParams, FitSpec};
 pub use pose::refine_pose;

@@ -26,6 +26,8 @@ pub struct FitParams {
     pub expression_bounds: Option<[f64; 2]>,
     /// Pose / expression alternations per frame.
     pub n_alternations: usize,
+    /// After the alternation, refine pose and expression jointly (Sec. 5.2.1).
+    pub joint_refinement: bool,
     /// Re-associate contour landmarks to the silhouette at every outer iteration.
     pub contour_reassociation: bool,
     /// Identity / focal-length rounds of a sequence fit (Algorithm 1).
@@ -56,6 +58,7 @@ impl Default for FitParams {
             lm_lambda0: 1e-3,
             expression_bounds: None,
             n_alternations: 3,
+            joint_refinement: true,
             contour_reassociation: true,
             identity_rounds: 3,
             outlier_mad_factor: 3.0,
@@ -106,6 +109,12 @@ impl FitParams {
     /// Pose / expression alternations.
     pub fn n_alternations(mut self, v: usize) -> Self {
         self.n_alternations = v;
+        self
+    }
+
+    /// Joint pose + expression refinement on or off.
+    pub fn joint_refinement(mut self, v: bool) -> Self {
+        self.joint_refinement = v;
         self
     }
 

@@ -83,8 +83,17 @@ pub fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
 
 /// The angle in radians of the rotation taking `a` to `b`.
 pub fn rotation_angle_between(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
-    let c = ((a.transpose() * b).trace() - 1.0) * 0.5;
-    c.clamp(-1.0, 1.0).acos()
+    let m = a.transpose() * b;
+    // atan2 of sine and cosine: acos alone loses half the digits near zero
+    let s = 0.5
+        * Vector3::new(
+            m[(2, 1)] - m[(1, 2)],
+            m[(0, 2)] - m[(2, 0)],
+            m[(1, 0)] - m[(0, 1)],
+        )
+        .norm();
+    let c = 0.5 * (m.trace() - 1.0);
+    s.atan2(c)
 }
 
 #[cfg(test)]

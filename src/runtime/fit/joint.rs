@@ -1,0 +1,200 @@
+//! Pose and expression solved jointly by LM (Sec. 5.2.1: "all parameters are solved jointly"),
+//! the refinement after the pose / expression alternation: coordinate descent crawls along
+//! directions where the two are coupled (a jaw drop against a pitch), the joint step does not.
+
+use super::coeffs::{CoefficientBox, CoefficientPrior, CoefficientProblem, LinearFrame};
+use super::huber::{huber_loss, huber_weight};
+use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal};
+use super::pose::PoseProblem;
+use super::rigid::Rigid;
+use crate::{Error, Result};
+use nalgebra::{DMatrix, DVector, Vector3};
+
+/// One frame's landmarks as `base + B c` (`B` the person-specific blendshapes of Eq. 4.9),
+/// with the pose `(w, t)` and the free variables of `c` in one state.
+pub struct JointProblem<'a> {
+    pub frame: &'a LinearFrame<'a>,
+    pub bounds: &'a CoefficientBox,
+    pub delta: f64,
+    pub prior: Option<&'a CoefficientPrior>,
+}
+
+impl JointProblem<'_> {
+    fn with_pose<'b>(&'b self, pose: Rigid, frames: &'b [LinearFrame<'b>]) -> CoefficientProblem<'b> {
+        debug_assert_eq!(frames[0].pose, pose);
+        CoefficientProblem {
+            frames,
+            bounds: self.bounds,
+            delta: self.delta,
+            prior: self.prior,
+        }
+    }
+
+    fn frame_at(&self, pose: Rigid) -> LinearFrame<'_> {
+        LinearFrame { pose, ..*self.frame }
+    }
+}
+
+impl LeastSquares for JointProblem<'_> {
+    type State = (Rigid, DVector<f64>);
+
+    fn normal_equations(&self, (pose, x): &Self::State) -> Result<Normal> {
+        let k = self.bounds.len();
+        let c = self.bounds.coefficients(x);
+        let slopes = self.bounds.slopes(x);
+        let frames = [self.frame_at(*pose)];
+        let coeff = self.with_pose(*pose, &frames);
+        let (r, jc) = coeff.residuals_and_jacobian(&c).ok_or_else(|| {
+            Error::numerical("pose and expression fit", "a landmark lies behind the camera")
+        })?;
+        let points: Vec<Vector3<f64>> = (0..self.frame.targets.len())
+            .map(|j| frames[0].point(j, &c))
+            .collect();
+        let pose_problem = PoseProblem {
+            points: &points,
+            targets: self.frame.targets,
+            camera: &self.frame.camera,
+            delta: self.delta,
+        };
+        let n = 6 + k;
+        let mut jac = DMatrix::zeros(r.len(), n);
+        let mut rw = r.clone();
+        let mut cost = 0.0;
+        for j in 0..points.len() {
+            let (_, jp) = pose_problem.landmark_jacobian(pose, j).ok_or_else(|| {
+                Error::numerical("pose and expression fit", "a landmark lies behind the camera")
+            })?;
+            let a = (r[2 * j] * r[2 * j] + r[2 * j + 1] * r[2 * j + 1]).sqrt();
+            cost += huber_loss(a, self.delta);
+            let sw = huber_weight(a, self.delta).sqrt();
+            for row in 0..2 {
+                for col in 0..6 {
+                    jac[(2 * j + row, col)] = sw * jp[(row, col)];
+                }
+                for col in 0..k {
+                    jac[(2 * j + row, 6 + col)] = sw * slopes[col] * jc[(2 * j + row, col)];
+                }
+                rw[2 * j + row] *= sw;
+            }
+        }
+        let mut hessian = jac.tr_mul(&jac);
+        let mut gradient = jac.tr_mul(&rw);
+        if let Some(p) = self.prior {
+            for i in 0..k {
+                cost += 0.5 * p.weights[i] * (c[i] - p.mean[i]).powi(2);
+                hessian[(6 + i, 6 + i)] += p.weights[i] * slopes[i] * slopes[i];
+                gradient[6 + i] += p.weights[i] * (c[i] - p.mean[i]) * slopes[i];
+            }
+        }
+        Ok(Normal {
+            cost,
+            hessian,
+            gradient,
+        })
+    }
+
+    fn cost(&self, (pose, x): &Self::State) -> f64 {
+        let frames = [self.frame_at(*pose)];
+        self.with_pose(*pose, &frames).cost(x)
+    }
+
+    fn retract(&self, (pose, x): &Self::State, delta: &DVector<f64>) -> Self::State {
+        let w = Vector3::new(delta[0], delta[1], delta[2]);
+        let t = Vector3::new(delta[3], delta[4], delta[5]);
+        (pose.perturbed(&w, &t), x + delta.rows(6, x.len()))
+    }
+}
+
+/// Refine pose and coefficients of `frame` together, starting from `frame.pose` and `init`.
+pub fn refine_pose_and_coefficients(
+    frame: &LinearFrame<'_>,
+    bounds: &CoefficientBox,
+    init: &[f64],
+    delta: f64,
+    prior: Option<&CoefficientPrior>,
+    settings: &LmSettings,
+) -> Result<LmOutcome<(Rigid, Vec<f64>)>> {
+    if init.len() != bounds.len() {
+        return Err(Error::Dimension {
+            context: "initial coefficients".into(),
+            expected: bounds.len(),
+            got: init.len(),
+        });
+    }
+    let problem = JointProblem {
+        frame,
+        bounds,
+        delta,
+        prior,
+    };
+    let out = minimise(&problem, (frame.pose, bounds.free(init)), settings)?;
+    Ok(LmOutcome {
+        state: (out.state.0, bounds.coefficients(&out.state.1)),
+        cost: out.cost,
+        iterations: out.iterations,
+        converged: out.converged,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::runtime::fit::camera::PinholeCamera;
+    use nalgebra::Vector2;
+    use rand::{Rng, SeedableRng};
+
+    #[test]
+    fn joint_jacobian_matches_central_differences() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let n = 7;
+        let base: Vec<Vector3<f64>> = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.gen_range(-70.0..70.0),
+                    rng.gen_range(-90.0..90.0),
+                    rng.gen_range(-40.0..40.0),
+                )
+            })
+            .collect();
+        let basis = DMatrix::from_fn(3 * n, 3, |_, _| rng.gen_range(-10.0..10.0));
+        let targets = vec![Vector2::new(120.0, 130.0); n];
+        let camera = PinholeCamera {
+            k1: -0.15,
+            k2: 0.03,
+            ..PinholeCamera::centred(500.0, 256, 256)
+        };
+        let pose = Rigid::from_euler(0.3, -0.6, 0.2, Vector3::new(2.0, 1.0, 480.0));
+        let frame = LinearFrame {
+            base: &base,
+            basis: &basis,
+            pose,
+            camera,
+            targets: &targets,
+        };
+        let bounds = CoefficientBox::uniform(3, -1.0, 1.0).unwrap();
+        // delta large: every weight is 1, so J^T J and J^T r are plain and J can be read off
+        let problem = JointProblem {
+            frame: &frame,
+            bounds: &bounds,
+            delta: 1e9,
+            prior: None,
+        };
+        let state = (pose, bounds.free(&[0.2, -0.3, 0.5]));
+        let ne = problem.normal_equations(&state).unwrap();
+        // the gradient of the cost equals J^T r: compare to central differences of the cost
+        let h = 1e-6;
+        for k in 0..9 {
+            let mut d = DVector::zeros(9);
+            d[k] = h;
+            let hi = problem.cost(&problem.retract(&state, &d));
+            d[k] = -h;
+            let lo = problem.cost(&problem.retract(&state, &d));
+            let num = (hi - lo) / (2.0 * h);
+            assert!(
+                (num - ne.gradient[k]).abs() < 1e-4 * (1.0 + num.abs()),
+                "k={k}: {num} vs {}",
+                ne.gradient[k]
+            );
+        }
+    }
+}
