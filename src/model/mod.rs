@@ -1,1 +1,5 @@
-//! See the module's files.
+//! Fitted models and the file container they are stored in.
+
+pub mod cascade;
+pub mod face_model_file;
+pub mod file;
