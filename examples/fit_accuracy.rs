@@ -32,12 +32,17 @@ fn random_mix(rng: &mut ChaCha8Rng, rows: usize, row: impl Fn(usize) -> Vec<f32>
     let sum: f64 = w.iter().sum();
     w.iter_mut().for_each(|x| *x /= sum);
     let r: Vec<Vec<f32>> = picks.iter().map(|&i| row(i)).collect();
-    (0..r[0].len()).map(|k| (0..3).map(|j| w[j] * r[j][k] as f64).sum()).collect()
+    (0..r[0].len())
+        .map(|k| (0..3).map(|j| w[j] * r[j][k] as f64).sum())
+        .collect()
 }
 
 fn sample(model: &FaceModel, rng: &mut ChaCha8Rng, u: Option<&[f64]>, sigma: f64, outliers: f64) -> Sample {
     let c = &model.core;
-    let u = u.map_or_else(|| random_mix(rng, c.n_identities(), |i| c.identity_row(i)), <[f64]>::to_vec);
+    let u = u.map_or_else(
+        || random_mix(rng, c.n_identities(), |i| c.identity_row(i)),
+        <[f64]>::to_vec,
+    );
     let e = random_mix(rng, c.n_expressions(), |j| c.expression_row(j));
     let pose = random_pose(rng, 60.0);
     let clean = model.landmarks_2d(&f32s(&u), &f32s(&e), &pose, &camera());
@@ -45,14 +50,26 @@ fn sample(model: &FaceModel, rng: &mut ChaCha8Rng, u: Option<&[f64]>, sigma: f64
     let mut noisy = clean.clone();
     for i in 0..noisy.len() {
         let p = noisy.point(i);
-        let mut q = [p[0] + (noise.sample(rng) as f32), p[1] + (noise.sample(rng) as f32)];
+        let mut q = [
+            p[0] + (noise.sample(rng) as f32),
+            p[1] + (noise.sample(rng) as f32),
+        ];
         if rng.gen_bool(outliers) {
-            let (a, r) = (rng.gen_range(0.0..std::f64::consts::TAU), rng.gen_range(10.0..30.0));
+            let (a, r) = (
+                rng.gen_range(0.0..std::f64::consts::TAU),
+                rng.gen_range(10.0..30.0),
+            );
             q = [q[0] + (r * a.cos()) as f32, q[1] + (r * a.sin()) as f32];
         }
         noisy.set_point(i, q);
     }
-    Sample { u, e, rotation: pose.rotation.matrix().map(|v| v as f64), clean, noisy }
+    Sample {
+        u,
+        e,
+        rotation: pose.rotation.matrix().map(|v| v as f64),
+        clean,
+        noisy,
+    }
 }
 
 /// Mean distance between the fitted landmarks and the noise-free ones.
@@ -61,7 +78,10 @@ fn clean_error(fitter: &LandmarkFitter, fit: &FitResult, clean: &Shape) -> f64 {
     let mut sum = 0.0;
     for (j, &v) in fit.landmark_vertices.iter().enumerate() {
         let l = core.local(v).expect("fitted vertices are candidates");
-        let px = fit.camera.project(&fit.pose.apply(&core.point(l, &fit.identity, &fit.expression))).expect("in front");
+        let px = fit
+            .camera
+            .project(&fit.pose.apply(&core.point(l, &fit.identity, &fit.expression)))
+            .expect("in front");
         let t = clean.point(j);
         sum += (px.x - t[0] as f64).hypot(px.y - t[1] as f64);
     }
@@ -88,7 +108,9 @@ fn run(name: &str, fitter: &LandmarkFitter, samples: &[Sample], known_identity: 
     let (mut rot, mut rep) = (Vec::new(), Vec::new());
     let start = Instant::now();
     for s in samples {
-        let fit = fitter.fit_frame(&s.noisy, &cam, known_identity.then_some(s.u.as_slice()), None).expect("fit");
+        let fit = fitter
+            .fit_frame(&s.noisy, &cam, known_identity.then_some(s.u.as_slice()), None)
+            .expect("fit");
         rot.push(rotation_angle_between(&fit.pose.rotation, &s.rotation).to_degrees());
         rep.push(clean_error(fitter, &fit, &s.clean));
     }
@@ -96,19 +118,48 @@ fn run(name: &str, fitter: &LandmarkFitter, samples: &[Sample], known_identity: 
     let (rot_mean, rot_median, rot_p90) = stats(rot);
     let reproj = rep.iter().sum::<f64>() / rep.len() as f64;
     let _ = samples[0].e.len();
-    Row { name: name.to_string(), rot_mean, rot_median, rot_p90, reproj, ms }
+    Row {
+        name: name.to_string(),
+        rot_mean,
+        rot_median,
+        rot_p90,
+        reproj,
+        ms,
+    }
 }
 
 /// Mean vertex distance (mm) of two neutral meshes after the best scale and translation, which
 /// the bilinear model's gauge (u s, e / s) and the depth ambiguity leave free.
 fn mesh_error(model: &FaceModel, u: &[f64], truth: &[f64]) -> f64 {
     let e = model.core.neutral_expression();
-    let a: Vec<Vector3<f64>> = model.core.mesh(&f32s(u), &e).iter().map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
-    let b: Vec<Vector3<f64>> = model.core.mesh(&f32s(truth), &e).iter().map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
+    let a: Vec<Vector3<f64>> = model
+        .core
+        .mesh(&f32s(u), &e)
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
+    let b: Vec<Vector3<f64>> = model
+        .core
+        .mesh(&f32s(truth), &e)
+        .iter()
+        .map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        .collect();
     let n = a.len() as f64;
-    let (ca, cb) = (a.iter().sum::<Vector3<f64>>() / n, b.iter().sum::<Vector3<f64>>() / n);
-    let s = a.iter().zip(&b).map(|(p, q)| (p - ca).dot(&(q - cb))).sum::<f64>() / a.iter().map(|p| (p - ca).norm_squared()).sum::<f64>();
-    a.iter().zip(&b).map(|(p, q)| ((p - ca) * s - (q - cb)).norm()).sum::<f64>() / n
+    let (ca, cb) = (
+        a.iter().sum::<Vector3<f64>>() / n,
+        b.iter().sum::<Vector3<f64>>() / n,
+    );
+    let s = a
+        .iter()
+        .zip(&b)
+        .map(|(p, q)| (p - ca).dot(&(q - cb)))
+        .sum::<f64>()
+        / a.iter().map(|p| (p - ca).norm_squared()).sum::<f64>();
+    a.iter()
+        .zip(&b)
+        .map(|(p, q)| ((p - ca) * s - (q - cb)).norm())
+        .sum::<f64>()
+        / n
 }
 
 fn main() {
@@ -116,39 +167,73 @@ fn main() {
     let n = 150;
     let mut rng = ChaCha8Rng::seed_from_u64(17);
     let huber = LandmarkFitter::new(model.clone(), &FitParams::new()).expect("fitter");
-    let plain = LandmarkFitter::new(model.clone(), &FitParams::new().huber_delta(f64::INFINITY)).expect("fitter");
+    let plain =
+        LandmarkFitter::new(model.clone(), &FitParams::new().huber_delta(f64::INFINITY)).expect("fitter");
 
     let mut rows = Vec::new();
     for sigma in [0.5, 1.0] {
-        let samples: Vec<Sample> = (0..n).map(|_| sample(&model, &mut rng, None, sigma, 0.0)).collect();
-        rows.push(run(&format!("sigma {sigma} px, identity known, Huber"), &huber, &samples, true));
-        rows.push(run(&format!("sigma {sigma} px, mean identity, Huber"), &huber, &samples, false));
+        let samples: Vec<Sample> = (0..n)
+            .map(|_| sample(&model, &mut rng, None, sigma, 0.0))
+            .collect();
+        rows.push(run(
+            &format!("sigma {sigma} px, identity known, Huber"),
+            &huber,
+            &samples,
+            true,
+        ));
+        rows.push(run(
+            &format!("sigma {sigma} px, mean identity, Huber"),
+            &huber,
+            &samples,
+            false,
+        ));
     }
     let samples: Vec<Sample> = (0..n).map(|_| sample(&model, &mut rng, None, 1.0, 0.1)).collect();
-    rows.push(run("sigma 1 px + 10 % outliers (10-30 px), Huber", &huber, &samples, true));
-    rows.push(run("sigma 1 px + 10 % outliers (10-30 px), least squares", &plain, &samples, true));
+    rows.push(run(
+        "sigma 1 px + 10 % outliers (10-30 px), Huber",
+        &huber,
+        &samples,
+        true,
+    ));
+    rows.push(run(
+        "sigma 1 px + 10 % outliers (10-30 px), least squares",
+        &plain,
+        &samples,
+        true,
+    ));
 
     println!("| condition ({n} frames, yaw +-60, pitch +-25, roll +-20 deg) | rotation error mean / median / p90 (deg) | landmark error vs clean (px) | ms / frame |");
     println!("|---|---|---|---|");
     for r in &rows {
-        println!("| {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.2} |", r.name, r.rot_mean, r.rot_median, r.rot_p90, r.reproj, r.ms);
+        println!(
+            "| {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.2} |",
+            r.name, r.rot_mean, r.rot_median, r.rot_p90, r.reproj, r.ms
+        );
     }
 
     // identity from one frame versus from a sequence of one synthetic person
     let c = &model.core;
     let person = random_mix(&mut rng, c.n_identities(), |i| c.identity_row(i));
-    let frames: Vec<Sample> = (0..30).map(|_| sample(&model, &mut rng, Some(&person), 1.0, 0.0)).collect();
+    let frames: Vec<Sample> = (0..30)
+        .map(|_| sample(&model, &mut rng, Some(&person), 1.0, 0.0))
+        .collect();
     let cam = PinholeCamera::from(&camera());
     let mut single = Vec::new();
     for s in &frames {
         let fit = huber.fit_frame(&s.noisy, &cam, None, None).expect("fit");
-        let u = huber.solve_identity(&[(&fit, &s.noisy)], &fit.identity).expect("identity");
+        let u = huber
+            .solve_identity(&[(&fit, &s.noisy)], &fit.identity)
+            .expect("identity");
         single.push(mesh_error(&model, &u, &person));
     }
     let shapes: Vec<Shape> = frames.iter().map(|s| s.noisy.clone()).collect();
     let seq = huber.fit_sequence(&shapes, &cam).expect("sequence");
     let joint = mesh_error(&model, &seq.identity, &person);
-    let mean_face = mesh_error(&model, &c.mean_identity().iter().map(|&v| v as f64).collect::<Vec<_>>(), &person);
+    let mean_face = mesh_error(
+        &model,
+        &c.mean_identity().iter().map(|&v| v as f64).collect::<Vec<_>>(),
+        &person,
+    );
     let best_single = single.iter().cloned().fold(f64::INFINITY, f64::min);
     let mean_single = single.iter().sum::<f64>() / single.len() as f64;
     println!();
@@ -157,5 +242,8 @@ fn main() {
     println!("| mean identity (no fitting) | {mean_face:.3} |");
     println!("| single frame, mean over frames | {mean_single:.3} |");
     println!("| single frame, best of 30 | {best_single:.3} |");
-    println!("| joint over {} selected frames (Algorithm 1) | {joint:.3} |", seq.identity_frames.len());
+    println!(
+        "| joint over {} selected frames (Algorithm 1) | {joint:.3} |",
+        seq.identity_frames.len()
+    );
 }

@@ -1,4 +1,5 @@
 //! Shared helpers of the facecap command-line tools.
 
 pub mod faceeval;
+pub mod facefit;
 pub mod facetrain;

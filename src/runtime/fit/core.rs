@@ -89,6 +89,20 @@ impl LandmarkCore {
         self.n_exp
     }
 
+    /// Number of vertices kept.
+    pub fn n_local(&self) -> usize {
+        self.data.len() / (3 * self.n_id * self.n_exp).max(1)
+    }
+
+    /// `C ×2 u` on every kept vertex, computed once per identity so the per-iteration work
+    /// (contour association, landmark points, expression bases) is a small product with `e`.
+    pub fn person(&self, u: &[f64]) -> PersonBlendshapes {
+        let all: Vec<usize> = (0..self.n_local()).collect();
+        PersonBlendshapes {
+            basis: self.expression_basis(u, &all),
+        }
+    }
+
     /// The local index of mesh vertex `v`, if landmark fitting knows it.
     pub fn local(&self, v: usize) -> Option<usize> {
         self.local.get(v).copied().filter(|&l| l != usize::MAX)
@@ -147,5 +161,32 @@ impl LandmarkCore {
             }
         }
         b
+    }
+}
+
+/// One person's expression blendshapes on the kept vertices: rows `3l..3l+3` give local vertex
+/// `l` as a linear function of the expression coefficients (Eq. 4.9).
+#[derive(Clone, Debug)]
+pub struct PersonBlendshapes {
+    pub basis: DMatrix<f64>,
+}
+
+impl PersonBlendshapes {
+    pub fn point(&self, l: usize, e: &[f64]) -> Vector3<f64> {
+        let mut p = Vector3::zeros();
+        for (k, ek) in e.iter().enumerate() {
+            p.x += self.basis[(3 * l, k)] * ek;
+            p.y += self.basis[(3 * l + 1, k)] * ek;
+            p.z += self.basis[(3 * l + 2, k)] * ek;
+        }
+        p
+    }
+
+    /// The rows of the listed local vertices, stacked (the landmark basis of one association).
+    pub fn rows(&self, locals: &[usize]) -> DMatrix<f64> {
+        let k = self.basis.ncols();
+        DMatrix::from_fn(3 * locals.len(), k, |r, c| {
+            self.basis[(3 * locals[r / 3] + r % 3, c)]
+        })
     }
 }

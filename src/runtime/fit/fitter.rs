@@ -4,7 +4,7 @@
 
 use super::camera::PinholeCamera;
 use super::coeffs::{solve_coefficients, CoefficientBox, CoefficientPrior, LinearFrame};
-use super::core::LandmarkCore;
+use super::core::{LandmarkCore, PersonBlendshapes};
 use super::dlt::dlt_pose;
 use super::focal::{solve_focal, FocalObservation};
 use super::huber::huber_weight;
@@ -176,16 +176,22 @@ impl LandmarkFitter {
     /// Landmark -> mesh vertex for the current parameters: the inner landmarks are fixed, the
     /// contour ones follow the convex hull of the projected contour rows (Fig. 4.1).
     pub fn associate(&self, pose: &Rigid, u: &[f64], e: &[f64], camera: &PinholeCamera) -> Vec<usize> {
+        self.associate_person(pose, &self.core.person(u), e, camera)
+    }
+
+    fn associate_person(
+        &self,
+        pose: &Rigid,
+        person: &PersonBlendshapes,
+        e: &[f64],
+        camera: &PinholeCamera,
+    ) -> Vec<usize> {
         self.model.landmarks.vertices_for(|v| match self.core.local(v) {
             Some(l) => camera
-                .project(&pose.apply(&self.core.point(l, u, e)))
+                .project(&pose.apply(&person.point(l, e)))
                 .map_or([f32::NAN; 2], |p| [p.x as f32, p.y as f32]),
             None => [f32::NAN; 2],
         })
-    }
-
-    fn points(&self, locals: &[usize], u: &[f64], e: &[f64]) -> Vec<Vector3<f64>> {
-        locals.iter().map(|&l| self.core.point(l, u, e)).collect()
     }
 
     fn prior(
@@ -227,6 +233,7 @@ impl LandmarkFitter {
                 got: u.len(),
             });
         }
+        let person = self.core.person(&u);
         let mut e = init.map_or_else(|| self.core.neutral_expression.clone(), |r| r.expression.clone());
         let prior = self.prior(
             &self.core.neutral_expression,
@@ -243,8 +250,9 @@ impl LandmarkFitter {
                 let inner = &self.model.landmarks.inner;
                 let locals = self.locals(&inner.iter().map(|&(_, v)| v).collect::<Vec<_>>())?;
                 let px: Vec<Vector2<f64>> = inner.iter().map(|&(l, _)| targets[l]).collect();
-                let pose0 = dlt_pose(&self.points(&locals, &u, &e), &px, camera)?;
-                let basis = self.core.expression_basis(&u, &locals);
+                let points: Vec<Vector3<f64>> = locals.iter().map(|&l| person.point(l, &e)).collect();
+                let pose0 = dlt_pose(&points, &px, camera)?;
+                let basis = person.rows(&locals);
                 let base = vec![Vector3::zeros(); px.len()];
                 let frame = LinearFrame {
                     base: &base,
@@ -267,21 +275,25 @@ impl LandmarkFitter {
             }
         };
         let mut vertices = if p.contour_reassociation {
-            self.associate(&pose, &u, &e, camera)
+            self.associate_person(&pose, &person, &e, camera)
         } else {
             self.frontal_vertices.clone()
         };
         let mut converged = false;
         let zeros = vec![Vector3::zeros(); targets.len()];
         for _ in 0..p.n_alternations {
-            let pts = self.points(&self.locals(&vertices)?, &u, &e);
+            let pts: Vec<Vector3<f64>> = self
+                .locals(&vertices)?
+                .iter()
+                .map(|&l| person.point(l, &e))
+                .collect();
             let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
             pose = fit.state;
             iterations += fit.iterations;
             if p.contour_reassociation {
-                vertices = self.associate(&pose, &u, &e, camera);
+                vertices = self.associate_person(&pose, &person, &e, camera);
             }
-            let basis = self.core.expression_basis(&u, &self.locals(&vertices)?);
+            let basis = person.rows(&self.locals(&vertices)?);
             let frame = [LinearFrame {
                 base: &zeros,
                 basis: &basis,
@@ -301,13 +313,13 @@ impl LandmarkFitter {
             iterations += ex.iterations;
             converged = fit.converged && ex.converged;
             if p.contour_reassociation {
-                vertices = self.associate(&pose, &u, &e, camera);
+                vertices = self.associate_person(&pose, &person, &e, camera);
             }
         }
         if p.joint_refinement {
             // two rounds, so the contour found after the first joint step is refitted too
             for _ in 0..2 {
-                let basis = self.core.expression_basis(&u, &self.locals(&vertices)?);
+                let basis = person.rows(&self.locals(&vertices)?);
                 let frame = LinearFrame {
                     base: &zeros,
                     basis: &basis,
@@ -329,7 +341,7 @@ impl LandmarkFitter {
                 if !p.contour_reassociation {
                     break;
                 }
-                let next = self.associate(&pose, &u, &e, camera);
+                let next = self.associate_person(&pose, &person, &e, camera);
                 if next == vertices {
                     break;
                 }
@@ -337,7 +349,11 @@ impl LandmarkFitter {
             }
         } else {
             // a last pose step so the pose matches the final expression and contour
-            let pts = self.points(&self.locals(&vertices)?, &u, &e);
+            let pts: Vec<Vector3<f64>> = self
+                .locals(&vertices)?
+                .iter()
+                .map(|&l| person.point(l, &e))
+                .collect();
             let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
             pose = fit.state;
             iterations += fit.iterations;

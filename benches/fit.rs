@@ -1,0 +1,81 @@
+//! Pose plus expression fitting speed for 68 landmarks (one frame, one core).
+//!
+//! `cargo bench --bench fit`; report the median of `fit_frame/pose+expression/68`.
+
+#[path = "../tests/fit_support/mod.rs"]
+mod fit_support;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use facecap::runtime::fit::{dlt_pose, refine_pose, FitParams, LandmarkFitter, LmSettings, PinholeCamera};
+use facecap::Shape;
+use fit_support::{camera, f32s, mixed_rows, random_pose, synthetic_face};
+use nalgebra::{Vector2, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::hint::black_box;
+
+fn bench_fit(c: &mut Criterion) {
+    let model = synthetic_face(60, 30, 50, 25, 2026);
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let core = &model.core;
+    let u = mixed_rows(&[core.identity_row(1), core.identity_row(7), core.identity_row(30)]);
+    let noise = Normal::new(0.0f32, 1.0).expect("sigma");
+    let frames: Vec<Shape> = (0..16)
+        .map(|k| {
+            let e = mixed_rows(&[
+                core.expression_row(k % 30),
+                core.expression_row((k + 5) % 30),
+                core.expression_row((k + 11) % 30),
+            ]);
+            let mut s = model.landmarks_2d(&f32s(&u), &f32s(&e), &random_pose(&mut rng, 60.0), &camera());
+            for v in s.as_flat_mut() {
+                *v += noise.sample(&mut rng);
+            }
+            s
+        })
+        .collect();
+    let cam = PinholeCamera::from(&camera());
+    let fitter = LandmarkFitter::new(model, &FitParams::new()).expect("fitter");
+    let n = fitter.n_landmarks();
+
+    let mut group = c.benchmark_group("fit_frame");
+    group.throughput(Throughput::Elements(1));
+    let mut k = 0;
+    group.bench_with_input(BenchmarkId::new("pose+expression", n), &frames, |b, frames| {
+        b.iter(|| {
+            k = (k + 1) % frames.len();
+            black_box(fitter.fit_frame(&frames[k], &cam, Some(&u), None).expect("fit"))
+        })
+    });
+    // baseline in the same run: the rigid part alone (DLT + Huber LM on fixed 3D points)
+    let fit0 = fitter.fit_frame(&frames[0], &cam, Some(&u), None).expect("fit");
+    let pts: Vec<Vector3<f64>> = fit0
+        .landmark_vertices
+        .iter()
+        .map(|&v| {
+            fitter
+                .core()
+                .point(fitter.core().local(v).expect("candidate"), &u, &fit0.expression)
+        })
+        .collect();
+    let targets: Vec<Vector2<f64>> = frames[0]
+        .points()
+        .map(|p| Vector2::new(p[0] as f64, p[1] as f64))
+        .collect();
+    let settings = LmSettings {
+        max_iterations: 30,
+        tolerance: 1e-6,
+        lambda0: 1e-3,
+    };
+    group.bench_with_input(BenchmarkId::new("pose-only", n), &targets, |b, targets| {
+        b.iter(|| {
+            let init = dlt_pose(&pts, targets, &cam).expect("dlt");
+            black_box(refine_pose(&pts, targets, &cam, init, 3.0, &settings).expect("pose"))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_fit);
+criterion_main!(benches);
