@@ -41,13 +41,29 @@ fn bench_fit(c: &mut Criterion) {
 
     let mut group = c.benchmark_group("fit_frame");
     group.throughput(Throughput::Elements(1));
+    // tracking a known person: C x2 u is computed once, outside the per-frame work
+    let person = fitter.core().person(&u);
     let mut k = 0;
     group.bench_with_input(BenchmarkId::new("pose+expression", n), &frames, |b, frames| {
         b.iter(|| {
             k = (k + 1) % frames.len();
-            black_box(fitter.fit_frame(&frames[k], &cam, Some(&u), None).expect("fit"))
+            black_box(
+                fitter
+                    .fit_frame_person(&frames[k], &cam, &u, &person, None)
+                    .expect("fit"),
+            )
         })
     });
+    group.bench_with_input(
+        BenchmarkId::new("pose+expression+person", n),
+        &frames,
+        |b, frames| {
+            b.iter(|| {
+                k = (k + 1) % frames.len();
+                black_box(fitter.fit_frame(&frames[k], &cam, Some(&u), None).expect("fit"))
+            })
+        },
+    );
     // baseline in the same run: the rigid part alone (DLT + Huber LM on fixed 3D points)
     let fit0 = fitter.fit_frame(&frames[0], &cam, Some(&u), None).expect("fit");
     let pts: Vec<Vector3<f64>> = fit0

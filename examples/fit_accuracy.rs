@@ -1,7 +1,7 @@
 //! Accuracy of landmark fitting on synthetic landmarks from the bilinear model with large pose
 //! and expression (256x256 images, f = 600 px). Prints the Markdown table of docs/fitting.md.
 //!
-//! `cargo run --release --example fit_accuracy`
+//! `cargo run --release --example fit_accuracy [synth|procedural]`
 
 #[path = "../tests/fit_support/mod.rs"]
 mod fit_support;
@@ -95,6 +95,7 @@ struct Row {
     rot_p90: f64,
     reproj: f64,
     ms: f64,
+    iterations: f64,
 }
 
 fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
@@ -105,7 +106,7 @@ fn stats(mut v: Vec<f64>) -> (f64, f64, f64) {
 
 fn run(name: &str, fitter: &LandmarkFitter, samples: &[Sample], known_identity: bool) -> Row {
     let cam = PinholeCamera::from(&camera());
-    let (mut rot, mut rep) = (Vec::new(), Vec::new());
+    let (mut rot, mut rep, mut its) = (Vec::new(), Vec::new(), 0usize);
     let start = Instant::now();
     for s in samples {
         let fit = fitter
@@ -113,12 +114,14 @@ fn run(name: &str, fitter: &LandmarkFitter, samples: &[Sample], known_identity: 
             .expect("fit");
         rot.push(rotation_angle_between(&fit.pose.rotation, &s.rotation).to_degrees());
         rep.push(clean_error(fitter, &fit, &s.clean));
+        its += fit.iterations;
     }
     let ms = start.elapsed().as_secs_f64() * 1e3 / samples.len() as f64;
     let (rot_mean, rot_median, rot_p90) = stats(rot);
     let reproj = rep.iter().sum::<f64>() / rep.len() as f64;
-    let _ = samples[0].e.len();
+    let iterations = its as f64 / samples.len() as f64;
     Row {
+        iterations,
         name: name.to_string(),
         rot_mean,
         rot_median,
@@ -163,7 +166,16 @@ fn mesh_error(model: &FaceModel, u: &[f64], truth: &[f64]) -> f64 {
 }
 
 fn main() {
-    let model = synthetic_face(60, 30, 50, 25, 2026);
+    let which = std::env::args().nth(1).unwrap_or_else(|| "synth".into());
+    let model = if which == "procedural" {
+        println!(
+            "model: tests/fit_support procedural face (60 identities x 30 expressions -> 50 x 25 knobs)\n"
+        );
+        synthetic_face(60, 30, 50, 25, 2026)
+    } else {
+        println!("model: facecap_synth::morphable::face_model(50, 25, seed 1)\n");
+        facecap_synth::morphable::face_model(50, 25, 1).expect("synth face model")
+    };
     let n = 150;
     let mut rng = ChaCha8Rng::seed_from_u64(17);
     let huber = LandmarkFitter::new(model.clone(), &FitParams::new()).expect("fitter");
@@ -202,12 +214,12 @@ fn main() {
         true,
     ));
 
-    println!("| condition ({n} frames, yaw +-60, pitch +-25, roll +-20 deg) | rotation error mean / median / p90 (deg) | landmark error vs clean (px) | ms / frame |");
-    println!("|---|---|---|---|");
+    println!("| condition ({n} frames, yaw +-60, pitch +-25, roll +-20 deg) | rotation error mean / median / p90 (deg) | landmark error vs clean (px) | LM steps | ms / frame (incl. C x2 u) |");
+    println!("|---|---|---|---|---|");
     for r in &rows {
         println!(
-            "| {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.2} |",
-            r.name, r.rot_mean, r.rot_median, r.rot_p90, r.reproj, r.ms
+            "| {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.1} | {:.2} |",
+            r.name, r.rot_mean, r.rot_median, r.rot_p90, r.reproj, r.iterations, r.ms
         );
     }
 

@@ -222,9 +222,6 @@ impl LandmarkFitter {
         identity: Option<&[f64]>,
         init: Option<&FitResult>,
     ) -> Result<FitResult> {
-        let targets = self.targets(landmarks)?;
-        let p = &self.spec.params;
-        let delta = p.huber_delta;
         let u: Vec<f64> = identity.map_or_else(|| self.core.mean_identity.clone(), <[f64]>::to_vec);
         if u.len() != self.core.n_id() {
             return Err(Error::Dimension {
@@ -234,6 +231,23 @@ impl LandmarkFitter {
             });
         }
         let person = self.core.person(&u);
+        self.fit_frame_person(landmarks, camera, &u, &person, init)
+    }
+
+    /// `fit_frame` with the person's blendshapes `C ×2 u` computed once by
+    /// [`LandmarkCore::person`] (tracking a known person: the per-frame cost).
+    pub fn fit_frame_person(
+        &self,
+        landmarks: &Shape,
+        camera: &PinholeCamera,
+        identity: &[f64],
+        person: &PersonBlendshapes,
+        init: Option<&FitResult>,
+    ) -> Result<FitResult> {
+        let targets = self.targets(landmarks)?;
+        let p = &self.spec.params;
+        let delta = p.huber_delta;
+        let u = identity.to_vec();
         let mut e = init.map_or_else(|| self.core.neutral_expression.clone(), |r| r.expression.clone());
         let prior = self.prior(
             &self.core.neutral_expression,
@@ -359,7 +373,7 @@ impl LandmarkFitter {
             iterations += fit.iterations;
             converged &= fit.converged;
         }
-        let residuals = self.residuals(&pose, &u, &e, &vertices, camera, &targets)?;
+        let residuals = self.residuals(&pose, person, &e, &vertices, camera, &targets)?;
         Ok(FitResult {
             pose,
             expression: e,
@@ -375,7 +389,7 @@ impl LandmarkFitter {
     fn residuals(
         &self,
         pose: &Rigid,
-        u: &[f64],
+        person: &PersonBlendshapes,
         e: &[f64],
         vertices: &[usize],
         camera: &PinholeCamera,
@@ -387,7 +401,7 @@ impl LandmarkFitter {
             .zip(targets)
             .map(|(&l, t)| {
                 camera
-                    .project(&pose.apply(&self.core.point(l, u, e)))
+                    .project(&pose.apply(&person.point(l, e)))
                     .map(|px| (px - t).norm())
                     .ok_or_else(|| {
                         Error::numerical("landmark fit", "a fitted landmark lies behind the camera")
@@ -473,9 +487,10 @@ impl LandmarkFitter {
         let p = &self.spec.params;
         let mut u = self.core.mean_identity.clone();
         let mut cam = *camera;
+        let person = self.core.person(&u);
         let mut frames: Vec<Option<FitResult>> = landmarks
             .par_iter()
-            .map(|s| self.fit_frame(s, &cam, Some(&u), None).ok())
+            .map(|s| self.fit_frame_person(s, &cam, &u, &person, None).ok())
             .collect();
         let mut identity_frames = Vec::new();
         for _ in 0..p.identity_rounds {
@@ -503,13 +518,14 @@ impl LandmarkFitter {
                 cam.fx = f;
                 cam.fy = f * aspect;
             }
+            let person = self.core.person(&u);
             frames = landmarks
                 .par_iter()
                 .zip(frames.par_iter())
                 .map(|(s, prev)| {
                     // warm start keeps the contour association close to the previous round's
-                    self.fit_frame(s, &cam, Some(&u), prev.as_ref())
-                        .or_else(|_| self.fit_frame(s, &cam, Some(&u), None))
+                    self.fit_frame_person(s, &cam, &u, &person, prev.as_ref())
+                        .or_else(|_| self.fit_frame_person(s, &cam, &u, &person, None))
                         .ok()
                 })
                 .collect();
@@ -615,7 +631,7 @@ impl LandmarkFitter {
                 let targets = self.targets(&landmarks[start + k])?;
                 r.residuals = self.residuals(
                     &r.pose,
-                    &r.identity,
+                    &self.core.person(&r.identity),
                     &r.expression,
                     &r.landmark_vertices,
                     &r.camera,
