@@ -1,3 +1,4 @@
 //! Inference: landmark detection with a fitted cascade (and 3D fitting, in `fit`).
 
 pub mod detector;
+pub mod fit;
