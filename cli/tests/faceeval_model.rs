@@ -106,6 +106,21 @@ fn model_scores_match_its_written_predictions() {
     assert!(by_method["run"]
         .iter()
         .all(|(_, e)| e.is_finite() && *e > 0.0 && *e < 1.0));
+    // The per-stage table ends at the model's final error: one stage -> initial, stage 1.
+    let stages = std::fs::read_to_string(r.join("o/stages_run.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = stages.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(
+        rows.iter().map(|r| r[0]).collect::<Vec<_>>(),
+        ["initial", "stage 1"]
+    );
+    let full = std::fs::read_to_string(r.join("o/table_full.csv")).unwrap();
+    let run_row: Vec<&str> = full
+        .lines()
+        .find(|l| l.starts_with("run,"))
+        .unwrap()
+        .split(',')
+        .collect();
+    assert_eq!(rows[1][1..], run_row[1..]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         stdout.contains("| run ") && stdout.contains("| files "),

@@ -22,6 +22,9 @@ pub struct ReportContext {
     pub skipped: Vec<String>,
     /// Further lines for the summary (unmatched prediction files, ...).
     pub notes: Vec<String>,
+    /// More tables `(file stem, table)` (per-stage errors of a model, ...), written beside the
+    /// others and shown in the summary.
+    pub extra_tables: Vec<(String, Table)>,
 }
 
 /// A name safe as a file name part (`[A-Za-z0-9_-]`, others become `_`).
@@ -190,6 +193,12 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
             table.to_markdown(),
             subset.name
         );
+    }
+
+    for (stem, table) in &ctx.extra_tables {
+        let stem = file_part(stem);
+        write_table(dir, &stem, table)?;
+        let _ = writeln!(md, "## {}\n\n{}", table.title, table.to_markdown());
     }
 
     let all: Vec<usize> = (0..eval.keys.len()).collect();

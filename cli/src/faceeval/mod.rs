@@ -4,8 +4,10 @@ pub mod ced;
 pub mod report;
 
 use anyhow::{bail, Context, Result};
-use facecap::eval::report::{write_report, ReportContext};
-use facecap::eval::{evaluate, load_prediction_folder, table, EvalSpec, Evaluation, MethodPredictions};
+use facecap::eval::report::{file_part, write_report, ReportContext};
+use facecap::eval::{
+    evaluate, load_prediction_folder, table, EvalSpec, Evaluation, MethodPredictions, Table,
+};
 use facecap::io::{Dataset, DatasetOptions};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::Shape;
@@ -79,25 +81,32 @@ fn run_model(
     name: &str,
     path: &Path,
     dataset: &Dataset,
+    spec: &EvalSpec,
     notes: &mut Vec<String>,
+    extra: &mut Vec<(String, Table)>,
 ) -> Result<MethodPredictions> {
     let detector = LandmarkDetector::load(path)
         .with_context(|| format!("loading model `{name}` from {}", path.display()))?;
     let bar = facecap::progress::bar(dataset.len() as u64, &format!("running {name}"));
     let start = std::time::Instant::now();
-    let results: Vec<Result<(Option<Shape>, Option<String>)>> = dataset
+    type Run = (Option<Vec<Shape>>, Option<String>);
+    let results: Vec<Result<Run>> = dataset
         .samples
         .par_iter()
         .map(|s| {
             let image = facecap::io::load_gray(&s.image_path)?;
-            let out = match detector.detect(&image, &s.bbox) {
-                Ok(shape) if shape.len() == dataset.n_points() => (Some(shape), None),
-                Ok(shape) => bail!(
-                    "model `{name}` predicts {} points but dataset {} has {}",
-                    shape.len(),
-                    dataset.root.display(),
-                    dataset.n_points()
-                ),
+            let out = match detector.detect_with_history(&image, &s.bbox) {
+                Ok(det) => {
+                    let n = det.shape().len();
+                    if n != dataset.n_points() {
+                        bail!(
+                            "model `{name}` predicts {n} points but dataset {} has {}",
+                            dataset.root.display(),
+                            dataset.n_points()
+                        );
+                    }
+                    (Some(det.shapes), None)
+                }
                 Err(e) => (None, Some(format!("{}: {e}", s.key))),
             };
             bar.inc(1);
@@ -106,11 +115,11 @@ fn run_model(
         .collect();
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
-    let mut preds = Vec::with_capacity(results.len());
+    let mut histories = Vec::with_capacity(results.len());
     let mut failed = Vec::new();
     for r in results {
-        let (p, f) = r?;
-        preds.push(p);
+        let (h, f) = r?;
+        histories.push(h);
         failed.extend(f);
     }
     for f in &failed {
@@ -122,9 +131,34 @@ fn run_model(
         dataset.len() as f64 / secs.max(1e-9),
         failed.len()
     ));
+    // Every stage's shape scored like a method of its own: the error per cascade stage.
+    let n_stages = histories.iter().flatten().map(Vec::len).max().unwrap_or(0);
+    let stages: Vec<MethodPredictions> = (0..n_stages)
+        .map(|k| MethodPredictions {
+            name: if k == 0 {
+                "initial".to_string()
+            } else {
+                format!("stage {k}")
+            },
+            preds: histories
+                .iter()
+                .map(|h| h.as_ref().and_then(|h| h.get(k).cloned()))
+                .collect(),
+        })
+        .collect();
+    if n_stages > 1 {
+        let by_stage = evaluate(dataset, &stages, spec).context("scoring cascade stages")?;
+        let mut t = table::subset_table(&by_stage, by_stage.main_subset());
+        t.title = format!("error per cascade stage of `{name}`: {}", t.title);
+        t.columns[0] = "stage".into();
+        extra.push((format!("stages_{}", file_part(name)), t));
+    }
     Ok(MethodPredictions {
         name: name.to_string(),
-        preds,
+        preds: histories
+            .into_iter()
+            .map(|h| h.and_then(|mut h| h.pop()))
+            .collect(),
     })
 }
 
@@ -164,6 +198,7 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
     }
     let mut preds: Vec<MethodPredictions> = Vec::new();
     let mut notes = Vec::new();
+    let mut extra = Vec::new();
     for m in &job.methods {
         match m {
             MethodSource::Predictions { name, dir } => {
@@ -183,7 +218,9 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
                 }
                 preds.push(p);
             }
-            MethodSource::Model { name, path } => preds.push(run_model(name, path, &dataset, &mut notes)?),
+            MethodSource::Model { name, path } => preds.push(run_model(
+                name, path, &dataset, &job.spec, &mut notes, &mut extra,
+            )?),
         }
     }
     let eval = evaluate(&dataset, &preds, &job.spec).context("scoring predictions")?;
@@ -202,6 +239,7 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
             .map(|s| format!("{}: {}", s.path.display(), s.reason))
             .collect(),
         notes,
+        extra_tables: extra,
     };
     let summary = write_report(&job.out, &eval, &ctx)
         .with_context(|| format!("writing report to {}", job.out.display()))?;
