@@ -8,7 +8,7 @@ use facecap::eval::report::{file_part, write_report, ReportContext};
 use facecap::eval::{
     evaluate, load_prediction_folder, table, EvalSpec, Evaluation, MethodPredictions, Table,
 };
-use facecap::io::{Dataset, DatasetOptions};
+use facecap::io::{BBoxSource, Dataset, DatasetOptions};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::Shape;
 use rayon::prelude::*;
@@ -199,6 +199,19 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
     let mut preds: Vec<MethodPredictions> = Vec::new();
     let mut notes = Vec::new();
     let mut extra = Vec::new();
+    let count = |src: BBoxSource| dataset.samples.iter().filter(|s| s.bbox_source == src).count();
+    let rule = &job.options.derived_box;
+    notes.push(format!(
+        "face boxes (used by models): {} from the manifest, {} from sidecars, {} derived from the landmarks \
+         (square of {} x the landmark box's longer side, jittered by up to {} of the side in x and y and {} in size \
+         by a hash of the file name; see facecap::io::bbox_rule)",
+        count(BBoxSource::Manifest),
+        count(BBoxSource::Sidecar),
+        count(BBoxSource::Derived),
+        rule.scale,
+        rule.shift_jitter,
+        rule.scale_jitter
+    ));
     for m in &job.methods {
         match m {
             MethodSource::Predictions { name, dir } => {
