@@ -85,6 +85,35 @@ fn ced_scores_methods_and_writes_the_report() {
     ] {
         assert!(r.join("out").join(f).is_file(), "{f}");
     }
+    // A seeded hold-out of half the images scores exactly those two (same split as the library's).
+    let out = faceeval(
+        &[
+            "ced",
+            "--dataset",
+            "data",
+            "--holdout-fraction",
+            "0.5",
+            "--seed",
+            "3",
+            "--pred",
+            "good=good",
+            "--out",
+            "h",
+            "--quiet",
+        ],
+        r,
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ds = facecap::io::Dataset::open(r.join("data"), &Default::default()).unwrap();
+    let (_, held) = ds.split_seeded(0.5, 3).unwrap();
+    let per_image = std::fs::read_to_string(r.join("h/per_image.csv")).unwrap();
+    let keys: Vec<&str> = per_image
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    let expect: Vec<&str> = held.iter().map(|&i| ds.samples[i].key.as_str()).collect();
+    assert_eq!(keys, expect);
     let summary = std::fs::read_to_string(r.join("out/summary.md")).unwrap();
     assert!(
         summary.contains("`partial`: 1 missing: testset/img3"),
@@ -138,6 +167,25 @@ fn bad_inputs_fail_with_the_file_named() {
         stderr.contains("img1") && stderr.contains("no ground truth"),
         "{stderr}"
     );
+
+    let out = faceeval(
+        &[
+            "ced",
+            "--dataset",
+            "data",
+            "--split",
+            "test",
+            "--holdout-fraction",
+            "0.5",
+            "--pred",
+            "p=partial",
+            "--out",
+            "o",
+        ],
+        r,
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("whole dataset"));
 
     let out = faceeval(&["ced", "--dataset", "data", "--pred", "nodir", "--out", "o"], r);
     assert!(!out.status.success());

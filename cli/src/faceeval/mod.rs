@@ -8,7 +8,7 @@ use facecap::eval::report::{file_part, write_report, ReportContext};
 use facecap::eval::{
     evaluate, load_prediction_folder, table, EvalSpec, Evaluation, MethodPredictions, Table,
 };
-use facecap::io::{BBoxSource, Dataset, DatasetOptions};
+use facecap::io::{BBoxSource, Dataset, DatasetOptions, SplitFilter};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::Shape;
 use rayon::prelude::*;
@@ -179,6 +179,10 @@ pub struct EvalJob {
 pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
     if job.methods.is_empty() {
         bail!("no methods to evaluate: give at least one --pred NAME=DIR or --model FILE");
+    }
+    if job.holdout.is_some() && job.options.split != SplitFilter::All {
+        // facetrain's `split = { fraction, seed }` splits the whole folder; so must we.
+        bail!("a held-out split is drawn from the whole dataset: leave the split at `all`");
     }
     let mut dataset = Dataset::open(&job.dataset, &job.options)
         .with_context(|| format!("opening dataset {}", job.dataset.display()))?;
