@@ -38,13 +38,15 @@ fn bench(c: &mut Criterion) {
         });
         group.throughput(Throughput::Elements(BATCH as u64));
         group.bench_with_input(BenchmarkId::new("batch", size), &size, |b, _| {
+            let seeds: Vec<u64> = (0..BATCH as u64).collect();
             b.iter(|| {
-                let n: usize = (0..BATCH as u64)
-                    .into_par_iter()
-                    .map(|s| {
-                        let p = scene::sample(s, &face, &ranges);
-                        let r = scene::render(&face, &p, None, &ranges).expect("render");
-                        r.visible.len()
+                let n: usize = seeds
+                    .par_chunks(8)
+                    .map(|c| {
+                        scene::shoot_batch(c, &face, &ranges)
+                            .into_iter()
+                            .map(|r| r.expect("render").visible.len())
+                            .sum::<usize>()
                     })
                     .sum();
                 black_box(n)
@@ -55,8 +57,7 @@ fn bench(c: &mut Criterion) {
                 let bytes: usize = (0..BATCH as u64)
                     .into_par_iter()
                     .map(|s| {
-                        let p = scene::sample(s, &face, &ranges);
-                        let r = scene::render(&face, &p, None, &ranges).expect("render");
+                        let r = scene::shoot(s, &face, &ranges).expect("render");
                         png_bytes(&r.image, Path::new("bench.png")).expect("png").len()
                     })
                     .sum();
@@ -74,12 +75,14 @@ fn images_per_second(_: &mut Criterion) {
     let ranges = SceneRanges::default();
     let n = 512;
     let t = std::time::Instant::now();
-    let visible: usize = (0..n as u64)
-        .into_par_iter()
-        .map(|s| {
-            let p = scene::sample(1000 + s, &face, &ranges);
-            let r = scene::render(&face, &p, None, &ranges).expect("render");
-            r.visible.iter().filter(|v| **v).count()
+    let seeds: Vec<u64> = (1000..1000 + n as u64).collect();
+    let visible: usize = seeds
+        .par_chunks(8)
+        .map(|chunk| {
+            scene::shoot_batch(chunk, &face, &ranges)
+                .into_iter()
+                .map(|r| r.expect("render").visible.iter().filter(|v| **v).count())
+                .sum::<usize>()
         })
         .sum();
     let secs = t.elapsed().as_secs_f64();

@@ -107,11 +107,15 @@ fn json_bytes<T: Serialize>(v: &T, path: &Path) -> Result<Vec<u8>> {
 
 /// Renders and writes image `index` (its split is decided by `index < spec.train`).
 pub fn write_one(face: &dyn FaceSource, spec: &DatasetSpec, index: usize) -> Result<ManifestRow> {
+    let r = scene::shoot(image_seed(spec.seed, index), face, &spec.ranges)?;
+    write_render(spec, index, r)
+}
+
+/// Writes the rendered image `index` with its `.pts`, sidecar and manifest row.
+pub fn write_render(spec: &DatasetSpec, index: usize, r: Render) -> Result<ManifestRow> {
     let split = if index < spec.train { "train" } else { "test" };
     let folder = if index < spec.train { "trainset" } else { "testset" };
     let seed = image_seed(spec.seed, index);
-    let params = scene::sample(seed, face, &spec.ranges);
-    let r = scene::render(face, &params, None, &spec.ranges)?;
     let stem = format!("synth_{index:05}");
     let dir = spec.out.join(folder);
     let png = dir.join(format!("{stem}.png"));
@@ -174,14 +178,27 @@ pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSumm
     create_dir_all(spec.out.join("testset"))?;
     let total = spec.train + spec.test;
     let bar = facecap::progress::bar(total as u64, "rendering faces");
-    let rows: Vec<ManifestRow> = (0..total)
-        .into_par_iter()
-        .map(|i| {
-            let row = write_one(face, spec, i);
-            bar.inc(1);
-            row
+    // Batches of 8 share one pass over the bilinear core when building their meshes.
+    let indices: Vec<usize> = (0..total).collect();
+    let rows: Vec<ManifestRow> = indices
+        .par_chunks(8)
+        .map(|chunk| {
+            let seeds: Vec<u64> = chunk.iter().map(|&i| image_seed(spec.seed, i)).collect();
+            let renders = scene::shoot_batch(&seeds, face, &spec.ranges);
+            let rows = chunk
+                .iter()
+                .zip(renders)
+                .map(|(&i, r)| {
+                    bar.inc(1);
+                    write_render(spec, i, r?)
+                })
+                .collect::<Result<Vec<_>>>();
+            rows
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<Vec<_>>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     bar.finish_and_clear();
     write_atomic_bytes(spec.out.join("manifest.csv"), manifest_csv(&rows).as_bytes())?;
     let has = |r: &ManifestRow, t: &str| r.subsets.iter().any(|s| s == t);

@@ -33,6 +33,10 @@ pub trait FaceSource: Sync {
     fn expression_row(&self, j: usize) -> Vec<f32>;
     /// Vertices in model space (x to the subject's left, y down, z to the back of the head).
     fn mesh(&self, u: &[f32], e: &[f32]) -> Vec<[f32; 3]>;
+    /// Several meshes at once (a model may share one pass over its core between them).
+    fn meshes(&self, coeffs: &[(&[f32], &[f32])]) -> Vec<Vec<[f32; 3]>> {
+        coeffs.iter().map(|(u, e)| self.mesh(u, e)).collect()
+    }
     fn triangles(&self) -> &[[u32; 3]];
     fn materials(&self) -> &[Material];
     /// Landmark -> vertex for the current projection (contour landmarks follow the silhouette).
@@ -276,10 +280,75 @@ fn sample_expression<R: Rng>(
 
 /// Samples every parameter of shot `seed`.
 pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> SceneParams {
+    sample_with_mesh(seed, face, ranges).0
+}
+
+/// Samples shot `seed` and renders it, building the mesh once.
+pub fn shoot(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> facecap::Result<Render> {
+    let (params, verts) = sample_with_mesh(seed, face, ranges);
+    render_mesh(face, &params, verts, None, ranges)
+}
+
+/// `sample`, also returning the model-space mesh of the sampled `(u, e)`.
+pub fn sample_with_mesh(
+    seed: u64,
+    face: &dyn FaceSource,
+    ranges: &SceneRanges,
+) -> (SceneParams, Vec<[f32; 3]>) {
+    let (rng, coeffs) = sample_coefficients(seed, face, ranges);
+    let verts = face.mesh(&coeffs.0, &coeffs.1);
+    let params = sample_rest(rng, seed, face, ranges, coeffs, &verts);
+    (params, verts)
+}
+
+type Coefficients = (Vec<f32>, Vec<f32>, Vec<(usize, f32)>, bool);
+
+/// The first draws of shot `seed`: `(u, e)`, and the generator to continue with.
+fn sample_coefficients(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> (ChaCha8Rng, Coefficients) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (w, h) = (ranges.width, ranges.height);
     let identity = sample_identity(&mut rng, face, ranges);
-    let (expression, expression_rows, extreme_expression) = sample_expression(&mut rng, face, ranges);
+    let (expression, rows, extreme) = sample_expression(&mut rng, face, ranges);
+    (rng, (identity, expression, rows, extreme))
+}
+
+/// Samples and renders several shots, building their meshes in one batch (as `shoot`, with
+/// bit-identical results).
+pub fn shoot_batch(
+    seeds: &[u64],
+    face: &dyn FaceSource,
+    ranges: &SceneRanges,
+) -> Vec<facecap::Result<Render>> {
+    let drawn: Vec<_> = seeds
+        .iter()
+        .map(|&s| sample_coefficients(s, face, ranges))
+        .collect();
+    let coeffs: Vec<(&[f32], &[f32])> = drawn
+        .iter()
+        .map(|(_, c)| (c.0.as_slice(), c.1.as_slice()))
+        .collect();
+    let meshes = face.meshes(&coeffs);
+    drawn
+        .into_iter()
+        .zip(meshes)
+        .zip(seeds)
+        .map(|(((rng, c), verts), &seed)| {
+            let params = sample_rest(rng, seed, face, ranges, c, &verts);
+            render_mesh(face, &params, verts, None, ranges)
+        })
+        .collect()
+}
+
+/// Everything after `(u, e)`: pose, camera, placement, light, look, occluders, degradations.
+fn sample_rest(
+    mut rng: ChaCha8Rng,
+    seed: u64,
+    face: &dyn FaceSource,
+    ranges: &SceneRanges,
+    coeffs: Coefficients,
+    verts: &[[f32; 3]],
+) -> SceneParams {
+    let (w, h) = (ranges.width, ranges.height);
+    let (identity, expression, expression_rows, extreme_expression) = coeffs;
     let yaw = uniform(&mut rng, ranges.yaw_deg);
     let pitch = uniform(&mut rng, ranges.pitch_deg);
     let roll = uniform(&mut rng, ranges.roll_deg);
@@ -293,7 +362,6 @@ pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> ScenePa
     let rotation = rows(&rotation_from_euler(yaw, pitch, roll));
     // Place the face: the landmarks' extent sets the distance (as a detector box would), their
     // centroid lands near the image centre. A frontal projection names the contour vertices.
-    let verts = face.mesh(&identity, &expression);
     let lm = face.landmark_vertices(&|i| [verts[i][0], verts[i][1]]);
     let lm3: Vec<[f32; 3]> = lm.iter().map(|&i| verts[i]).collect();
     let (lo, hi) = bounds(&lm3);
@@ -351,7 +419,7 @@ pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> ScenePa
     };
     if ranges.max_occluders > 0 && rng.gen_bool(ranges.occluder_probability.clamp(0.0, 1.0) as f64) {
         let n = rng.gen_range(1..=ranges.max_occluders);
-        params.occluders = sample_occluders(&mut rng, face, &verts, &params, n, face_width);
+        params.occluders = sample_occluders(&mut rng, face, verts, &params, n, face_width);
     }
     params
 }
@@ -438,8 +506,24 @@ pub fn render(
     extra: Option<&RenderMesh>,
     ranges: &SceneRanges,
 ) -> facecap::Result<Render> {
+    render_mesh(
+        face,
+        params,
+        face.mesh(&params.identity, &params.expression),
+        extra,
+        ranges,
+    )
+}
+
+/// `render` with the model-space mesh of `params`' `(u, e)` already built.
+pub fn render_mesh(
+    face: &dyn FaceSource,
+    params: &SceneParams,
+    verts: Vec<[f32; 3]>,
+    extra: Option<&RenderMesh>,
+    ranges: &SceneRanges,
+) -> facecap::Result<Render> {
     let (w, h) = (params.width as usize, params.height as usize);
-    let verts = face.mesh(&params.identity, &params.expression);
     let mesh_camera: Vec<[f32; 3]> = verts
         .iter()
         .map(|&v| to_camera(&params.rotation, &params.translation, v))

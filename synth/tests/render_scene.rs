@@ -193,3 +193,17 @@ fn a_written_dataset_reads_back_through_facecap_io() {
         assert_eq!(got, want, "{}", s.key);
     }
 }
+
+#[test]
+fn batched_shots_equal_single_shots() {
+    let face = TestHead::new(40, 60);
+    let ranges = SceneRanges::default();
+    let batch = scene::shoot_batch(&[4, 5, 6], &face, &ranges);
+    for (seed, b) in [4u64, 5, 6].into_iter().zip(batch) {
+        let b = b.expect("render");
+        let s = scene::shoot(seed, &face, &ranges).expect("render");
+        assert_eq!(b.image.as_raw(), s.image.as_raw());
+        assert_eq!(b.params, s.params);
+        assert_eq!(b.params, scene::sample(seed, &face, &ranges));
+    }
+}

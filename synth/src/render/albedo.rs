@@ -22,6 +22,11 @@ pub enum Material {
 }
 
 impl Material {
+    /// Whether the albedo uses the fine noise (worth evaluating per pixel).
+    pub fn has_fine_detail(self) -> bool {
+        matches!(self, Material::Brow | Material::Iris | Material::Hair)
+    }
+
     /// Whether pixels of this material count as "face" for landmark checks.
     pub fn is_face(self) -> bool {
         !matches!(self, Material::Hair | Material::Glasses)
@@ -110,13 +115,19 @@ impl Appearance {
         }
     }
 
-    /// The two noise values that modulate albedo at solid texture coordinate `tc` (model units,
-    /// millimetres): coarse skin blotches and fine streaks (brow hairs, iris fibres).
+    /// Coarse skin blotches at solid texture coordinate `tc` (model units, millimetres).
+    pub fn coarse_noise(&self, tc: [f32; 3]) -> f32 {
+        noise::fbm3(self.noise_seed, tc.map(|v| v / 25.0), 3)
+    }
+
+    /// Fine streaks (brow hairs, iris fibres) at `tc`.
+    pub fn fine_noise(&self, tc: [f32; 3]) -> f32 {
+        noise::value3(self.noise_seed ^ 0x5bd1_e995, tc.map(|v| v / 1.5))
+    }
+
+    /// The two noise values that modulate albedo at `tc`: `[coarse, fine]`.
     pub fn surface_noise(&self, tc: [f32; 3]) -> [f32; 2] {
-        [
-            noise::fbm3(self.noise_seed, tc.map(|v| v / 25.0), 3),
-            noise::value3(self.noise_seed ^ 0x5bd1_e995, tc.map(|v| v / 1.5)),
-        ]
+        [self.coarse_noise(tc), self.fine_noise(tc)]
     }
 
     /// The albedo of `material` given `surface_noise` at the point.

@@ -11,7 +11,8 @@ enum Clutter {
     Rect {
         centre: [f32; 2],
         half: [f32; 2],
-        angle: f32,
+        /// Sine and cosine of the rotation.
+        sin_cos: (f32, f32),
     },
     Circle {
         centre: [f32; 2],
@@ -27,8 +28,12 @@ enum Clutter {
 impl Clutter {
     fn contains(&self, p: [f32; 2]) -> bool {
         match *self {
-            Clutter::Rect { centre, half, angle } => {
-                let (s, c) = angle.sin_cos();
+            Clutter::Rect {
+                centre,
+                half,
+                sin_cos,
+            } => {
+                let (s, c) = sin_cos;
                 let d = [p[0] - centre[0], p[1] - centre[1]];
                 let u = c * d[0] + s * d[1];
                 let v = -s * d[0] + c * d[1];
@@ -82,7 +87,7 @@ pub fn paint(seed: u64, canvas: &mut Canvas) {
                 0 => Clutter::Rect {
                     centre,
                     half: [rng.gen_range(0.02..0.3) * size, rng.gen_range(0.02..0.3) * size],
-                    angle: rng.gen_range(0.0..std::f32::consts::PI),
+                    sin_cos: rng.gen_range(0.0f32..std::f32::consts::PI).sin_cos(),
                 },
                 1 => Clutter::Circle {
                     centre,
@@ -97,12 +102,23 @@ pub fn paint(seed: u64, canvas: &mut Canvas) {
             (shape, random_colour(&mut rng))
         })
         .collect();
+    // The texture is smooth at the pixel scale: evaluate it on a 4-pixel lattice and
+    // interpolate bilinearly.
+    const STEP: usize = 4;
     let width = canvas.width;
+    let (gw, gh) = (canvas.width / STEP + 2, canvas.height / STEP + 2);
+    let grid: Vec<f32> = (0..gw * gh)
+        .map(|k| {
+            let (gx, gy) = ((k % gw * STEP) as f32, (k / gw * STEP) as f32);
+            noise::fbm3(noise_seed, [gx * noise_freq, gy * noise_freq, 0.5], 3)
+        })
+        .collect();
     canvas
         .data
         .par_chunks_mut(width)
         .enumerate()
         .for_each(|(y, row)| {
+            let (gy, fy) = (y / STEP, (y % STEP) as f32 / STEP as f32);
             for (x, out) in row.iter_mut().enumerate() {
                 let p = [x as f32, y as f32];
                 let t = (0.5 + (p[0] - 0.5 * w) * dir[0] + (p[1] - 0.5 * h) * dir[1]).clamp(0.0, 1.0);
@@ -112,7 +128,10 @@ pub fn paint(seed: u64, canvas: &mut Canvas) {
                         c = *colour;
                     }
                 }
-                let n = noise::fbm3(noise_seed, [p[0] * noise_freq, p[1] * noise_freq, 0.5], 3);
+                let (gx, fx) = (x / STEP, (x % STEP) as f32 / STEP as f32);
+                let g = |i: usize, j: usize| grid[(gy + j) * gw + gx + i];
+                let n = (1.0 - fy) * ((1.0 - fx) * g(0, 0) + fx * g(1, 0))
+                    + fy * ((1.0 - fx) * g(0, 1) + fx * g(1, 1));
                 let m = 1.0 + noise_amp * (2.0 * n - 1.0);
                 *out = c.map(|v| (v * m).clamp(0.0, 1.0));
             }

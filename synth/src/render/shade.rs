@@ -44,6 +44,13 @@ pub fn material_map(gb: &GBuffer, mesh: &RenderMesh) -> Vec<Option<Material>> {
 pub fn shade(gb: &GBuffer, inputs: &ShadeInputs, canvas: &mut Canvas) {
     let mesh = inputs.mesh;
     let width = gb.width;
+    // The blotches vary over centimetres, far slower than the vertex spacing: evaluate them
+    // once per vertex and interpolate.
+    let coarse: Vec<f32> = mesh
+        .texcoords
+        .iter()
+        .map(|&tc| inputs.appearance.coarse_noise(tc))
+        .collect();
     canvas
         .data
         .par_chunks_mut(width)
@@ -73,7 +80,15 @@ pub fn shade(gb: &GBuffer, inputs: &ShadeInputs, canvas: &mut Canvas) {
                 let p = lerp3(&|v| mesh.positions[v]);
                 let tc = lerp3(&|v| mesh.texcoords[v]);
                 // Blend the three vertices' albedos so region borders (lips, brows) are soft.
-                let noise = inputs.appearance.surface_noise(tc);
+                let fine = if tri.iter().any(|&v| mesh.materials[v as usize].has_fine_detail()) {
+                    inputs.appearance.fine_noise(tc)
+                } else {
+                    0.5
+                };
+                let c = b[0] * coarse[tri[0] as usize]
+                    + b[1] * coarse[tri[1] as usize]
+                    + b[2] * coarse[tri[2] as usize];
+                let noise = [c, fine];
                 let mut albedo = [0.0f32; 3];
                 let mut specularity = 0.0;
                 for k in 0..3 {

@@ -62,7 +62,36 @@ impl FaceSource for MorphableFace {
     }
 
     fn mesh(&self, u: &[f32], e: &[f32]) -> Vec<[f32; 3]> {
-        self.model.core.mesh(u, e)
+        self.meshes(&[(u, e)]).remove(0)
+    }
+
+    fn meshes(&self, coeffs: &[(&[f32], &[f32])]) -> Vec<Vec<[f32; 3]>> {
+        // Eq. 3.15 over the core's contiguous mode-0 fibres. The core (tens of MB) is what
+        // costs: each fibre is read once, in cache-sized blocks, for every mesh of the batch.
+        let core = &self.model.core;
+        let n = 3 * core.n_vertices();
+        let (n_id, n_exp) = (core.n_id(), core.n_exp());
+        let mut flat = vec![vec![0.0f32; n]; coeffs.len()];
+        const BLOCK: usize = 4096;
+        for start in (0..n).step_by(BLOCK) {
+            let end = (start + BLOCK).min(n);
+            for b in 0..n_exp {
+                for a in 0..n_id {
+                    let fibre = &core.core().fibre(a, b)[start..end];
+                    for ((u, e), out) in coeffs.iter().zip(flat.iter_mut()) {
+                        let w = u.get(a).copied().unwrap_or(0.0) * e.get(b).copied().unwrap_or(0.0);
+                        if w != 0.0 {
+                            for (o, f) in out[start..end].iter_mut().zip(fibre) {
+                                *o += w * f;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        flat.into_iter()
+            .map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+            .collect()
     }
 
     fn triangles(&self) -> &[[u32; 3]] {
@@ -75,5 +104,31 @@ impl FaceSource for MorphableFace {
 
     fn landmark_vertices(&self, project: &dyn Fn(usize) -> [f32; 2]) -> Vec<usize> {
         self.model.landmarks.vertices_for(project)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn direct_contraction_matches_the_cores_mesh() {
+        let f = MorphableFace::new(6, 5, 3).expect("model");
+        let u: Vec<f32> = (0..6)
+            .map(|i| f.identity_row(i % f.n_identity_rows())[i] + 0.1)
+            .collect();
+        let e = f.expression_row(2);
+        let e2 = f.expression_row(1);
+        let batch = f.meshes(&[(&u, &e), (&u, &e2)]);
+        assert_eq!(batch[1], f.mesh(&u, &e2));
+        let a = &batch[0];
+        let b = f.model.core.mesh(&u, &e);
+        let scale = b.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+        for (p, q) in a.iter().zip(&b) {
+            assert!(
+                (0..3).all(|k| (p[k] - q[k]).abs() <= 1e-5 * scale),
+                "{p:?} vs {q:?}"
+            );
+        }
     }
 }
