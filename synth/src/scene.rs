@@ -190,7 +190,7 @@ impl Render {
         self.params.height as usize
     }
 
-    /// Whether any landmark is hidden by an occluder.
+    /// Whether the shot has occluders in front of the face (the subset rule's "occluded").
     pub fn is_occluded(&self) -> bool {
         !self.params.occluders.is_empty()
     }
