@@ -101,7 +101,7 @@ fn truncated_hosvd_of_the_generated_tensor() {
         .sqrt();
     let rel_var = err / spread;
     eprintln!("relative to the spread about the mean face: {rel_var:.3}");
-    // Measured with seed 2026: 1.0e-3 of the tensor norm, 0.05 of the spread about the mean.
+    // Measured with seed 2026: 1.65e-3 of the tensor norm, 0.021 of the spread about the mean.
     assert!(rel < 2e-3, "relative reconstruction error {rel}");
     assert!(rel_var < 0.1, "error relative to the spread {rel_var}");
     // identity_row / expression_row reproduce slices to within the truncation.
@@ -245,4 +245,53 @@ fn face_model_arrays_round_trip() {
     let mut short = arrays;
     short.u32_arrays[0].1.pop();
     assert!(FaceModel::from_arrays(&short).is_err());
+}
+
+#[test]
+fn face_model_file_round_trip_and_damage() {
+    use facecap::model::face_model_file::{load_face_model, save_face_model};
+    let b = built();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("face.fcm");
+    save_face_model(&path, &b.model).unwrap();
+    let back = load_face_model(&path).unwrap();
+    assert_eq!(back, b.model);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x5a;
+    let damaged = dir.path().join("damaged.fcm");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let err = load_face_model(&damaged).unwrap_err().to_string();
+    assert!(err.contains("damaged.fcm"), "{err}");
+}
+
+#[test]
+fn landmark_model_agrees_with_the_full_model() {
+    use facecap::face3d::LandmarkModel;
+    let b = built();
+    let lm = LandmarkModel::new(&b.model);
+    assert!(
+        lm.vertices.len() < b.model.n_vertices() / 4,
+        "{} subset vertices",
+        lm.vertices.len()
+    );
+    let u = b.core.identity_row(3);
+    let e = b.core.expression_row(7);
+    for yaw in [-35.0f32, 0.0, 20.0] {
+        let pose = Pose::from_euler(yaw, 10.0, -5.0, Vector3::new(5.0, 15.0, 700.0));
+        let cam = Camera::pinhole(900.0, 640, 480);
+        let full = b.model.landmarks_2d(&u, &e, &pose, &cam);
+        let fast = lm.landmarks_2d(&u, &e, &pose, &cam);
+        assert_eq!(
+            b.model.landmark_vertices(&u, &e, &pose, &cam),
+            lm.landmark_vertices(&u, &e, &pose, &cam)
+        );
+        for i in 0..68 {
+            let (p, q) = (full.point(i), fast.point(i));
+            assert!(
+                (p[0] - q[0]).abs() < 1e-2 && (p[1] - q[1]).abs() < 1e-2,
+                "landmark {i}: {p:?} vs {q:?}"
+            );
+        }
+    }
 }

@@ -12,7 +12,9 @@
 //! Units are millimetre-like (the head is about 150 wide). Axes are facecap's camera axes for a
 //! frontal face: +x to the subject's left (image right), +y down, +z from the face toward the
 //! back of the head; the origin is the head centre at eye height. Triangles wind so that the
-//! right-handed `(b - a) × (c - a)` points out of the surface.
+//! right-handed `(b - a) × (c - a)` points out of the surface (the mouth cavity faces into the
+//! mouth). UVs: the skin is a longitude × height chart in `u ∈ [0, 0.9]` (the back seam column
+//! is duplicated so the chart does not wrap), each eyeball a small polar disc beyond it.
 
 use std::f32::consts::PI;
 
@@ -312,8 +314,8 @@ impl HeadTopology {
                 .min_by(|&a, &b| (col_x(row, a) - x).abs().total_cmp(&(col_x(row, b) - x).abs()))
                 .unwrap_or(MID_COL)
         };
-        let eye_inner = nearest_col(eye_row, 17.0);
-        let eye_outer = nearest_col(eye_row, 47.0);
+        let eye_inner = nearest_col(eye_row, 20.0);
+        let eye_outer = nearest_col(eye_row, 44.0);
         let mouth_corner = nearest_col(mouth_row, 25.0 * mean.mouth_width);
         let mirror = |c: usize| COLS - c;
         let eyes = [
@@ -335,7 +337,7 @@ impl HeadTopology {
         let mut uv = Vec::new();
         let pole = 0;
         kinds.push(VertexKind::Pole);
-        uv.push([0.5, 0.0]);
+        uv.push([0.5 * SKIN_U, 0.0]);
         let mut grid = vec![vec![0usize; COLS + 1]; rows];
         for (r, row) in grid.iter_mut().enumerate() {
             for (c, slot) in row.iter_mut().enumerate() {
@@ -345,7 +347,10 @@ impl HeadTopology {
                     col: c,
                     lower: false,
                 });
-                uv.push([c as f32 / COLS as f32, (r + 1) as f32 / (rows + 1) as f32]);
+                uv.push([
+                    SKIN_U * c as f32 / COLS as f32,
+                    (r + 1) as f32 / (rows + 1) as f32,
+                ]);
             }
         }
         let mut lower_copy = std::collections::HashMap::new();
@@ -377,13 +382,13 @@ impl HeadTopology {
                 eye,
                 dir: [0.0, 0.0, -1.0],
             });
-            uv.push([0.0, 0.0]);
+            uv.push(eye_uv(eye, 0.0, 0.0));
             for &theta in &EYE_RINGS {
                 for s in 0..EYE_SEGMENTS {
                     let phi = 2.0 * PI * s as f32 / EYE_SEGMENTS as f32;
                     let dir = [theta.sin() * phi.cos(), theta.sin() * phi.sin(), -theta.cos()];
                     kinds.push(VertexKind::Eyeball { eye, dir });
-                    uv.push([theta / PI, phi / (2.0 * PI)]);
+                    uv.push(eye_uv(eye, theta, phi));
                 }
             }
             *range = start..kinds.len();
@@ -661,7 +666,13 @@ impl HeadTopology {
         let brow_y = a.brow_y - 5.0 * (1.0 - ((ax - 33.0) / 22.0).powi(2)).max(0.0);
         d[2] -= anat.brow_ridge * gauss2(0.0, y - brow_y - 3.0, 1.0, 5.0) * smoothstep(62.0, 40.0, ax);
         // Forehead slope above the brow.
-        d[2] += anat.forehead_slope * ((brow_y - 8.0 - y).max(0.0) / 100.0).powi(2) * 100.0 / 40.0;
+        // Forehead slope above the brow, fading out toward the crown where the rows converge.
+        let above = ((brow_y - 8.0 - y) / 100.0).clamp(0.0, 0.6);
+        d[2] += anat.forehead_slope
+            * above
+            * above
+            * 2.5
+            * smoothstep(-CRANIUM_HALF_HEIGHT, -CRANIUM_HALF_HEIGHT + 50.0, y);
         // Nose: a ridge from the root to the tip, widening into the alae.
         let root_y = a.eye_y - 6.0;
         let tip_y = a.nose_tip[1];
@@ -807,9 +818,15 @@ impl HeadTopology {
                 let (dx, dyc) = (q[0] - c[0], q[1] - c[1]);
                 let inside = r * r - dx * dx - dyc * dyc;
                 if inside > 0.0 && q[2] < c[2] {
+                    // The lid margins wrap onto the ball (deep at the corners), the skin
+                    // around them follows part of the way.
                     let front = c[2] - inside.sqrt();
-                    let w = smoothstep(1.6, 1.0, s.abs());
-                    q[2] = q[2].min(front * w + q[2] * (1.0 - w));
+                    let w = smoothstep(1.6, 1.0, s.abs()) * (-(dist / 6.0).powi(2)).exp();
+                    q[2] = if q[2] > front {
+                        front
+                    } else {
+                        q[2] + w * (front - q[2])
+                    };
                 }
                 pos[v] = q;
             }
@@ -849,6 +866,16 @@ impl HeadTopology {
             }
         }
     }
+}
+
+/// The skin's UV chart spans `u` in `[0, SKIN_U]`; each eyeball has a disc in the strip beyond.
+const SKIN_U: f32 = 0.9;
+
+/// Polar UV disc of eyeball `eye` (centre = pupil).
+fn eye_uv(eye: usize, theta: f32, phi: f32) -> [f32; 2] {
+    let r = 0.024 * theta / EYE_RINGS[EYE_RINGS.len() - 1];
+    let centre = [SKIN_U + 0.05, 0.25 + 0.5 * eye as f32];
+    [centre[0] + r * phi.cos(), centre[1] + r * phi.sin()]
 }
 
 /// Shape of the eye opening across the slit: 1 at the centre, 0 at the corners.

@@ -68,6 +68,9 @@ pub const N_TRAINING_EXPRESSIONS: usize = 47;
 /// Scores are clipped to this many standard deviations.
 const SCORE_CLIP: f32 = 2.5;
 
+/// Height of the crown above the eyes.
+const CROWN_Y: f32 = 118.0;
+
 /// One identity: standard-normal scores for the named modes and the random fields.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct IdentityParams {
@@ -107,22 +110,22 @@ impl IdentityParams {
         let m = Anatomy::default();
         let s = |name: &str| self.get(name).unwrap_or(0.0);
         Anatomy {
-            head_half_width: m.head_half_width + 4.0 * s("face_width"),
-            face_length: m.face_length * (1.0 + 0.05 * s("face_length")),
-            jaw_width: m.jaw_width * (1.0 + 0.06 * s("jaw_width")),
+            head_half_width: m.head_half_width + 5.0 * s("face_width"),
+            face_length: m.face_length * (1.0 + 0.06 * s("face_length")),
+            jaw_width: m.jaw_width * (1.0 + 0.08 * s("jaw_width")),
             face_depth: m.face_depth + 3.0 * s("face_depth"),
             chin_protrusion: m.chin_protrusion + 2.5 * s("chin"),
-            eye_spacing: m.eye_spacing * (1.0 + 0.04 * s("eye_spacing")),
+            eye_spacing: m.eye_spacing * (1.0 + 0.05 * s("eye_spacing")),
             eye_size: m.eye_size * (1.0 + 0.1 * s("eye_size")),
             eyeball_radius: m.eyeball_radius,
             brow_offset: m.brow_offset - 2.0 * s("brow_height"),
             brow_ridge: m.brow_ridge,
-            nose_length: m.nose_length + 2.5 * s("nose_length"),
-            nose_protrusion: m.nose_protrusion + 2.5 * s("nose_height"),
+            nose_length: m.nose_length + 3.0 * s("nose_length"),
+            nose_protrusion: m.nose_protrusion + 3.0 * s("nose_height"),
             nose_half_width: m.nose_half_width + 1.8 * s("nose_width"),
-            lip_thickness: m.lip_thickness * (1.0 + 0.18 * s("lip_thickness")),
-            mouth_width: m.mouth_width * (1.0 + 0.07 * s("mouth_width")),
-            cheek_fullness: m.cheek_fullness + 1.5 * s("cheek_fullness"),
+            lip_thickness: m.lip_thickness * (1.0 + 0.22 * s("lip_thickness")),
+            mouth_width: m.mouth_width * (1.0 + 0.08 * s("mouth_width")),
+            cheek_fullness: m.cheek_fullness + 2.0 * s("cheek_fullness"),
             cheekbone: m.cheekbone,
             forehead_slope: m.forehead_slope + 4.0 * s("forehead_slope"),
         }
@@ -184,14 +187,21 @@ pub struct MorphableModel {
     fields: Vec<RandomField>,
 }
 
+/// Position of a named expression in `EXPRESSIONS` (and in a weight vector).
+pub fn expression_index(name: &str) -> Option<usize> {
+    EXPRESSIONS.iter().position(|&n| n == name)
+}
+
 /// The 47 training expressions as weights over `EXPRESSIONS`: neutral, each named shape, then
 /// combinations (laugh, surprise, disgust, anger, ...), as FaceWarehouse's 47 blendshapes.
 pub fn training_expressions() -> Vec<[f32; EXPRESSIONS.len()]> {
-    let idx = |name: &str| EXPRESSIONS.iter().position(|&n| n == name).unwrap_or(0);
     let mix = |parts: &[(&str, f32)]| {
         let mut w = [0.0f32; EXPRESSIONS.len()];
         for &(n, v) in parts {
-            w[idx(n)] = v;
+            debug_assert!(expression_index(n).is_some(), "unknown expression {n}");
+            if let Some(k) = expression_index(n) {
+                w[k] = v;
+            }
         }
         w
     };
@@ -256,7 +266,8 @@ fn jaw_mask(side: f32, p: [f32; 3], a: &Anchors) -> f32 {
     };
     // The jaw ends at the ears and above the throat.
     let front = smooth(20.0, -30.0, p[2]);
-    m * front * (1.0 - smooth(a.chin_y + 10.0, a.chin_y + 40.0, y))
+    // A long falloff down the throat: the hinge is far, so a short one would fold the skin.
+    m * front * (1.0 - smooth(a.chin_y - 5.0, a.chin_y + 60.0, y))
 }
 
 fn smooth(e0: f32, e1: f32, x: f32) -> f32 {
@@ -398,12 +409,15 @@ impl MorphableModel {
         let anatomy = id.anatomy();
         let topo = &self.topology;
         let (skin, anchors) = topo.skin_with(&anatomy, |_, p| {
-            let a: f32 = self
-                .fields
-                .iter()
-                .zip(&id.random)
-                .map(|(f, &s)| s * f.amplitude(p))
-                .sum();
+            // The crown is tapered out: its rows are close together around the pole.
+            let taper = smooth(-CROWN_Y, -CROWN_Y + 45.0, p[1]);
+            let a: f32 = taper
+                * self
+                    .fields
+                    .iter()
+                    .zip(&id.random)
+                    .map(|(f, &s)| s * f.amplitude(p))
+                    .sum::<f32>();
             // Outward: horizontally away from the head axis, a little vertically.
             let d = [p[0], 0.3 * p[1], p[2] - 5.0];
             let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-3);
@@ -478,7 +492,8 @@ impl MorphableModel {
                 *q = [q[0] + w * d[0], q[1] + w * d[1], q[2] + w * d[2]];
             }
         }
-        let jaw = weights[0];
+        let weight = |name: &str| expression_index(name).map_or(0.0, |k| weights[k]);
+        let jaw = weight("jaw_open");
         if jaw != 0.0 {
             // Jaw opening: rotation about the hinge, down and back at the chin.
             for &(v, m) in &id.jaw {
@@ -489,12 +504,6 @@ impl MorphableModel {
                 q[2] = a.jaw_pivot[2] + dy * s + dz * c;
             }
         }
-        let weight = |name: &str| {
-            EXPRESSIONS
-                .iter()
-                .position(|&n| n == name)
-                .map_or(0.0, |k| weights[k])
-        };
         let squint = weight("squint");
         let open = |c: f32| (1.0 - c - 0.45 * squint).clamp(0.0, 1.0);
         topo.finish(
@@ -590,21 +599,25 @@ impl MorphableModel {
         let exprs: Vec<Vec<f32>> = all[..n_expressions].iter().map(|w| w.to_vec()).collect();
         let ids = Self::sample_identities(n_identities, seed);
         let n0 = 3 * self.n_vertices();
-        // One slab per identity (all its expressions), then interleave into the tensor layout.
-        let slabs: Vec<Vec<f32>> = ids
-            .par_iter()
-            .map(|id| {
-                let prep = self.prepare(id);
-                exprs
-                    .iter()
-                    .flat_map(|w| self.face_prepared(&prep, w).concat())
-                    .collect()
-            })
-            .collect();
+        // Identities are built in parallel a chunk at a time (each an n0 x expressions slab),
+        // then interleaved into the tensor layout, so the peak extra memory stays small.
         let mut t = Tensor3::zeros([n0, n_identities, n_expressions]);
-        for (i, slab) in slabs.iter().enumerate() {
-            for j in 0..n_expressions {
-                t.fibre_mut(i, j).copy_from_slice(&slab[j * n0..(j + 1) * n0]);
+        for (c, chunk) in ids.chunks(16).enumerate() {
+            let slabs: Vec<Vec<f32>> = chunk
+                .par_iter()
+                .map(|id| {
+                    let prep = self.prepare(id);
+                    exprs
+                        .iter()
+                        .flat_map(|w| self.face_prepared(&prep, w).concat())
+                        .collect()
+                })
+                .collect();
+            for (k, slab) in slabs.iter().enumerate() {
+                for j in 0..n_expressions {
+                    t.fibre_mut(16 * c + k, j)
+                        .copy_from_slice(&slab[j * n0..(j + 1) * n0]);
+                }
             }
         }
         Ok((t, ids, exprs))
