@@ -18,7 +18,8 @@ use std::hint::black_box;
 fn bench_fit(c: &mut Criterion) {
     let model = synthetic_face(60, 30, 50, 25, 2026);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let core = &model.core;
+    let core = model.core.clone();
+    let core = &core;
     let u = mixed_rows(&[core.identity_row(1), core.identity_row(7), core.identity_row(30)]);
     let noise = Normal::new(0.0f32, 1.0).expect("sigma");
     let frames: Vec<Shape> = (0..16)
@@ -36,6 +37,7 @@ fn bench_fit(c: &mut Criterion) {
         })
         .collect();
     let cam = PinholeCamera::from(&camera());
+    let model_ref = model.clone();
     let fitter = LandmarkFitter::new(model, &FitParams::new()).expect("fitter");
     let n = fitter.n_landmarks();
 
@@ -64,6 +66,46 @@ fn bench_fit(c: &mut Criterion) {
             })
         },
     );
+    // video tracking: a smooth head turn, each frame warm-started from the previous fit
+    let track: Vec<Shape> = (0..24)
+        .map(|k| {
+            let t = k as f32 / 23.0;
+            let e = mixed_rows(&[
+                core.expression_row(3),
+                core.expression_row(9),
+                core.expression_row(17),
+            ]);
+            let pose = facecap::face3d::Pose::from_euler(
+                -40.0 + 80.0 * t,
+                10.0 * t,
+                -5.0,
+                Vector3::new(0.0, 0.0, 800.0),
+            );
+            let mut s = model_ref.landmarks_2d(&f32s(&u), &f32s(&e), &pose, &camera());
+            for v in s.as_flat_mut() {
+                *v += noise.sample(&mut rng);
+            }
+            s
+        })
+        .collect();
+    let mut previous = fitter
+        .fit_frame_person(&track[0], &cam, &u, &person, None)
+        .expect("fit");
+    let mut k = 0;
+    group.bench_with_input(BenchmarkId::new("tracking-warm-start", n), &track, |b, track| {
+        b.iter(|| {
+            k = k % (track.len() - 1) + 1;
+            if k == 1 {
+                previous = fitter
+                    .fit_frame_person(&track[0], &cam, &u, &person, None)
+                    .expect("fit");
+            }
+            previous = fitter
+                .fit_frame_person(&track[k], &cam, &u, &person, Some(&previous))
+                .expect("fit");
+            black_box(previous.iterations)
+        })
+    });
     // baseline in the same run: the rigid part alone (DLT + Huber LM on fixed 3D points)
     let fit0 = fitter.fit_frame(&frames[0], &cam, Some(&u), None).expect("fit");
     let pts: Vec<Vector3<f64>> = fit0

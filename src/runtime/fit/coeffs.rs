@@ -9,7 +9,7 @@
 
 use super::camera::PinholeCamera;
 use super::huber::{huber_loss, huber_weight};
-use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal};
+use super::lm::{gauss_newton, minimise, LeastSquares, LmOutcome, LmSettings, Normal};
 use super::rigid::Rigid;
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
@@ -228,8 +228,7 @@ impl LeastSquares for CoefficientProblem<'_> {
             jac.row_mut(2 * l).scale_mut(sw);
             jac.row_mut(2 * l + 1).scale_mut(sw);
         }
-        let mut hessian = jac.tr_mul(&jac);
-        let mut gradient = jac.tr_mul(&rw);
+        let (mut hessian, mut gradient) = gauss_newton(&jac, &rw);
         if let Some(p) = self.prior {
             for i in 0..c.len() {
                 hessian[(i, i)] += p.weights[i] * slopes[i] * slopes[i];

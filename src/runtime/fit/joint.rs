@@ -4,7 +4,7 @@
 
 use super::coeffs::{CoefficientBox, CoefficientPrior, CoefficientProblem, LinearFrame};
 use super::huber::{huber_loss, huber_weight};
-use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal};
+use super::lm::{gauss_newton, minimise, LeastSquares, LmOutcome, LmSettings, Normal};
 use super::pose::PoseProblem;
 use super::rigid::Rigid;
 use crate::{Error, Result};
@@ -77,8 +77,7 @@ impl LeastSquares for JointProblem<'_> {
                 rw[2 * j + row] *= sw;
             }
         }
-        let mut hessian = jac.tr_mul(&jac);
-        let mut gradient = jac.tr_mul(&rw);
+        let (mut hessian, mut gradient) = gauss_newton(&jac, &rw);
         if let Some(p) = self.prior {
             for i in 0..k {
                 cost += 0.5 * p.weights[i] * (c[i] - p.mean[i]).powi(2);

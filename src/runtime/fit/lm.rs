@@ -45,6 +45,38 @@ pub struct LmOutcome<S> {
 
 const LAMBDA_MAX: f64 = 1e12;
 
+/// Dot product of two equal-length slices with four accumulators (so it vectorises).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    acc[0] + acc[1] + acc[2] + acc[3] + tail
+}
+
+/// `(J^T J, J^T r)` from the column-major `J`: column dot products, upper triangle mirrored
+/// (nalgebra's generic `tr_mul` was a quarter of the frame-fit time).
+pub fn gauss_newton(jac: &DMatrix<f64>, r: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
+    let (m, n) = jac.shape();
+    let data = jac.as_slice();
+    let col = |i: usize| &data[i * m..(i + 1) * m];
+    let mut h = DMatrix::zeros(n, n);
+    for i in 0..n {
+        for j in i..n {
+            let v = dot(col(i), col(j));
+            h[(i, j)] = v;
+            h[(j, i)] = v;
+        }
+    }
+    let g = DVector::from_iterator(n, (0..n).map(|i| dot(col(i), r.as_slice())));
+    (h, g)
+}
+
 /// Minimise `problem` from `init`; every accepted step lowers the cost.
 pub fn minimise<P: LeastSquares>(
     problem: &P,
@@ -148,6 +180,15 @@ mod tests {
         fn retract(&self, s: &DVector<f64>, d: &DVector<f64>) -> DVector<f64> {
             s + d
         }
+    }
+
+    #[test]
+    fn gauss_newton_matches_the_plain_products() {
+        let j = DMatrix::from_fn(13, 6, |r, c| ((r * 7 + c * 3) % 11) as f64 - 4.5);
+        let r = DVector::from_fn(13, |i, _| (i as f64).sin());
+        let (h, g) = gauss_newton(&j, &r);
+        assert!((h - j.transpose() * &j).amax() < 1e-12);
+        assert!((g - j.transpose() * &r).amax() < 1e-12);
     }
 
     #[test]
