@@ -66,6 +66,25 @@ fn bench_fit(c: &mut Criterion) {
             })
         },
     );
+    // the same with looser stopping: one alternation, tolerance 1e-4 (about half the LM steps)
+    let fast = LandmarkFitter::new(
+        model_ref.clone(),
+        &FitParams::new().n_alternations(1).tolerance(1e-4),
+    )
+    .expect("fitter");
+    group.bench_with_input(
+        BenchmarkId::new("pose+expression-fast", n),
+        &frames,
+        |b, frames| {
+            b.iter(|| {
+                k = (k + 1) % frames.len();
+                black_box(
+                    fast.fit_frame_person(&frames[k], &cam, &u, &person, None)
+                        .expect("fit"),
+                )
+            })
+        },
+    );
     // video tracking: a smooth head turn, each frame warm-started from the previous fit
     let track: Vec<Shape> = (0..24)
         .map(|k| {
