@@ -19,7 +19,6 @@ use std::time::Instant;
 
 struct Sample {
     u: Vec<f64>,
-    e: Vec<f64>,
     rotation: nalgebra::Matrix3<f64>,
     clean: Shape,
     noisy: Shape,
@@ -65,7 +64,6 @@ fn sample(model: &FaceModel, rng: &mut ChaCha8Rng, u: Option<&[f64]>, sigma: f64
     }
     Sample {
         u,
-        e,
         rotation: pose.rotation.matrix().map(|v| v as f64),
         clean,
         noisy,

@@ -289,7 +289,7 @@ impl LandmarkFitter {
             }
         };
         let mut vertices = if p.contour_reassociation {
-            self.associate_person(&pose, &person, &e, camera)
+            self.associate_person(&pose, person, &e, camera)
         } else {
             self.frontal_vertices.clone()
         };
@@ -305,7 +305,7 @@ impl LandmarkFitter {
             pose = fit.state;
             iterations += fit.iterations;
             if p.contour_reassociation {
-                vertices = self.associate_person(&pose, &person, &e, camera);
+                vertices = self.associate_person(&pose, person, &e, camera);
             }
             let basis = person.rows(&self.locals(&vertices)?);
             let frame = [LinearFrame {
@@ -327,7 +327,7 @@ impl LandmarkFitter {
             iterations += ex.iterations;
             converged = fit.converged && ex.converged;
             if p.contour_reassociation {
-                vertices = self.associate_person(&pose, &person, &e, camera);
+                vertices = self.associate_person(&pose, person, &e, camera);
             }
         }
         if p.joint_refinement {
@@ -355,7 +355,7 @@ impl LandmarkFitter {
                 if !p.contour_reassociation {
                     break;
                 }
-                let next = self.associate_person(&pose, &person, &e, camera);
+                let next = self.associate_person(&pose, person, &e, camera);
                 if next == vertices {
                     break;
                 }
