@@ -134,3 +134,29 @@ fn contour_reassociation_follows_the_silhouette_of_a_profile_face() {
         rot(&without)
     );
 }
+
+#[test]
+fn bad_landmarks_are_errors_not_panics() {
+    let fitter = LandmarkFitter::new(model(), &FitParams::new()).unwrap();
+    let pc = PinholeCamera::from(&camera());
+    let short = Shape::zeros(5);
+    assert!(matches!(
+        fitter.fit_frame(&short, &pc, None, None),
+        Err(facecap::Error::Dimension {
+            expected: 68,
+            got: 5,
+            ..
+        })
+    ));
+    let mut nan = Shape::zeros(68);
+    nan.set_point(3, [f32::NAN, 1.0]);
+    assert!(fitter.fit_frame(&nan, &pc, None, None).is_err());
+    // every landmark on one point: the DLT has no spread
+    let same = Shape::from_points(&[[100.0, 100.0]; 68]);
+    assert!(matches!(
+        fitter.fit_frame(&same, &pc, None, None),
+        Err(facecap::Error::Numerical { .. })
+    ));
+    assert!(fitter.fit_frame(&short, &pc, Some(&[0.0; 3]), None).is_err());
+    assert!(LandmarkFitter::new(model(), &FitParams::new().huber_delta(-1.0)).is_err());
+}
