@@ -85,9 +85,11 @@ fn run_model(
     spec: &EvalSpec,
     notes: &mut Vec<String>,
     extra: &mut Vec<(String, Table)>,
+    facts: &mut Vec<ModelFacts>,
 ) -> Result<MethodPredictions> {
     let detector = LandmarkDetector::load(path)
         .with_context(|| format!("loading model `{name}` from {}", path.display()))?;
+    facts.push(model_facts(name, path, &detector, dataset)?);
     let bar = facecap::progress::bar(dataset.len() as u64, &format!("running {name}"));
     let start = std::time::Instant::now();
     type Run = (Option<Vec<Shape>>, Option<String>);
@@ -204,6 +206,7 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
     let mut preds: Vec<MethodPredictions> = Vec::new();
     let mut notes = Vec::new();
     let mut extra = Vec::new();
+    let mut facts = Vec::new();
     let count = |src: BBoxSource| dataset.samples.iter().filter(|s| s.bbox_source == src).count();
     let rule = &job.options.derived_box;
     notes.push(format!(
@@ -237,10 +240,14 @@ pub fn run_job(job: &EvalJob) -> Result<Evaluation> {
                 preds.push(p);
             }
             MethodSource::Model { name, path } => preds.push(run_model(
-                name, path, &dataset, &job.spec, &mut notes, &mut extra,
+                name, path, &dataset, &job.spec, &mut notes, &mut extra, &mut facts,
             )?),
         }
     }
+    if !facts.is_empty() {
+        extra.insert(0, ("models".to_string(), facts_table(&facts)));
+    }
+    notes.push(format!("machine: {}", machine_description()));
     let eval = evaluate(&dataset, &preds, &job.spec).context("scoring predictions")?;
     let ctx = ReportContext {
         title: job.title.clone(),
@@ -299,4 +306,119 @@ pub fn resolve(base: &Path, p: &Path) -> PathBuf {
     } else {
         base.join(p)
     }
+}
+
+/// What a user weighs besides accuracy: model size, training time and speed per face.
+pub struct ModelFacts {
+    pub name: String,
+    pub kind: String,
+    pub bytes: u64,
+    pub training_seconds: Option<f64>,
+    /// Median single-thread detection time per face (image decoding excluded).
+    pub median_ms_per_face: f64,
+    pub timed_faces: usize,
+}
+
+/// Faces timed for the single-thread speed figure.
+const TIMED_FACES: usize = 100;
+
+fn model_facts(
+    name: &str,
+    path: &Path,
+    detector: &LandmarkDetector,
+    dataset: &Dataset,
+) -> Result<ModelFacts> {
+    let bytes = std::fs::metadata(path)
+        .with_context(|| format!("reading the size of {}", path.display()))?
+        .len();
+    let model = detector.model();
+    let training_seconds = model.info.get("seconds").and_then(|v| v.as_f64());
+    // Decode first, then time detection alone on one thread: what a per-face budget means.
+    let faces: Vec<_> = dataset
+        .samples
+        .iter()
+        .take(TIMED_FACES)
+        .map(|s| facecap::io::load_gray(&s.image_path).map(|img| (img, s.bbox)))
+        .collect::<Result<_, _>>()?;
+    let mut times: Vec<f64> = faces
+        .iter()
+        .map(|(img, bbox)| {
+            let start = std::time::Instant::now();
+            let _ = std::hint::black_box(detector.detect(img, bbox));
+            start.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let median = if times.is_empty() {
+        f64::NAN
+    } else if times.len() % 2 == 1 {
+        times[times.len() / 2]
+    } else {
+        0.5 * (times[times.len() / 2 - 1] + times[times.len() / 2])
+    };
+    Ok(ModelFacts {
+        name: name.to_string(),
+        kind: model.kind.clone(),
+        bytes,
+        training_seconds,
+        median_ms_per_face: median,
+        timed_faces: times.len(),
+    })
+}
+
+fn facts_table(facts: &[ModelFacts]) -> Table {
+    use facecap::eval::table::Cell;
+    let mut t = Table::new(
+        "models: size, training time and single-thread detection time per face (median, decoding excluded)",
+        [
+            "method",
+            "kind",
+            "size (MB)",
+            "training (s)",
+            "ms per face",
+            "faces timed",
+        ]
+        .iter()
+        .map(|c| c.to_string())
+        .collect(),
+    );
+    for f in facts {
+        t.push(vec![
+            Cell::Text(f.name.clone()),
+            Cell::Text(f.kind.clone()),
+            Cell::Number {
+                value: f.bytes as f64 / 1e6,
+                decimals: 2,
+            },
+            Cell::Number {
+                value: f.training_seconds.unwrap_or(f64::NAN),
+                decimals: 1,
+            },
+            Cell::Number {
+                value: f.median_ms_per_face,
+                decimals: 3,
+            },
+            Cell::Count(f.timed_faces),
+        ]);
+    }
+    t
+}
+
+/// CPU model, logical cores and OS, for reports: timings mean little without the machine.
+pub fn machine_description() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_string());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    format!(
+        "{cpu}, {cores} logical cores available, {} {}",
+        std::env::consts::OS,
+        std::env::consts::ARCH
+    )
 }
