@@ -125,7 +125,7 @@ impl ErrorStats {
         let mut sorted = values.to_vec();
         sorted.sort_by(|a, b| a.total_cmp(b));
         let mid = sorted.len() / 2;
-        let median = if sorted.len() % 2 == 0 {
+        let median = if sorted.len().is_multiple_of(2) {
             0.5 * (sorted[mid - 1] + sorted[mid])
         } else {
             sorted[mid]
@@ -296,7 +296,7 @@ impl CascadeTrainer {
             report.seconds = ts.elapsed().as_secs_f64();
             if p.verbose {
                 eprintln!(
-                    "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}; {:.1} s",
+                    "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}{}; lambda {:?}; {:.1} s",
                     k + 1,
                     p.partition.kind.name(),
                     report.nme.mean,
@@ -312,6 +312,12 @@ impl CascadeTrainer {
                         "; feature-only rule agrees on {:.1} %",
                         100.0 * a
                     )),
+                    if report.canonical_correlations.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; canonical correlations {:.3?}", report.canonical_correlations)
+                    },
+                    report.lambdas,
                     report.seconds
                 );
             }
@@ -382,7 +388,7 @@ impl CascadeTrainer {
                 let lo = b * BLOCK;
                 let hi = (lo + BLOCK).min(rows);
                 // One block per (domain, held-out) pair keeps the f64 products in big GEMMs.
-                for dom in 0..domains {
+                for (dom, trainer) in acc.iter_mut().enumerate() {
                     for held in [false, true] {
                         let idx: Vec<usize> = (lo..hi)
                             .filter(|&i| {
@@ -402,7 +408,7 @@ impl CascadeTrainer {
                             .iter()
                             .flat_map(|&i| data.dx[i * n..(i + 1) * n].iter().copied())
                             .collect();
-                        acc[dom].add_rows(&x, &y, idx.len(), held);
+                        trainer.add_rows(&x, &y, idx.len(), held);
                     }
                 }
                 acc
@@ -551,7 +557,129 @@ mod tests {
         let s = ErrorStats::of(&[1.0, 2.0, 3.0, 10.0]);
         assert_eq!(s.mean, 4.0);
         assert_eq!(s.median, 2.5);
-        assert!((s.std - (((9.0 + 4.0 + 1.0 + 36.0) / 4.0) as f64).sqrt()).abs() < 1e-12);
+        assert!((s.std - ((9.0f64 + 4.0 + 1.0 + 36.0) / 4.0).sqrt()).abs() < 1e-12);
+    }
+
+    /// Features linear in the landmark offset: `phi = A (x - x*)`, so `phi* = 0` and one ridge
+    /// stage recovers `A^+` exactly.
+    struct LinearFeatures {
+        a: Vec<f32>,
+        truths: Vec<Shape>,
+        d: usize,
+    }
+
+    impl ShapeFeatures for LinearFeatures {
+        fn dim(&self) -> usize {
+            self.d
+        }
+        fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
+            let off: Vec<f32> = shape
+                .as_flat()
+                .iter()
+                .zip(self.truths[image].as_flat())
+                .map(|(a, b)| a - b)
+                .collect();
+            for (o, row) in out.iter_mut().zip(self.a.chunks_exact(off.len())) {
+                *o = row.iter().zip(&off).map(|(p, q)| p * q).sum();
+            }
+            Ok(Similarity2::identity())
+        }
+    }
+
+    fn linear_problem(images: usize) -> (LinearFeatures, Vec<TrainingSample>, Shape) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mean = Shape::from_points(&[[-1.0, -1.0], [1.0, -1.0], [0.0, 0.5], [0.0, 1.2]]);
+        let d = 12;
+        let a: Vec<f32> = (0..d * 8).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let mut truths = vec![];
+        let mut samples = vec![];
+        for i in 0..images {
+            let t: Vec<f32> = mean
+                .as_flat()
+                .iter()
+                .map(|v| v + rng.gen_range(-0.1..0.1))
+                .collect();
+            let truth = Shape::from_flat(t).unwrap();
+            for _ in 0..4 {
+                let start: Vec<f32> = truth
+                    .as_flat()
+                    .iter()
+                    .map(|v| v + rng.gen_range(-0.3..0.3))
+                    .collect();
+                samples.push(TrainingSample {
+                    image: i,
+                    truth: truth.clone(),
+                    start: Shape::from_flat(start).unwrap(),
+                    norm: 1.0,
+                });
+            }
+            truths.push(truth);
+        }
+        (LinearFeatures { a, truths, d }, samples, mean)
+    }
+
+    #[test]
+    fn one_stage_solves_a_linear_feature_problem() {
+        let (f, samples, mean) = linear_problem(60);
+        let params = CascadeParams {
+            stages: 2,
+            partition: PartitionParams {
+                kind: PartitionKind::None,
+                ..PartitionParams::default()
+            },
+            ridge: RidgeParams::new().lambda(1e-6),
+            feature_components: 0,
+            ..CascadeParams::default()
+        };
+        let (cascade, report) = CascadeTrainer::new(params.check().unwrap())
+            .fit(&f, &mean, &samples)
+            .unwrap();
+        assert_eq!(cascade.stages.len(), 2);
+        assert!(
+            report.stages[0].nme.mean < 1e-3 * report.initial_nme.mean,
+            "{:?}",
+            report.stages[0].nme
+        );
+    }
+
+    #[test]
+    fn tiny_domains_fall_back_to_the_global_map_and_say_so() {
+        let (f, samples, mean) = linear_problem(30);
+        let base = CascadeParams {
+            stages: 1,
+            ridge: RidgeParams::new().lambda(1e-3),
+            feature_components: 6,
+            pca_samples: 50,
+            ..CascadeParams::default()
+        };
+        let sdm = CascadeParams {
+            partition: PartitionParams {
+                kind: PartitionKind::None,
+                ..PartitionParams::default()
+            },
+            ..base.clone()
+        };
+        let starved = CascadeParams {
+            partition: PartitionParams {
+                kind: PartitionKind::SignCorrelation,
+                min_domain_samples: 1_000_000,
+                ..PartitionParams::default()
+            },
+            ..base
+        };
+        let (a, ra) = CascadeTrainer::new(sdm.check().unwrap())
+            .fit(&f, &mean, &samples)
+            .unwrap();
+        let (b, rb) = CascadeTrainer::new(starved.check().unwrap())
+            .fit(&f, &mean, &samples)
+            .unwrap();
+        assert_eq!(rb.stages[0].fallback, vec![true, true]);
+        assert!(b.stages[0].domains.iter().all(|m| m.is_none()));
+        assert_eq!(rb.stages[0].domain_sizes.iter().sum::<usize>(), samples.len());
+        // With every domain on the global map the stage is plain SDM.
+        assert_eq!(a.stages[0].global, b.stages[0].global);
+        assert_eq!(ra.stages[0].nme, rb.stages[0].nme);
     }
 
     #[test]

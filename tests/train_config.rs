@@ -1,0 +1,56 @@
+//! The shipped training configs parse, name their kind, and fail on a bad key or value before
+//! any work, naming the file and the key.
+
+use facecap::train::config::TrainConfig;
+use std::path::Path;
+
+const SHIPPED: [&str; 6] = [
+    "sdm-synth",
+    "gsdm-pca-synth",
+    "gsdm-sc-synth",
+    "sdm-300w",
+    "gsdm-pca-300w",
+    "gsdm-sc-300w",
+];
+
+#[test]
+fn shipped_configs_parse_and_resolve_once_the_dataset_exists() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in SHIPPED {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("configs/{name}.toml"));
+        let mut cfg = TrainConfig::read(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let want = if name.starts_with("sdm") {
+            "none"
+        } else if name.contains("pca") {
+            "pca"
+        } else {
+            "sign-correlation"
+        };
+        assert_eq!(cfg.partition, want, "{name}");
+        cfg.dataset.path = dir.path().to_path_buf();
+        let resolved = cfg.resolve(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(resolved.to_toml().contains("[perturbations]"));
+    }
+}
+
+#[test]
+fn a_typo_in_a_shipped_config_is_reported_with_file_and_key() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/gsdm-sc-300w.toml");
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("min_domain_samples", "min_domian_samples");
+    let e = TrainConfig::parse(&text, &path).unwrap_err().to_string();
+    assert!(
+        e.contains("gsdm-sc-300w.toml") && e.contains("min_domian_samples"),
+        "{e}"
+    );
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("\ncomponents = 1\n", "\ncomponents = 12\n");
+    let cfg = TrainConfig::parse(&text, &path).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = cfg;
+    cfg.dataset.path = dir.path().to_path_buf();
+    let e = cfg.resolve(&path).unwrap_err().to_string();
+    assert!(e.contains("`components`") && e.contains("12"), "{e}");
+}
