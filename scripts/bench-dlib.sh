@@ -25,7 +25,7 @@ fi
 
 facetrain="${FACETRAIN:-$root/target/release/facetrain}"
 [ -x "$facetrain" ] || (cd "$root" && cargo build --release -p facecap-cli --bin facetrain)
-"$facetrain" --quiet predict --model "$model" --dataset "$dataset" \
+RAYON_NUM_THREADS=1 "$facetrain" --quiet predict --model "$model" --dataset "$dataset" \
   --holdout-fraction "$fraction" --seed "$seed" --out "$work/facecap" | tee "$work/facecap.log"
 
 "$venv/bin/python" "$here/dlib_ert.py" --faces "$work/facecap/faces.csv" \

@@ -78,7 +78,7 @@ def main():
             nme_fc.append(ipd_nme(read_pts(fc), truth))
 
     log = open(a.facecap_log).read()
-    m = re.search(r"\(([0-9.]+) ms per face", log)
+    m = re.search(r"median ([0-9.]+) ms per face", log)
     fc_ms = m.group(1) if m else "?"
     print(f"faces: {len(train)} train, {len(test)} test")
     print("| method | NME (inter-pupil) | train s | ms / face | model MB |")

@@ -66,13 +66,16 @@ pub fn run(args: &PredictArgs) -> Result<()> {
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();
-    let mean_ms = 1e3 * secs.iter().sum::<f64>() / secs.len().max(1) as f64;
+    let mut sorted = secs.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    let median_ms = 1e3 * sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
     println!(
-        "wrote {} predictions to {} in {:.1} s ({:.3} ms per face detection, excluding image loading)",
+        "wrote {} predictions to {} in {:.1} s (median {:.3} ms per face detection on {} threads, excluding image loading)",
         secs.len(),
         args.out.display(),
         t0.elapsed().as_secs_f64(),
-        mean_ms
+        median_ms,
+        rayon::current_num_threads()
     );
     Ok(())
 }
