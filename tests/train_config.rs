@@ -4,13 +4,16 @@
 use facecap::train::config::TrainConfig;
 use std::path::Path;
 
-const SHIPPED: [&str; 6] = [
+const SHIPPED: [&str; 9] = [
     "sdm-synth",
     "gsdm-pca-synth",
     "gsdm-sc-synth",
     "sdm-300w",
     "gsdm-pca-300w",
     "gsdm-sc-300w",
+    "sdm-lfpw",
+    "gsdm-pca-lfpw",
+    "gsdm-sc-lfpw",
 ];
 
 #[test]
