@@ -4,3 +4,4 @@ pub mod faceeval;
 pub mod facefit;
 pub mod facesynth;
 pub mod facetrain;
+pub mod selection;

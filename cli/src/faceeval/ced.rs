@@ -4,24 +4,13 @@ use super::{parse_model_arg, parse_pred_arg, run_job, EvalJob};
 use anyhow::{Context, Result};
 use clap::Args;
 use facecap::eval::{EvalOptions, Normalisation};
-use facecap::io::{DatasetOptions, SplitFilter};
+use facecap::io::DatasetOptions;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
 pub struct CedArgs {
-    /// Dataset folder (images beside .pts files) or manifest.csv.
-    #[arg(long)]
-    pub dataset: PathBuf,
-    /// Which split to score: train, test or all.
-    #[arg(long, default_value = "all")]
-    pub split: String,
-    /// Score only the held-out part of a seeded split of the dataset: FRACTION is the share
-    /// that was used for training (as in facetrain's `split = { fraction, seed }`).
-    #[arg(long)]
-    pub holdout_fraction: Option<f64>,
-    /// Seed of the held-out split.
-    #[arg(long, default_value_t = 7)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub data: crate::selection::DatasetSelection,
     /// A method's predictions: NAME=DIR, .pts files named like the dataset's images (repeatable).
     #[arg(long = "pred", value_name = "NAME=DIR")]
     pub preds: Vec<String>,
@@ -53,7 +42,7 @@ pub struct CedArgs {
 
 pub fn run(args: &CedArgs) -> Result<()> {
     facecap::progress::set_quiet(args.quiet);
-    let split: SplitFilter = args.split.parse().context("--split")?;
+    let (split, holdout) = args.data.resolve()?;
     let norm: Normalisation = args.norm.parse().context("--norm")?;
     let mut options = EvalOptions::new().norm(norm).threshold(args.threshold);
     options.ced_max = args.ced_max;
@@ -68,9 +57,9 @@ pub fn run(args: &CedArgs) -> Result<()> {
     }
     let job = EvalJob {
         title: args.title.clone(),
-        dataset: args.dataset.clone(),
+        dataset: args.data.dataset.clone(),
         options: DatasetOptions::new().split(split).skip_bad(args.skip_bad),
-        holdout: args.holdout_fraction.map(|f| (f, args.seed)),
+        holdout,
         methods,
         spec,
         out: args.out.clone(),

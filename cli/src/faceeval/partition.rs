@@ -11,7 +11,7 @@
 
 use anyhow::{Context, Result};
 use facecap::eval::table::{Cell, Table};
-use facecap::io::{Dataset, DatasetOptions, Sample, SplitFilter};
+use facecap::io::{DatasetOptions, Sample};
 use facecap::model::cascade::DomainRule;
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::LandmarkScheme;
@@ -23,16 +23,8 @@ pub struct PartitionArgs {
     /// GSDM model files (repeat to compare PCA and sign-correlation side by side).
     #[arg(long = "model", required = true)]
     pub models: Vec<PathBuf>,
-    #[arg(long)]
-    pub dataset: PathBuf,
-    /// `train`, `test` or `all`.
-    #[arg(long, default_value = "all")]
-    pub split: String,
-    /// Use the held-out part of a seeded split of a single folder (as in training configs).
-    #[arg(long)]
-    pub holdout_fraction: Option<f64>,
-    #[arg(long, default_value_t = 7)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub data: crate::selection::DatasetSelection,
     /// Also add the mirror image of every face (balanced left / right, as in the thesis).
     #[arg(long)]
     pub mirror: bool,
@@ -72,18 +64,7 @@ fn split_bit(rule: &DomainRule) -> Option<usize> {
 }
 
 pub fn run(args: &PartitionArgs) -> Result<()> {
-    let split: SplitFilter = args.split.parse()?;
-    let opts = DatasetOptions::new().split(if args.holdout_fraction.is_some() {
-        SplitFilter::All
-    } else {
-        split
-    });
-    let ds = Dataset::open(&args.dataset, &opts)
-        .with_context(|| format!("opening dataset {}", args.dataset.display()))?;
-    let idx: Vec<usize> = match args.holdout_fraction {
-        Some(f) => ds.split_seeded(f, args.seed)?.1,
-        None => (0..ds.len()).collect(),
-    };
+    let (ds, idx) = args.data.open(DatasetOptions::new())?;
     let mut domains_table = Table::new(
         "Descent domains by yaw sign",
         [

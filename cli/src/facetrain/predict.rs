@@ -2,7 +2,7 @@
 //! per image under `DIR`, at the image's key (mirroring the dataset's folders).
 
 use anyhow::{Context, Result};
-use facecap::io::{Dataset, DatasetOptions, SplitFilter};
+use facecap::io::{Dataset, DatasetOptions};
 use facecap::runtime::detector::LandmarkDetector;
 use rayon::prelude::*;
 use std::path::PathBuf;
@@ -12,17 +12,8 @@ use std::time::Instant;
 pub struct PredictArgs {
     #[arg(long)]
     pub model: PathBuf,
-    #[arg(long)]
-    pub dataset: PathBuf,
-    /// `train`, `test` or `all` (the folder's own split).
-    #[arg(long, default_value = "all")]
-    pub split: String,
-    /// Use a seeded share of a single folder instead: predict on the part *not* used for
-    /// training with `split = { fraction, seed }` (give both).
-    #[arg(long)]
-    pub holdout_fraction: Option<f64>,
-    #[arg(long, default_value_t = 7)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub data: crate::selection::DatasetSelection,
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -30,18 +21,7 @@ pub struct PredictArgs {
 pub fn run(args: &PredictArgs) -> Result<()> {
     let det = LandmarkDetector::load(&args.model)
         .with_context(|| format!("loading model {}", args.model.display()))?;
-    let split: SplitFilter = args.split.parse()?;
-    let opts = DatasetOptions::new().split(if args.holdout_fraction.is_some() {
-        SplitFilter::All
-    } else {
-        split
-    });
-    let ds = Dataset::open(&args.dataset, &opts)
-        .with_context(|| format!("opening dataset {}", args.dataset.display()))?;
-    let idx: Vec<usize> = match args.holdout_fraction {
-        Some(f) => ds.split_seeded(f, args.seed)?.1,
-        None => (0..ds.len()).collect(),
-    };
+    let (ds, idx) = args.data.open(DatasetOptions::new())?;
     facecap::io::create_dir_all(&args.out)?;
     write_faces_csv(args, &ds, &idx)?;
     let bar = facecap::progress::bar(idx.len() as u64, "predict");
