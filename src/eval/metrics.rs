@@ -225,6 +225,64 @@ impl SampleMetric for MeshVertexError {
     }
 }
 
+/// The mesh error of thesis Table 3.3: the mean distance between corresponding vertices once
+/// both meshes are centred (with the focal length unknown, depth and hence translation are not
+/// comparable; rotation, identity and expression are), divided by the ground truth's 3D
+/// inter-pupil distance, the centroids of the `left_eye` and `right_eye` vertices.
+pub fn centred_mesh_error(
+    truth: &[[f32; 3]],
+    pred: &[[f32; 3]],
+    left_eye: &[usize],
+    right_eye: &[usize],
+) -> Result<f64> {
+    if truth.len() != pred.len() || truth.is_empty() {
+        return Err(Error::Dimension {
+            context: "mesh vertices, prediction vs truth".into(),
+            expected: truth.len(),
+            got: pred.len(),
+        });
+    }
+    let mean = |m: &[[f32; 3]], idx: &mut dyn Iterator<Item = usize>| -> Option<[f64; 3]> {
+        let (mut acc, mut n) = ([0.0f64; 3], 0usize);
+        for i in idx {
+            let p = m.get(i)?;
+            (0..3).for_each(|k| acc[k] += p[k] as f64);
+            n += 1;
+        }
+        (n > 0).then(|| acc.map(|a| a / n as f64))
+    };
+    let eye = |idx: &[usize]| {
+        mean(truth, &mut idx.iter().copied()).ok_or_else(|| {
+            Error::invalid(
+                "eye vertices",
+                format!("{idx:?}"),
+                "must be non-empty vertex indices",
+            )
+        })
+    };
+    let (l, r) = (eye(left_eye)?, eye(right_eye)?);
+    let ipd = ((0..3).map(|k| (l[k] - r[k]).powi(2)).sum::<f64>()).sqrt();
+    if ipd <= 0.0 {
+        return Err(Error::numerical(
+            "mesh error",
+            "the eyes of the ground-truth mesh coincide",
+        ));
+    }
+    let ct = mean(truth, &mut (0..truth.len())).expect("non-empty");
+    let cp = mean(pred, &mut (0..pred.len())).expect("non-empty");
+    let sum: f64 = truth
+        .iter()
+        .zip(pred)
+        .map(|(a, b)| {
+            (0..3)
+                .map(|k| ((a[k] as f64 - ct[k]) - (b[k] as f64 - cp[k])).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .sum();
+    Ok(sum / truth.len() as f64 / ipd)
+}
+
 /// Geodesic angle between two rotations given as row-major 3x3 matrices, in degrees:
 /// `acos((trace(R_t^T R_p) - 1) / 2)` (head-pose error).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -294,6 +352,26 @@ mod tests {
             s.set_point(42 + k, [70.0 + d[0], 40.0 + d[1]]);
         }
         s
+    }
+
+    #[test]
+    fn centred_mesh_error_by_hand() {
+        // Eyes 2 apart; the prediction is the truth shifted (ignored) with one vertex off by 1.
+        let truth = vec![
+            [-1.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -1.0, 0.0],
+        ];
+        let shifted: Vec<[f32; 3]> = truth.iter().map(|p| [p[0] + 5.0, p[1], p[2] - 3.0]).collect();
+        assert!(centred_mesh_error(&truth, &shifted, &[0], &[1]).unwrap().abs() < 1e-12);
+        let mut pred = truth.clone();
+        pred[2][2] += 4.0;
+        // Centroid moves by (0, 0, 1): vertex 2 is off by 3, the others by 1: mean 1.5, / 2.
+        let e = centred_mesh_error(&truth, &pred, &[0], &[1]).unwrap();
+        assert!((e - 0.75).abs() < 1e-12, "{e}");
+        assert!(centred_mesh_error(&truth, &pred[..3], &[0], &[1]).is_err());
+        assert!(centred_mesh_error(&truth, &pred, &[9], &[1]).is_err());
     }
 
     #[test]

@@ -22,6 +22,14 @@ pub struct LandmarkModel {
 
 impl LandmarkModel {
     pub fn new(model: &FaceModel) -> LandmarkModel {
+        Self::with_row_stride(model, 1)
+    }
+
+    /// As [`new`](Self::new) keeping every `stride`-th vertex of each contour row (and its
+    /// last), for models that store the subset: the silhouette is then sampled a little more
+    /// coarsely, and the 2D displacements of the SCDM absorb the difference.
+    pub fn with_row_stride(model: &FaceModel, stride: usize) -> LandmarkModel {
+        let stride = stride.max(1);
         let mut vertices = Vec::new();
         let mut index: HashMap<usize, usize> = HashMap::new();
         let mut local = |v: usize, vertices: &mut Vec<usize>| {
@@ -40,7 +48,13 @@ impl LandmarkModel {
             .contour_rows
             .rows
             .iter()
-            .map(|r| r.iter().map(|&v| local(v, &mut vertices)).collect())
+            .map(|r| {
+                r.iter()
+                    .enumerate()
+                    .filter(|&(k, _)| k % stride == 0 || k + 1 == r.len())
+                    .map(|(_, &v)| local(v, &mut vertices))
+                    .collect()
+            })
             .collect();
         LandmarkModel {
             core: model.core.restrict(&vertices),

@@ -195,7 +195,7 @@ struct StageData {
 
 /// A deterministic pseudo-random unit value per (image, seed), so held-out images and PCA
 /// subsets do not depend on thread scheduling.
-fn unit_hash(image: usize, seed: u64, salt: u64) -> f64 {
+pub(crate) fn unit_hash(image: usize, seed: u64, salt: u64) -> f64 {
     let mut h = (image as u64).wrapping_add(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)) ^ salt;
     h ^= h >> 33;
     h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);

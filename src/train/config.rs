@@ -11,6 +11,7 @@ use crate::train::cca::CcaParams;
 use crate::train::partition::{PartitionKind, PartitionParams};
 use crate::train::perturb::PerturbParams;
 use crate::train::ridge::{Lambda, RidgeParams};
+use crate::train::scdm::{ScdmParams, ScdmSpec};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -42,6 +43,65 @@ pub struct DatasetConfig {
 
 fn default_split() -> SplitConfig {
     SplitConfig::Named("train".into())
+}
+
+impl DatasetConfig {
+    /// Checks the folder and the split; errors name `source` and the key.
+    pub fn check(&self, source: &Path) -> Result<()> {
+        let cfg_err = |key: &str, msg: String| Error::Config {
+            path: source.to_path_buf(),
+            key: key.to_string(),
+            msg,
+        };
+        if !self.path.exists() {
+            return Err(cfg_err(
+                "dataset.path",
+                format!("dataset folder {} does not exist", self.path.display()),
+            ));
+        }
+        match &self.split {
+            SplitConfig::Named(s) => {
+                if !["train", "test", "all"].contains(&s.as_str()) {
+                    return Err(cfg_err(
+                        "dataset.split",
+                        format!("`{s}`: expected train, test, all or {{ fraction, seed }}"),
+                    ));
+                }
+            }
+            SplitConfig::Seeded { fraction, .. } => {
+                if !(*fraction > 0.0 && *fraction < 1.0) {
+                    return Err(cfg_err(
+                        "dataset.split.fraction",
+                        format!("{fraction}: must be in (0, 1)"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Opens the dataset and returns the indices of the training samples.
+    pub fn training_samples(&self) -> Result<(Dataset, Vec<usize>)> {
+        let mut opts = DatasetOptions::new();
+        if let SplitConfig::Named(s) = &self.split {
+            opts = opts.split(s.parse()?);
+        }
+        let ds = Dataset::open(&self.path, &opts)?;
+        let mut idx = match &self.split {
+            SplitConfig::Seeded { fraction, seed } => ds.split_seeded(*fraction, *seed)?.0,
+            SplitConfig::Named(_) => (0..ds.len()).collect(),
+        };
+        if !self.subsets.is_empty() {
+            idx.retain(|&i| ds.samples[i].subsets.iter().any(|s| self.subsets.contains(s)));
+        }
+        if idx.is_empty() {
+            return Err(Error::Dataset {
+                path: self.path.clone(),
+                msg: "no training samples after the split and subset filters".into(),
+            });
+        }
+        Ok((ds, idx))
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -190,30 +250,7 @@ impl TrainConfig {
             Error::InvalidParam { name, value, reason } => cfg_err(name, format!("{value}: {reason}")),
             other => cfg_err("?", other.to_string()),
         };
-        if !self.dataset.path.exists() {
-            return Err(cfg_err(
-                "dataset.path",
-                format!("dataset folder {} does not exist", self.dataset.path.display()),
-            ));
-        }
-        match &self.dataset.split {
-            SplitConfig::Named(s) => {
-                if !["train", "test", "all"].contains(&s.as_str()) {
-                    return Err(cfg_err(
-                        "dataset.split",
-                        format!("`{s}`: expected train, test, all or {{ fraction, seed }}"),
-                    ));
-                }
-            }
-            SplitConfig::Seeded { fraction, .. } => {
-                if !(*fraction > 0.0 && *fraction < 1.0) {
-                    return Err(cfg_err(
-                        "dataset.split.fraction",
-                        format!("{fraction}: must be in (0, 1)"),
-                    ));
-                }
-            }
-        }
+        self.dataset.check(source)?;
         let kind = PartitionKind::parse(&self.partition).ok_or_else(|| {
             cfg_err(
                 "partition",
@@ -281,26 +318,7 @@ impl TrainConfig {
 impl ResolvedConfig {
     /// Opens the dataset and returns the indices of the training samples.
     pub fn training_samples(&self) -> Result<(Dataset, Vec<usize>)> {
-        let d = &self.config.dataset;
-        let mut opts = DatasetOptions::new();
-        if let SplitConfig::Named(s) = &d.split {
-            opts = opts.split(s.parse()?);
-        }
-        let ds = Dataset::open(&d.path, &opts)?;
-        let mut idx = match &d.split {
-            SplitConfig::Seeded { fraction, seed } => ds.split_seeded(*fraction, *seed)?.0,
-            SplitConfig::Named(_) => (0..ds.len()).collect(),
-        };
-        if !d.subsets.is_empty() {
-            idx.retain(|&i| ds.samples[i].subsets.iter().any(|s| d.subsets.contains(s)));
-        }
-        if idx.is_empty() {
-            return Err(Error::Dataset {
-                path: d.path.clone(),
-                msg: "no training samples after the split and subset filters".into(),
-            });
-        }
-        Ok((ds, idx))
+        self.config.dataset.training_samples()
     }
 
     /// The model kind written to the file.
@@ -315,6 +333,186 @@ impl ResolvedConfig {
     /// The resolved config as TOML (printed before training and stored in the model).
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(&self.config).unwrap_or_else(|e| format!("# cannot print config: {e}"))
+    }
+}
+
+/// Where SCDM's training parameters `P*` come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScdmTargets {
+    /// Ground truth when every sidecar has synthetic 3D parameters, else fitting.
+    Auto,
+    /// The synthetic ground truth (`params` in the facesynth sidecars).
+    GroundTruth,
+    /// Fit the bilinear model to the 2D annotations (Eq. 3.18-3.19).
+    Fit,
+}
+
+/// `[perturbations]` of an SCDM config: the initial parameter sets per face.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScdmPerturbConfig {
+    pub count: usize,
+    pub translation_std: f64,
+    pub scale_std: f64,
+    pub rotation_std_deg: f64,
+    pub truncate: f64,
+}
+
+impl Default for ScdmPerturbConfig {
+    fn default() -> Self {
+        let p = ScdmParams::default();
+        ScdmPerturbConfig {
+            count: p.perturbations,
+            translation_std: p.translation_std,
+            scale_std: p.scale_std,
+            rotation_std_deg: p.roll_std_deg,
+            truncate: p.truncate,
+        }
+    }
+}
+
+/// `facetrain scdm --config FILE`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScdmConfig {
+    pub dataset: DatasetConfig,
+    pub output: PathBuf,
+    #[serde(default = "default_stages")]
+    pub stages: usize,
+    #[serde(default = "default_lambda")]
+    pub lambda: LambdaConfig,
+    #[serde(default = "default_scdm_components")]
+    pub feature_components: usize,
+    #[serde(default = "default_pca_samples")]
+    pub pca_samples: usize,
+    #[serde(default = "default_holdout")]
+    pub holdout_fraction: f64,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    #[serde(default)]
+    pub full_precision: bool,
+    #[serde(default = "default_targets")]
+    pub targets: ScdmTargets,
+    /// Nominal focal length in face-box sides, or "auto" (the median of the synthetic cameras,
+    /// else 3).
+    #[serde(default = "default_lambda")]
+    pub focal: LambdaConfig,
+    /// A face-model file (`facefit`'s format); absent: the procedural model named by the
+    /// dataset's `facesynth.toml`, else the default procedural model.
+    #[serde(default)]
+    pub face_model: Option<PathBuf>,
+    #[serde(default)]
+    pub perturbations: ScdmPerturbConfig,
+    #[serde(default)]
+    pub features: HogParams,
+    #[serde(default)]
+    pub crop: FaceCrop,
+}
+
+fn default_scdm_components() -> usize {
+    128
+}
+fn default_targets() -> ScdmTargets {
+    ScdmTargets::Auto
+}
+
+/// A checked SCDM config.
+#[derive(Clone, Debug)]
+pub struct ResolvedScdm {
+    pub source: PathBuf,
+    pub config: ScdmConfig,
+    pub spec: ScdmSpec,
+    /// `None`: choose from the data.
+    pub focal: Option<f64>,
+}
+
+impl ScdmConfig {
+    pub fn read(path: &Path) -> Result<ScdmConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        toml::from_str(&text).map_err(|e| {
+            let msg = e.message().to_string();
+            Error::Config {
+                path: path.to_path_buf(),
+                key: key_of_toml_error(&msg),
+                msg: e.to_string().trim().replace('\n', " "),
+            }
+        })
+    }
+
+    pub fn resolve(&self, source: &Path) -> Result<ResolvedScdm> {
+        let cfg_err = |key: &str, msg: String| Error::Config {
+            path: source.to_path_buf(),
+            key: key.to_string(),
+            msg,
+        };
+        self.dataset.check(source)?;
+        if self.dataset.mirror {
+            return Err(cfg_err(
+                "dataset.mirror",
+                "SCDM cannot mirror faces (the 3D targets would need a mirrored model)".into(),
+            ));
+        }
+        let lambda = match &self.lambda {
+            LambdaConfig::Value(v) => Lambda::Fixed(*v),
+            LambdaConfig::Word(w) if w == "auto" => Lambda::Auto,
+            LambdaConfig::Word(w) => {
+                return Err(cfg_err("lambda", format!("`{w}`: expected a number or \"auto\"")))
+            }
+        };
+        let focal = match &self.focal {
+            LambdaConfig::Value(v) if v.is_finite() && *v > 0.1 && *v < 100.0 => Some(*v),
+            LambdaConfig::Value(v) => {
+                return Err(cfg_err("focal", format!("{v}: must be in (0.1, 100) box sides")))
+            }
+            LambdaConfig::Word(w) if w == "auto" => None,
+            LambdaConfig::Word(w) => {
+                return Err(cfg_err("focal", format!("`{w}`: expected a number or \"auto\"")))
+            }
+        };
+        if let Some(f) = &self.face_model {
+            if !f.exists() {
+                return Err(cfg_err("face_model", format!("{} does not exist", f.display())));
+            }
+        }
+        let p = &self.perturbations;
+        let params = ScdmParams {
+            stages: self.stages,
+            feature_components: self.feature_components,
+            pca_samples: self.pca_samples,
+            ridge: RidgeParams {
+                lambda,
+                ..crate::train::scdm::scdm_ridge()
+            },
+            holdout_fraction: self.holdout_fraction,
+            perturbations: p.count,
+            translation_std: p.translation_std,
+            scale_std: p.scale_std,
+            roll_std_deg: p.rotation_std_deg,
+            truncate: p.truncate,
+            seed: self.seed,
+            verbose: true,
+        };
+        let spec = params.check().map_err(|e| match e {
+            Error::InvalidParam { name, value, reason } => cfg_err(name, format!("{value}: {reason}")),
+            other => cfg_err("?", other.to_string()),
+        })?;
+        self.features.check().map_err(|e| match e {
+            Error::InvalidParam { name, value, reason } => {
+                cfg_err(&format!("features.{name}"), format!("{value}: {reason}"))
+            }
+            other => cfg_err("features", other.to_string()),
+        })?;
+        self.crop.check().map_err(|e| cfg_err("crop", e.to_string()))?;
+        if self.output.as_os_str().is_empty() {
+            return Err(cfg_err("output", "must name a file".into()));
+        }
+        Ok(ResolvedScdm {
+            source: source.to_path_buf(),
+            config: self.clone(),
+            spec,
+            focal,
+        })
     }
 }
 

@@ -22,3 +22,4 @@ pub mod pca;
 pub mod perturb;
 pub mod pipeline;
 pub mod ridge;
+pub mod scdm;

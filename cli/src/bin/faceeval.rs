@@ -1,7 +1,7 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, exit_with, partition, report};
+use facecap_cli::faceeval::{ced, exit_with, mesh, partition, report};
 
 #[derive(Parser)]
 #[command(
@@ -22,6 +22,8 @@ enum Command {
     Report(report::ReportArgs),
     /// Per stage, how GSDM descent domains split left- from right-facing faces.
     Partition(partition::PartitionArgs),
+    /// Landmark and 3D mesh error of SCDM and of 2D detectors followed by the model fit (thesis Table 3.3).
+    Mesh(mesh::MeshArgs),
 }
 
 fn main() {
@@ -30,6 +32,7 @@ fn main() {
         Command::Ced(args) => ced::run(&args),
         Command::Report(args) => report::run(&args),
         Command::Partition(args) => partition::run(&args),
+        Command::Mesh(args) => mesh::run(&args),
     };
     exit_with(result);
 }

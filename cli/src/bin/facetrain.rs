@@ -1,7 +1,7 @@
-//! facetrain: train SDM / GSDM landmark cascades and predict with them.
+//! facetrain: train SDM / GSDM landmark cascades and SCDM, and predict with them.
 
 use clap::{Parser, Subcommand};
-use facecap_cli::facetrain::{predict, train};
+use facecap_cli::facetrain::{predict, scdm, train};
 
 #[derive(Parser)]
 #[command(
@@ -22,6 +22,8 @@ enum Command {
     Sdm(train::TrainArgs),
     /// Train a GSDM cascade (partition from the config or --partition).
     Gsdm(train::TrainArgs),
+    /// Train SCDM, the supervised coordinate descent method with the 3D bilinear model.
+    Scdm(scdm::ScdmArgs),
     /// Predict landmarks for a dataset and write .pts files.
     Predict(predict::PredictArgs),
 }
@@ -32,6 +34,7 @@ fn main() {
     let result = match &cli.command {
         Command::Sdm(a) => train::run(a, true),
         Command::Gsdm(a) => train::run(a, false),
+        Command::Scdm(a) => scdm::run(a),
         Command::Predict(a) => predict::run(a),
     };
     if let Err(e) = result {

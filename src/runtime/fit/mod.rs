@@ -19,6 +19,7 @@ pub mod lm;
 pub mod params;
 pub mod pose;
 pub mod rigid;
+pub mod single;
 pub mod smooth;
 
 pub use camera::PinholeCamera;
@@ -30,3 +31,4 @@ pub use lm::LmSettings;
 pub use params::{FitParams, FitSpec};
 pub use pose::refine_pose;
 pub use rigid::Rigid;
+pub use single::fit_single_image;

@@ -1,0 +1,235 @@
+//! `facetrain scdm --config FILE`: the supervised coordinate descent method with the 3D
+//! bilinear model (thesis Sec. 3.2.1). Reads and checks the config, builds or loads the face
+//! model, derives the training targets `P*` (synthetic ground truth or a fit to the 2D
+//! annotations), trains and saves.
+
+use anyhow::{bail, Context, Result};
+use facecap::face3d::{FaceModel, LandmarkModel};
+use facecap::io::Dataset;
+use facecap::model::scdm::{FaceParams, ScdmGeometry};
+use facecap::runtime::fit::{FitParams, LandmarkFitter};
+use facecap::train::config::{ResolvedScdm, ScdmConfig, ScdmTargets};
+use facecap::train::data::crop_faces;
+use facecap::train::scdm::{targets_by_fitting, targets_from_truth, ScdmTrainer};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Every second contour-row vertex: halves the core rows stored in the model (under 10 MB).
+pub const CONTOUR_ROW_STRIDE: usize = 2;
+
+#[derive(Debug, clap::Args)]
+pub struct ScdmArgs {
+    /// SCDM training config (TOML).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Override the config's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the config's output model path.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: &ScdmArgs) -> Result<()> {
+    let mut cfg = ScdmConfig::read(&args.config)
+        .with_context(|| format!("reading config {}", args.config.display()))?;
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    if let Some(o) = &args.out {
+        cfg.output = o.clone();
+    }
+    let resolved = cfg.resolve(&args.config)?;
+    eprintln!(
+        "# resolved config (scdm)\n{}",
+        toml::to_string_pretty(&resolved.config).unwrap_or_default()
+    );
+    train(&resolved)
+}
+
+/// The face model named by the config, else the procedural one the dataset was rendered with
+/// (its `facesynth.toml`), else the default procedural model.
+pub fn face_model_for(explicit: Option<&Path>, dataset_root: &Path) -> Result<FaceModel> {
+    if let Some(p) = explicit {
+        return facecap::model::face_model_file::load_face_model(p)
+            .with_context(|| format!("loading the face model {}", p.display()));
+    }
+    let (mut n_id, mut n_exp, mut seed) = (50usize, 25usize, 7u64);
+    let synth_cfg = dataset_root.join("facesynth.toml");
+    if synth_cfg.exists() {
+        let text = std::fs::read_to_string(&synth_cfg)
+            .with_context(|| format!("reading {}", synth_cfg.display()))?;
+        let v: toml::Value =
+            toml::from_str(&text).with_context(|| format!("parsing {}", synth_cfg.display()))?;
+        let get = |k: &str| {
+            v.get("dataset")
+                .and_then(|d| d.get(k))
+                .and_then(|x| x.as_integer())
+        };
+        if let Some(face) = v
+            .get("dataset")
+            .and_then(|d| d.get("face"))
+            .and_then(|f| f.as_str())
+        {
+            if face != "morphable" {
+                bail!(
+                    "{}: face = \"{face}\" has no bilinear model; SCDM needs face = \"morphable\"",
+                    synth_cfg.display()
+                );
+            }
+        }
+        n_id = get("n_id").map_or(n_id, |x| x as usize);
+        n_exp = get("n_exp").map_or(n_exp, |x| x as usize);
+        seed = get("model_seed").map_or(seed, |x| x as u64);
+    }
+    eprintln!("building the procedural face model (seed {seed}, {n_id} identity x {n_exp} expression knobs)");
+    facecap_synth::morphable::face_model(n_id, n_exp, seed)
+        .with_context(|| format!("building the procedural face model (seed {seed})"))
+}
+
+/// The nominal focal length in crop pixels: from the config (box sides), else the median of
+/// the synthetic cameras seen through the crop, else 3 box sides.
+pub fn nominal_focal(resolved: &ResolvedScdm, ds: &Dataset, idx: &[usize]) -> f32 {
+    let crop = &resolved.config.crop;
+    if let Some(f) = resolved.focal {
+        return (f * crop.face_size as f64) as f32;
+    }
+    let mut f: Vec<f32> = idx
+        .iter()
+        .filter_map(|&i| {
+            let s = &ds.samples[i];
+            let fx = s
+                .meta
+                .as_ref()?
+                .get("params")?
+                .get("camera")?
+                .get("fx")?
+                .as_f64()? as f32;
+            Some(fx * crop.image_to_crop(&s.bbox).scale())
+        })
+        .collect();
+    if f.is_empty() {
+        return 3.0 * crop.face_size;
+    }
+    f.sort_by(f32::total_cmp);
+    f[f.len() / 2]
+}
+
+fn train(resolved: &ResolvedScdm) -> Result<()> {
+    let t0 = Instant::now();
+    let cfg = &resolved.config;
+    let (ds, idx) = cfg
+        .dataset
+        .training_samples()
+        .context("opening the training set")?;
+    let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
+    let face = face_model_for(cfg.face_model.as_deref(), &ds.root)?;
+    let crop = cfg.crop;
+    let faces = crop_faces(&samples, &crop, None).context("cropping faces")?;
+    let geometry = ScdmGeometry {
+        landmarks: LandmarkModel::with_row_stride(&face, CONTOUR_ROW_STRIDE),
+        focal: nominal_focal(resolved, &ds, &idx),
+        side: crop.side(),
+    };
+    if geometry.n_landmarks() != ds.scheme.n_points {
+        bail!(
+            "the face model has {} landmarks, the dataset {} ({})",
+            geometry.n_landmarks(),
+            ds.scheme.n_points,
+            ds.scheme.name
+        );
+    }
+    let has_truth = samples
+        .iter()
+        .all(|s| s.meta.as_ref().is_some_and(|m| m.get("params").is_some()));
+    let mode = match cfg.targets {
+        ScdmTargets::Auto if has_truth => ScdmTargets::GroundTruth,
+        ScdmTargets::Auto => ScdmTargets::Fit,
+        ScdmTargets::GroundTruth if !has_truth => {
+            bail!(
+                "{}: targets = \"ground-truth\" but some sidecars have no synthetic `params`",
+                resolved.source.display()
+            )
+        }
+        m => m,
+    };
+    eprintln!(
+        "{} training faces from {}; nominal focal {:.1} crop px; targets from {:?}",
+        faces.len(),
+        ds.root.display(),
+        geometry.focal,
+        mode
+    );
+    let bar = facecap::progress::bar(faces.len() as u64, "SCDM targets");
+    let targets: Vec<FaceParams> = match mode {
+        ScdmTargets::Fit => {
+            let fitter = LandmarkFitter::new(face.clone(), &FitParams::new())
+                .context("setting up the landmark fitter")?;
+            faces
+                .par_iter()
+                .map(|f| {
+                    bar.inc(1);
+                    targets_by_fitting(&geometry, &fitter, &f.truth)
+                        .with_context(|| format!("fitting the bilinear model to {}", samples[f.source].key))
+                })
+                .collect::<Result<_>>()?
+        }
+        _ => faces
+            .par_iter()
+            .map(|f| {
+                bar.inc(1);
+                let s = samples[f.source];
+                let meta = s.meta.as_ref().expect("checked above");
+                targets_from_truth(&geometry, meta, &crop.image_to_crop(&s.bbox), &f.truth)
+                    .with_context(|| format!("ground-truth targets of {}", s.key))
+            })
+            .collect::<Result<_>>()?,
+    };
+    bar.finish_and_clear();
+    let mean_d: f64 = targets
+        .iter()
+        .map(|t| {
+            t.displacement
+                .chunks_exact(2)
+                .map(|d| d[0].hypot(d[1]) as f64)
+                .sum::<f64>()
+                / (t.displacement.len() / 2) as f64
+        })
+        .sum::<f64>()
+        / targets.len() as f64;
+    eprintln!(
+        "targets ready in {:.1} s; mean |D*| {:.2} crop px",
+        t0.elapsed().as_secs_f64(),
+        mean_d
+    );
+    let trainer = ScdmTrainer::new(resolved.spec.clone());
+    let (mut model, report) = trainer.fit(&faces, &targets, geometry, &ds.scheme, &cfg.features, crop)?;
+    model.info = serde_json::json!({
+        "training": {
+            "config": serde_json::to_value(cfg).unwrap_or_default(),
+            "config_file": resolved.source.display().to_string(),
+            "dataset": ds.root.display().to_string(),
+            "images": samples.len(),
+            "scheme": ds.scheme.name,
+            "targets": format!("{mode:?}"),
+            "mean_displacement_px": mean_d,
+        },
+        "faces": faces.len(),
+        "report": serde_json::to_value(&report).unwrap_or_default(),
+        "seconds": report.seconds,
+    });
+    if let Some(dir) = cfg.output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        facecap::io::create_dir_all(dir)?;
+    }
+    let bytes = model.write(&cfg.output, cfg.full_precision)?;
+    println!(
+        "wrote {} (scdm, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.4}",
+        cfg.output.display(),
+        bytes as f64 / 1e6,
+        report.seconds,
+        t0.elapsed().as_secs_f64(),
+        report.steps.last().map_or(report.initial_nme, |s| s.nme)
+    );
+    Ok(())
+}

@@ -1,0 +1,644 @@
+//! SCDM training (thesis Sec. 3.2.1, Eq. 3.23-3.24): per stage a PCA basis of the feature
+//! residual, then four ridge maps learned in sequence, pose, displacement, expression,
+//! identity, each from HOG features re-extracted at the landmarks `s(P)` of the parameters
+//! updated by the maps before it.
+//!
+//! Training targets `P*` come from the synthetic ground truth ([`targets_from_truth`]) or, for
+//! faces annotated in 2D only, from fitting the bilinear model to the annotations
+//! ([`targets_by_fitting`], Eq. 3.18-3.19). In both, `D*` is what the projection leaves, so
+//! `s(P*)` is the annotation exactly.
+
+use crate::face3d::Pose;
+use crate::features::{HogParams, ShapeIndexedHog};
+use crate::model::cascade::{FaceCrop, LinearMap, Projection};
+use crate::model::scdm::{rotation_vector, Block, FaceParams, ScdmGeometry, ScdmModel, ScdmStage};
+use crate::runtime::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
+use crate::scheme::LandmarkScheme;
+use crate::shape::{Shape, Similarity2};
+use crate::train::cascade::{normalised_error, unit_hash, ErrorStats};
+use crate::train::data::CropFace;
+use crate::train::pca::Pca;
+use crate::train::pipeline::normalising_distance;
+use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
+use crate::{Error, Result};
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// SCDM hyperparameters.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScdmParams {
+    pub stages: usize,
+    /// Size of the per-stage PCA basis of the feature residual (shared by the four steps).
+    pub feature_components: usize,
+    pub pca_samples: usize,
+    pub ridge: RidgeParams,
+    pub holdout_fraction: f64,
+    /// Initial parameter sets per training face: the mean, shifted, scaled and rolled.
+    pub perturbations: usize,
+    /// Standard deviation of the centre shift, as a fraction of the face box.
+    pub translation_std: f64,
+    /// Standard deviation of the relative scale (applied to the depth).
+    pub scale_std: f64,
+    /// Standard deviation of the in-plane roll, degrees.
+    pub roll_std_deg: f64,
+    /// Draws are truncated at this many standard deviations.
+    pub truncate: f64,
+    pub seed: u64,
+    pub verbose: bool,
+}
+
+impl Default for ScdmParams {
+    fn default() -> Self {
+        ScdmParams {
+            stages: 4,
+            feature_components: 128,
+            pca_samples: 1500,
+            ridge: scdm_ridge(),
+            holdout_fraction: 0.15,
+            perturbations: 5,
+            translation_std: 0.04,
+            scale_std: 0.05,
+            roll_std_deg: 5.0,
+            truncate: 2.5,
+            seed: 7,
+            verbose: false,
+        }
+    }
+}
+
+/// The ridge settings of every SCDM map: the default penalty grid extended upwards, since the
+/// displacement, expression and identity steps move landmarks by a pixel or less and their
+/// held-out optimum sits at strong penalties.
+pub fn scdm_ridge() -> RidgeParams {
+    let mut r = RidgeParams::default();
+    r.grid.extend([3.0, 10.0, 30.0]);
+    r
+}
+
+/// Validated [`ScdmParams`].
+#[derive(Clone, Debug)]
+pub struct ScdmSpec {
+    pub params: ScdmParams,
+    pub ridge: RidgeSpec,
+}
+
+impl ScdmParams {
+    pub fn check(&self) -> Result<ScdmSpec> {
+        if !(1..=12).contains(&self.stages) {
+            return Err(Error::invalid("stages", self.stages, "must be in 1..=12"));
+        }
+        if !(1..=1024).contains(&self.feature_components) {
+            return Err(Error::invalid(
+                "feature_components",
+                self.feature_components,
+                "must be in 1..=1024",
+            ));
+        }
+        if self.pca_samples < 10 {
+            return Err(Error::invalid("pca_samples", self.pca_samples, "must be >= 10"));
+        }
+        if !(0.0..0.9).contains(&self.holdout_fraction) {
+            return Err(Error::invalid(
+                "holdout_fraction",
+                self.holdout_fraction,
+                "must be in [0, 0.9)",
+            ));
+        }
+        if !(1..=100).contains(&self.perturbations) {
+            return Err(Error::invalid(
+                "perturbations.count",
+                self.perturbations,
+                "must be in 1..=100",
+            ));
+        }
+        for (name, v, hi) in [
+            ("perturbations.translation_std", self.translation_std, 0.5),
+            ("perturbations.scale_std", self.scale_std, 0.5),
+            ("perturbations.rotation_std_deg", self.roll_std_deg, 45.0),
+        ] {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                return Err(Error::invalid(name, v, format!("must be in [0, {hi}]")));
+            }
+        }
+        if !(self.truncate.is_finite() && self.truncate > 0.0) {
+            return Err(Error::invalid(
+                "perturbations.truncate",
+                self.truncate,
+                "must be positive",
+            ));
+        }
+        Ok(ScdmSpec {
+            params: self.clone(),
+            ridge: self.ridge.check()?,
+        })
+    }
+}
+
+/// What one coordinate step did on the training set.
+#[derive(Clone, Debug, Serialize)]
+pub struct StepReport {
+    pub stage: usize,
+    pub block: &'static str,
+    /// Landmark NME of `s(P)` after the step (normalised as the scheme says).
+    pub nme: f64,
+    /// RMS of the block's residual `P* - P` after the step.
+    pub residual_rms: f64,
+    pub lambda: f64,
+    pub seconds: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct ScdmReport {
+    pub initial_nme: f64,
+    pub steps: Vec<StepReport>,
+    pub seconds: f64,
+}
+
+pub struct ScdmTrainer {
+    spec: ScdmSpec,
+}
+
+/// Rows per ridge accumulation block (keeps the f64 products in large GEMMs).
+const BLOCK: usize = 256;
+
+impl ScdmTrainer {
+    pub fn new(spec: ScdmSpec) -> Self {
+        ScdmTrainer { spec }
+    }
+
+    /// Trains on cropped faces and their target parameters (one per face, in the crop frame of
+    /// `geometry`).
+    pub fn fit(
+        &self,
+        faces: &[CropFace],
+        targets: &[FaceParams],
+        geometry: ScdmGeometry,
+        scheme: &LandmarkScheme,
+        hog_params: &HogParams,
+        crop: FaceCrop,
+    ) -> Result<(ScdmModel, ScdmReport)> {
+        let t0 = Instant::now();
+        let p = &self.spec.params;
+        if faces.len() != targets.len() || faces.len() < 4 {
+            return Err(Error::numerical(
+                "SCDM training",
+                format!(
+                    "needs at least 4 faces with one target each, got {} faces / {} targets",
+                    faces.len(),
+                    targets.len()
+                ),
+            ));
+        }
+        let g = &geometry;
+        let mean = FaceParams::mean(targets)?;
+        let mean_positions = g.positions(&g.person(&mean.identity), &mean.expression);
+        let mean_shape = g.shape(&mean, &mean_positions);
+        let hog = ShapeIndexedHog::new(hog_params.check()?, &mean_shape)?;
+        let d = hog.dim();
+        // Φ̄*: the mean feature at the annotations, which `s(P*)` reproduces.
+        let phi_star = mean_feature(&hog, faces)?;
+        let norms: Vec<f32> = faces
+            .iter()
+            .map(|f| normalising_distance(scheme, &f.truth))
+            .collect();
+
+        // Samples: every face times its initial parameter sets.
+        let owner: Vec<usize> = (0..faces.len())
+            .flat_map(|i| std::iter::repeat_n(i, p.perturbations))
+            .collect();
+        let mut params: Vec<FaceParams> = owner
+            .par_iter()
+            .enumerate()
+            .map(|(k, &i)| perturbed_start(&mean, &faces[i], k % p.perturbations, i, p))
+            .collect();
+        let mut positions: Vec<Vec<[f32; 3]>> = vec![mean_positions.clone(); params.len()];
+        let nme_of = |params: &[FaceParams], positions: &[Vec<[f32; 3]>]| -> f64 {
+            let errs: Vec<f64> = params
+                .par_iter()
+                .zip(positions.par_iter())
+                .zip(owner.par_iter())
+                .map(|((q, pos), &i)| normalised_error(&g.shape(q, pos), &faces[i].truth, norms[i]))
+                .collect();
+            ErrorStats::of(&errs).mean
+        };
+        let initial_nme = nme_of(&params, &positions);
+        if p.verbose {
+            eprintln!(
+                "SCDM: {} faces x {} starts, {} HOG dims, initial NME {:.4}",
+                faces.len(),
+                p.perturbations,
+                d,
+                initial_nme
+            );
+        }
+        let mut stages = vec![];
+        let mut steps = vec![];
+        for k in 0..p.stages {
+            let mut projection: Option<Projection> = None;
+            let mut maps = vec![];
+            for b in Block::ALL {
+                let ts = Instant::now();
+                let shapes: Vec<Shape> = params
+                    .par_iter()
+                    .zip(positions.par_iter())
+                    .map(|(q, pos)| g.shape(q, pos))
+                    .collect();
+                if projection.is_none() {
+                    projection = Some(feature_basis(&hog, faces, &owner, &shapes, &phi_star, p, k)?);
+                }
+                let basis = projection.as_ref().expect("set above");
+                let m = basis.rows;
+                let (z, frames) = reduced_features(&hog, faces, &owner, &shapes, &phi_star, basis, k, b)?;
+                let n = params[0].block_len(b);
+                let mut y = vec![0.0f32; params.len() * n];
+                y.par_chunks_mut(n)
+                    .zip(params.par_iter())
+                    .zip(owner.par_iter().zip(frames.par_iter()))
+                    .for_each(|((row, q), (&i, t))| {
+                        let mut delta = q.difference(&targets[i], b);
+                        b.to_canonical(&mut delta, t);
+                        row.copy_from_slice(&delta);
+                    });
+                let fit = self.ridge(&z, &y, &owner, m, n)?;
+                // Move every sample with the learned map, exactly as at detection time.
+                params
+                    .par_iter_mut()
+                    .zip(positions.par_iter_mut())
+                    .enumerate()
+                    .for_each(|(r, (q, pos))| {
+                        let mut delta = vec![0.0f32; n];
+                        fit.0.apply(&z[r * m..(r + 1) * m], &mut delta);
+                        b.from_canonical(&mut delta, &frames[r]);
+                        q.apply(b, &delta);
+                        if matches!(b, Block::Expression | Block::Identity) {
+                            *pos = g.positions(&g.person(&q.identity), &q.expression);
+                        }
+                    });
+                let residual_rms = {
+                    let sse: f64 = params
+                        .par_iter()
+                        .zip(owner.par_iter())
+                        .map(|(q, &i)| {
+                            q.difference(&targets[i], b)
+                                .iter()
+                                .map(|v| (*v as f64).powi(2))
+                                .sum::<f64>()
+                        })
+                        .sum();
+                    (sse / (params.len() * n) as f64).sqrt()
+                };
+                let step = StepReport {
+                    stage: k + 1,
+                    block: b.name(),
+                    nme: nme_of(&params, &positions),
+                    residual_rms,
+                    lambda: fit.1,
+                    seconds: ts.elapsed().as_secs_f64(),
+                };
+                if p.verbose {
+                    eprintln!(
+                        "stage {} {:>12}: NME {:.4}; residual RMS {:.4}; lambda {:.3e}; {:.1} s",
+                        step.stage, step.block, step.nme, step.residual_rms, step.lambda, step.seconds
+                    );
+                }
+                steps.push(step);
+                maps.push(fit.0);
+            }
+            stages.push(ScdmStage {
+                projection: projection.expect("every stage fits a basis"),
+                maps,
+            });
+        }
+        let report = ScdmReport {
+            initial_nme,
+            steps,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        let model = ScdmModel {
+            scheme: scheme.clone(),
+            hog: hog_params.clone(),
+            crop,
+            geometry,
+            mean,
+            phi_star,
+            stages,
+            info: serde_json::to_value(&report).unwrap_or_default(),
+        };
+        Ok((model, report))
+    }
+
+    /// One block's ridge map; the penalty is chosen on held-out images when `auto`.
+    fn ridge(&self, z: &[f32], y: &[f32], owner: &[usize], m: usize, n: usize) -> Result<(LinearMap, f64)> {
+        let p = &self.spec.params;
+        let rows = owner.len();
+        let empty = || RidgeTrainer::new(&self.spec.ridge, m, n);
+        let trainer = (0..rows.div_ceil(BLOCK))
+            .into_par_iter()
+            .fold(empty, |mut acc, blk| {
+                let (lo, hi) = (blk * BLOCK, ((blk + 1) * BLOCK).min(rows));
+                for held in [false, true] {
+                    let idx: Vec<usize> = (lo..hi)
+                        .filter(|&r| (unit_hash(owner[r], p.seed, 0x5CD) < p.holdout_fraction) == held)
+                        .collect();
+                    if idx.is_empty() {
+                        continue;
+                    }
+                    let x: Vec<f32> = idx
+                        .iter()
+                        .flat_map(|&r| z[r * m..(r + 1) * m].iter().copied())
+                        .collect();
+                    let t: Vec<f32> = idx
+                        .iter()
+                        .flat_map(|&r| y[r * n..(r + 1) * n].iter().copied())
+                        .collect();
+                    acc.add_rows(&x, &t, idx.len(), held);
+                }
+                acc
+            })
+            .reduce(empty, |mut a, b| {
+                a.merge(&b);
+                a
+            });
+        let fit = trainer.fit()?;
+        Ok((fit.map, fit.lambda))
+    }
+}
+
+fn mean_feature(hog: &ShapeIndexedHog, faces: &[CropFace]) -> Result<Vec<f32>> {
+    let d = hog.dim();
+    let sum = faces
+        .par_iter()
+        .try_fold(
+            || vec![0.0f64; d],
+            |mut acc, f| -> Result<Vec<f64>> {
+                let mut buf = vec![0.0f32; d];
+                hog.extract(&f.image, &f.truth, &mut buf)?;
+                acc.iter_mut().zip(&buf).for_each(|(a, &v)| *a += v as f64);
+                Ok(acc)
+            },
+        )
+        .try_reduce(
+            || vec![0.0f64; d],
+            |mut a, b| {
+                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
+                Ok(a)
+            },
+        )?;
+    Ok(sum.iter().map(|v| (v / faces.len() as f64) as f32).collect())
+}
+
+/// The stage's PCA basis of `Φ̄* - Φ` at the shapes entering its pose step, on a seeded subset.
+fn feature_basis(
+    hog: &ShapeIndexedHog,
+    faces: &[CropFace],
+    owner: &[usize],
+    shapes: &[Shape],
+    phi_star: &[f32],
+    p: &ScdmParams,
+    stage: usize,
+) -> Result<Projection> {
+    let d = hog.dim();
+    let share = p.pca_samples as f64 / owner.len() as f64;
+    let chosen: Vec<usize> = (0..owner.len())
+        .filter(|&r| share >= 1.0 || unit_hash(r, p.seed, 0xBA515 + stage as u64) < share)
+        .collect();
+    let mut rows = vec![0.0f32; chosen.len() * d];
+    rows.par_chunks_mut(d)
+        .zip(chosen.par_iter())
+        .try_for_each(|(row, &r)| -> Result<()> {
+            hog.extract(&faces[owner[r]].image, &shapes[r], row)?;
+            row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
+            Ok(())
+        })?;
+    let k = p
+        .feature_components
+        .min(chosen.len().saturating_sub(1))
+        .min(d)
+        .max(1);
+    let pca = Pca::fit(&rows, chosen.len(), d, k)?;
+    Ok(Projection {
+        d_in: d,
+        rows: pca.k(),
+        basis: pca.components.iter().map(|&v| v as f32).collect(),
+    })
+}
+
+/// `z = B (Φ̄* - Φ)` for every sample, and the image -> mean-shape similarity of each.
+#[allow(clippy::too_many_arguments)]
+fn reduced_features(
+    hog: &ShapeIndexedHog,
+    faces: &[CropFace],
+    owner: &[usize],
+    shapes: &[Shape],
+    phi_star: &[f32],
+    basis: &Projection,
+    stage: usize,
+    block: Block,
+) -> Result<(Vec<f32>, Vec<Similarity2>)> {
+    let (d, m) = (hog.dim(), basis.rows);
+    let mut z = vec![0.0f32; owner.len() * m];
+    let mut frames = vec![Similarity2::identity(); owner.len()];
+    let bar = crate::progress::bar(
+        owner.len() as u64,
+        &format!("stage {} {} features", stage + 1, block.name()),
+    );
+    z.par_chunks_mut(m)
+        .zip(frames.par_iter_mut())
+        .enumerate()
+        .try_for_each_init(
+            || vec![0.0f32; d],
+            |buf, (r, (zr, t))| -> Result<()> {
+                *t = hog.extract(&faces[owner[r]].image, &shapes[r], buf)?;
+                buf.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
+                basis.apply(buf, zr);
+                bar.inc(1);
+                Ok(())
+            },
+        )?;
+    bar.finish_and_clear();
+    Ok((z, frames))
+}
+
+/// Initial parameters number `k` of face `image`: the mean, shifted, scaled and rolled about
+/// the optical axis (the first start of each face is the mean itself, as at detection time).
+fn perturbed_start(mean: &FaceParams, face: &CropFace, k: usize, image: usize, p: &ScdmParams) -> FaceParams {
+    let mut q = mean.clone();
+    if k == 0 {
+        return q;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        p.seed
+            ^ (image as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03),
+    );
+    let t = p.truncate;
+    let mut draw = || -> f64 {
+        let v: f64 = rng.sample(StandardNormal);
+        v.clamp(-t, t)
+    };
+    let size = (face.bbox.width * face.bbox.height).sqrt() as f64;
+    let roll = (p.roll_std_deg * draw()).to_radians() as f32;
+    let scale = (1.0 + p.scale_std * draw()).max(0.5);
+    let (dx, dy) = (
+        p.translation_std * size * draw(),
+        p.translation_std * size * draw(),
+    );
+    let r = Rotation3::from_axis_angle(&Vector3::z_axis(), roll) * q.rotation_matrix();
+    let v = rotation_vector(&r);
+    q.rotation = [v.x, v.y, v.z];
+    q.centre[0] += dx as f32;
+    q.centre[1] += dy as f32;
+    // A face `scale` times larger is that much closer.
+    q.log_depth -= (scale as f32).ln();
+    q
+}
+
+/// `P*` from a synthetic face's ground truth (the sidecar's `params`: rotation, translation,
+/// camera, identity, expression): `R*`, `u*`, `e*` are taken as they are; the translation is
+/// re-solved under the nominal crop camera (the true focal length is unknown at detection time)
+/// by Gauss-Newton on the landmark reprojection, and `D*` is what remains (Eq. 3.19).
+pub fn targets_from_truth(
+    g: &ScdmGeometry,
+    meta: &serde_json::Value,
+    to_crop: &Similarity2,
+    truth: &Shape,
+) -> Result<FaceParams> {
+    let params = meta.get("params").ok_or_else(|| {
+        Error::invalid(
+            "sidecar",
+            "no `params`",
+            "SCDM ground-truth targets need synthetic 3D parameters",
+        )
+    })?;
+    let floats = |key: &str| -> Result<Vec<f32>> {
+        serde_json::from_value::<Vec<f32>>(params.get(key).cloned().unwrap_or_default()).map_err(|e| {
+            Error::invalid(
+                "sidecar params",
+                key.to_string(),
+                format!("expected numbers: {e}"),
+            )
+        })
+    };
+    let rows: Vec<Vec<f32>> = serde_json::from_value(params.get("rotation").cloned().unwrap_or_default())
+        .map_err(|e| {
+            Error::invalid(
+                "sidecar params",
+                "rotation",
+                format!("expected a 3x3 matrix: {e}"),
+            )
+        })?;
+    if rows.len() != 3 || rows.iter().any(|r| r.len() != 3) {
+        return Err(Error::invalid(
+            "sidecar params",
+            "rotation",
+            "expected a 3x3 matrix",
+        ));
+    }
+    let m = Matrix3::from_fn(|i, j| rows[i][j]);
+    let rotation = Rotation3::from_matrix(&m);
+    let t_true = floats("translation")?;
+    let identity = floats("identity")?;
+    let expression = floats("expression")?;
+    if t_true.len() != 3 || identity.len() != g.n_id() || expression.len() != g.n_exp() {
+        return Err(Error::Dimension {
+            context: "sidecar translation / identity / expression vs the face model".into(),
+            expected: 3 + g.n_id() + g.n_exp(),
+            got: t_true.len() + identity.len() + expression.len(),
+        });
+    }
+    let positions = g.positions(&g.person(&identity), &expression);
+    // Start from the true translation rescaled to the nominal focal (same projected size).
+    let fx_true = params
+        .get("camera")
+        .and_then(|c| c.get("fx"))
+        .and_then(|v| v.as_f64())
+        .unwrap_or(g.focal as f64 / to_crop.scale() as f64) as f32;
+    let depth = t_true[2] * g.focal / (fx_true * to_crop.scale());
+    let mut t = Vector3::new(
+        t_true[0] * depth / t_true[2],
+        t_true[1] * depth / t_true[2],
+        depth,
+    );
+    let cam = g.camera();
+    for _ in 0..15 {
+        let pose = Pose::new(rotation, t);
+        let subset = g.landmarks.landmark_indices(&positions, &pose, &cam);
+        // Gauss-Newton on the 3 translation parameters.
+        let (mut jtj, mut jtr) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+        for (l, &k) in subset.iter().enumerate() {
+            let q = pose.apply(positions[k]);
+            let (pix, jac) = cam.project_with_jacobian(q);
+            let target = truth.point(l);
+            let res = [target[0] - pix[0], target[1] - pix[1]];
+            for a in 0..2 {
+                let row = Vector3::new(jac[a][0] as f64, jac[a][1] as f64, jac[a][2] as f64);
+                jtj += row * row.transpose();
+                jtr += row * res[a] as f64;
+            }
+        }
+        let Some(step) = (jtj + Matrix3::identity() * 1e-9)
+            .cholesky()
+            .map(|c| c.solve(&jtr))
+        else {
+            break;
+        };
+        t += step.map(|v| v as f32);
+        if t.z <= 1e-3 {
+            return Err(Error::numerical(
+                "SCDM ground-truth targets",
+                "the face fell behind the camera",
+            ));
+        }
+        if step.norm() < 1e-4 {
+            break;
+        }
+    }
+    let (rot, centre, log_depth) = g.pose_params(&rotation, &t);
+    let mut q = FaceParams {
+        rotation: rot,
+        centre,
+        log_depth,
+        displacement: vec![0.0; 2 * g.n_landmarks()],
+        expression,
+        identity,
+    };
+    let (projected, _) = g.projected(&q, &positions);
+    q.displacement = truth
+        .as_flat()
+        .iter()
+        .zip(projected.as_flat())
+        .map(|(a, b)| a - b)
+        .collect();
+    Ok(q)
+}
+
+/// `P*` for a face annotated in 2D only (Eq. 3.18-3.19): pose and expression fitted with the
+/// mean identity, the identity solved on this one face, then pose and expression refitted with
+/// it, all under the nominal crop camera; `D*` is the remaining reprojection residual.
+pub fn targets_by_fitting(g: &ScdmGeometry, fitter: &LandmarkFitter, truth: &Shape) -> Result<FaceParams> {
+    let fit = fit_single_image(fitter, truth, &PinholeCamera::from(&g.camera()))?;
+    let r = fit.face3d_pose();
+    let (rot, centre, log_depth) = g.pose_params(&r.rotation, &r.translation);
+    let mut q = FaceParams {
+        rotation: rot,
+        centre,
+        log_depth,
+        displacement: vec![0.0; 2 * g.n_landmarks()],
+        expression: fit.expression.iter().map(|&v| v as f32).collect(),
+        identity: fit.identity.iter().map(|&v| v as f32).collect(),
+    };
+    let positions = g.positions(&g.person(&q.identity), &q.expression);
+    let (projected, _) = g.projected(&q, &positions);
+    q.displacement = truth
+        .as_flat()
+        .iter()
+        .zip(projected.as_flat())
+        .map(|(a, b)| a - b)
+        .collect();
+    Ok(q)
+}
