@@ -394,6 +394,9 @@ pub struct ScdmConfig {
     pub full_precision: bool,
     #[serde(default = "default_targets")]
     pub targets: ScdmTargets,
+    /// Choose the expression and identity penalties by the landmark error they leave.
+    #[serde(default = "default_true")]
+    pub landmark_metric: bool,
     /// Nominal focal length in face-box sides, or "auto" (the median of the synthetic cameras,
     /// else 3).
     #[serde(default = "default_lambda")]
@@ -491,6 +494,7 @@ impl ScdmConfig {
             roll_std_deg: p.rotation_std_deg,
             truncate: p.truncate,
             seed: self.seed,
+            landmark_metric: self.landmark_metric,
             verbose: true,
         };
         let spec = params.check().map_err(|e| match e {

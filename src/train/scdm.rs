@@ -21,7 +21,7 @@ use crate::train::pca::Pca;
 use crate::train::pipeline::normalising_distance;
 use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
 use crate::{Error, Result};
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SymmetricEigen, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -49,6 +49,9 @@ pub struct ScdmParams {
     /// Draws are truncated at this many standard deviations.
     pub truncate: f64,
     pub seed: u64,
+    /// Choose the expression and identity penalties by the landmark error they leave rather than
+    /// by the coefficient error (see [`VisibleMetric`]).
+    pub landmark_metric: bool,
     pub verbose: bool,
 }
 
@@ -66,6 +69,7 @@ impl Default for ScdmParams {
             roll_std_deg: 5.0,
             truncate: 2.5,
             seed: 7,
+            landmark_metric: true,
             verbose: false,
         }
     }
@@ -163,6 +167,85 @@ pub struct ScdmTrainer {
     spec: ScdmSpec,
 }
 
+/// The landmark metric of a coefficient block: `M = J^T J / L`, `J = ds/db` at the mean
+/// parameters (central differences), and its square root `S` (plus a tiny ridge, so it inverts).
+///
+/// Most directions of the expression and identity spaces barely move the 2D landmarks (the
+/// first expression direction is a global scale, which the pose's depth already took; others
+/// change depth only), so the held-out error in coefficient units is dominated by what no image
+/// feature can see, and the ridge penalty it picks shrinks every prediction to nothing. Fitting
+/// the ridge to `S Δb` and mapping the solution back by `S^-1` gives exactly the coefficient-space
+/// ridge (ridge regression commutes with a linear change of the targets); only the penalty is
+/// then chosen by the landmark error it leaves.
+struct VisibleMetric {
+    sqrt: DMatrix<f64>,
+    inv_sqrt: DMatrix<f64>,
+}
+
+impl VisibleMetric {
+    fn at(g: &ScdmGeometry, mean: &FaceParams, b: Block) -> Result<VisibleMetric> {
+        let n = mean.block_len(b);
+        let positions = |q: &FaceParams| g.positions(&g.person(&q.identity), &q.expression);
+        // Association frozen at the mean so the differences stay smooth.
+        let (_, subset) = g.projected(mean, &positions(mean));
+        let project = |q: &FaceParams| -> Vec<f32> {
+            let pos = positions(q);
+            let pose = g.pose(q);
+            let cam = g.camera();
+            subset.iter().flat_map(|&k| pose.project(&cam, pos[k])).collect()
+        };
+        let h = 1e-3f32;
+        let rows = 2 * subset.len();
+        let mut jac = DMatrix::<f64>::zeros(rows, n);
+        for k in 0..n {
+            let mut step = vec![0.0f32; n];
+            step[k] = h;
+            let (mut a, mut c) = (mean.clone(), mean.clone());
+            a.apply(b, &step);
+            step[k] = -h;
+            c.apply(b, &step);
+            for (r, (pa, pc)) in project(&a).iter().zip(project(&c)).enumerate() {
+                jac[(r, k)] = (pa - pc) as f64 / (2.0 * h as f64);
+            }
+        }
+        let m = jac.transpose() * &jac / subset.len().max(1) as f64;
+        let eig = SymmetricEigen::new(m);
+        let top = eig.eigenvalues.iter().copied().fold(0.0f64, f64::max);
+        if !(top.is_finite() && top > 0.0) {
+            return Err(Error::numerical(
+                format!("SCDM {} metric", b.name()),
+                "the landmarks do not move with these coefficients",
+            ));
+        }
+        let floor = 1e-8 * top;
+        let root = eig.eigenvalues.map(|v| v.max(0.0).sqrt() + floor.sqrt());
+        let v = &eig.eigenvectors;
+        Ok(VisibleMetric {
+            sqrt: v * DMatrix::from_diagonal(&root) * v.transpose(),
+            inv_sqrt: v * DMatrix::from_diagonal(&root.map(|r| 1.0 / r)) * v.transpose(),
+        })
+    }
+
+    fn whiten(&self, rows: &mut [f32], n: usize) {
+        for row in rows.chunks_exact_mut(n) {
+            let y = self.sqrt.clone() * DVector::from_iterator(n, row.iter().map(|&v| v as f64));
+            row.iter_mut().zip(y.iter()).for_each(|(o, &v)| *o = v as f32);
+        }
+    }
+
+    /// `W = S^-1 W_S`, `b = S^-1 b_S`.
+    fn unwhiten(&self, map: LinearMap) -> Result<LinearMap> {
+        let w = DMatrix::from_row_slice(map.d_out, map.d_in, &map.w).map(|v| v as f64);
+        let w = &self.inv_sqrt * w;
+        let b = &self.inv_sqrt * DVector::from_iterator(map.d_out, map.b.iter().map(|&v| v as f64));
+        let mut flat = Vec::with_capacity(map.d_out * map.d_in);
+        for r in 0..map.d_out {
+            flat.extend((0..map.d_in).map(|c| w[(r, c)] as f32));
+        }
+        LinearMap::new(map.d_in, map.d_out, flat, b.iter().map(|&v| v as f32).collect())
+    }
+}
+
 /// Rows per ridge accumulation block (keeps the f64 products in large GEMMs).
 const BLOCK: usize = 256;
 
@@ -217,6 +300,14 @@ impl ScdmTrainer {
             .map(|(k, &i)| perturbed_start(&mean, &faces[i], k % p.perturbations, i, p))
             .collect();
         let mut positions: Vec<Vec<[f32; 3]>> = vec![mean_positions.clone(); params.len()];
+        let metrics: Vec<Option<VisibleMetric>> = Block::ALL
+            .iter()
+            .map(|&b| {
+                (p.landmark_metric && matches!(b, Block::Expression | Block::Identity))
+                    .then(|| VisibleMetric::at(g, &mean, b))
+                    .transpose()
+            })
+            .collect::<Result<_>>()?;
         let nme_of = |params: &[FaceParams], positions: &[Vec<[f32; 3]>]| -> f64 {
             let errs: Vec<f64> = params
                 .par_iter()
@@ -241,7 +332,7 @@ impl ScdmTrainer {
         for k in 0..p.stages {
             let mut projection: Option<Projection> = None;
             let mut maps = vec![];
-            for b in Block::ALL {
+            for (bi, b) in Block::ALL.into_iter().enumerate() {
                 let ts = Instant::now();
                 let shapes: Vec<Shape> = params
                     .par_iter()
@@ -264,7 +355,14 @@ impl ScdmTrainer {
                         b.to_canonical(&mut delta, t);
                         row.copy_from_slice(&delta);
                     });
-                let fit = self.ridge(&z, &y, &owner, m, n)?;
+                let fit = match &metrics[bi] {
+                    Some(metric) => {
+                        metric.whiten(&mut y, n);
+                        let (map, lambda) = self.ridge(&z, &y, &owner, m, n)?;
+                        (metric.unwhiten(map)?, lambda)
+                    }
+                    None => self.ridge(&z, &y, &owner, m, n)?,
+                };
                 // Move every sample with the learned map, exactly as at detection time.
                 params
                     .par_iter_mut()
@@ -641,4 +739,52 @@ pub fn targets_by_fitting(g: &ScdmGeometry, fitter: &LandmarkFitter, truth: &Sha
         .map(|(a, b)| a - b)
         .collect();
     Ok(q)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::ridge::Lambda;
+
+    /// Ridge regression commutes with a linear change of the targets, so fitting `S y` and
+    /// mapping back by `S^-1` is the coefficient-space ridge at the same penalty.
+    #[test]
+    fn whitened_ridge_maps_back_to_the_plain_ridge() {
+        let (rows, m, n) = (60, 5, 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let z: Vec<f32> = (0..rows * m)
+            .map(|_| rng.sample::<f64, _>(StandardNormal) as f32)
+            .collect();
+        let y: Vec<f32> = (0..rows * n)
+            .map(|_| rng.sample::<f64, _>(StandardNormal) as f32)
+            .collect();
+        let a = DMatrix::from_fn(n, n, |i, j| if i == j { 2.0 + i as f64 } else { 0.3 });
+        let spd = &a * a.transpose();
+        let eig = SymmetricEigen::new(spd);
+        let root = eig.eigenvalues.map(f64::sqrt);
+        let v = &eig.eigenvectors;
+        let metric = VisibleMetric {
+            sqrt: v * DMatrix::from_diagonal(&root) * v.transpose(),
+            inv_sqrt: v * DMatrix::from_diagonal(&root.map(|r| 1.0 / r)) * v.transpose(),
+        };
+        let spec = ScdmParams {
+            ridge: RidgeParams {
+                lambda: Lambda::Fixed(0.1),
+                ..RidgeParams::default()
+            },
+            ..ScdmParams::default()
+        }
+        .check()
+        .unwrap();
+        let trainer = ScdmTrainer::new(spec);
+        let owner: Vec<usize> = (0..rows).collect();
+        let (plain, _) = trainer.ridge(&z, &y, &owner, m, n).unwrap();
+        let mut yw = y.clone();
+        metric.whiten(&mut yw, n);
+        let (white, _) = trainer.ridge(&z, &yw, &owner, m, n).unwrap();
+        let back = metric.unwhiten(white).unwrap();
+        for (p, q) in plain.w.iter().chain(&plain.b).zip(back.w.iter().chain(&back.b)) {
+            assert!((p - q).abs() < 1e-4, "{p} vs {q}");
+        }
+    }
 }
