@@ -143,6 +143,7 @@ fn scdm_trains_descends_and_round_trips() {
         feature_components: 32,
         pca_samples: 300,
         perturbations: 3,
+        min_domain_samples: 60,
         ..ScdmParams::default()
     };
     let hog = HogParams {
@@ -153,6 +154,14 @@ fn scdm_trains_descends_and_round_trips() {
         .fit(&faces, &targets, geometry, &scheme, &hog, crop)
         .expect("training");
     assert_eq!(report.steps.len(), 12);
+    // Stages 2 and 3 split by the estimated yaw sign, and both halves are populated.
+    assert_eq!(model.stages[0].domains.len(), 1);
+    assert_eq!(model.stages[1].domains.len(), 2);
+    assert!(
+        report.steps[4].domain_sizes.iter().all(|&n| n >= 60),
+        "{:?}",
+        report.steps[4].domain_sizes
+    );
     let after_stage: Vec<f64> = report.steps.chunks(4).map(|s| s[3].nme).collect();
     assert!(after_stage[0] < 0.8 * report.initial_nme, "{report:?}");
     assert!(after_stage[2] < after_stage[0], "{after_stage:?}");
@@ -188,7 +197,8 @@ fn scdm_trains_descends_and_round_trips() {
         .unwrap();
     assert_eq!(mesh.len(), face.model.n_vertices());
 
-    // Files: f32 predicts identically; f16 within a small fraction of a pixel.
+    // Files: f32 predicts identically. f16 rounding can flip the yaw domain of a face near
+    // frontal, so it is held to the same held-out accuracy rather than to each landmark.
     let dir = tempfile::tempdir().unwrap();
     let (p32, p16) = (dir.path().join("scdm32.bin"), dir.path().join("scdm16.bin"));
     let big = model.write(&p32, true).unwrap();
@@ -198,18 +208,19 @@ fn scdm_trains_descends_and_round_trips() {
     assert_eq!(back.stages, model.stages);
     let d32 = ScdmDetector::new(back).unwrap();
     let d16 = ScdmDetector::load(&p16).unwrap();
-    for f in test.iter().take(4) {
+    let (mut e32, mut e16) = (0.0, 0.0);
+    for f in &test {
         let a = det.detect(&f.image, &f.bbox).unwrap();
         assert_eq!(d32.detect(&f.image, &f.bbox).unwrap().shape, a.shape);
-        let b = d16.detect(&f.image, &f.bbox).unwrap();
-        let worst = a
-            .shape
-            .points()
-            .zip(b.shape.points())
-            .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
-            .fold(0.0f32, f32::max);
-        assert!(worst < 0.5, "f16 model moves a landmark by {worst} px");
+        e32 += nme(&a.shape, &f.truth, &scheme);
+        e16 += nme(&d16.detect(&f.image, &f.bbox).unwrap().shape, &f.truth, &scheme);
     }
+    assert!(
+        (e16 - e32).abs() / n < 0.005,
+        "f16 NME {:.4} vs f32 {:.4}",
+        e16 / n,
+        e32 / n
+    );
     let bytes = std::fs::read(&p16).unwrap();
     let cut = dir.path().join("cut.bin");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();

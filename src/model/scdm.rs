@@ -311,12 +311,30 @@ impl ScdmGeometry {
 }
 
 /// One cascade stage: a PCA basis of the feature residual shared by the four coordinate steps,
-/// and one ridge map per block, `ΔP_b = W_b z + b_b` (Eq. 3.23).
+/// and one ridge map per block, `ΔP_b = W_b z + b_b` (Eq. 3.23), per descent domain.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScdmStage {
     pub projection: Projection,
-    /// In [`Block::ALL`] order.
-    pub maps: Vec<LinearMap>,
+    /// `domains[d]` holds domain `d`'s maps in [`Block::ALL`] order. One domain, or two split
+    /// by the sign of the yaw of the parameters entering the stage (see [`ScdmStage::domain_of`]).
+    pub domains: Vec<Vec<LinearMap>>,
+}
+
+impl ScdmStage {
+    /// The descent domain of parameters `p`: with two domains, whether the head, as SCDM has
+    /// estimated it so far, is turned to image-right. GSDM must infer the domain from features;
+    /// SCDM carries the pose, so the yaw sign is read off its own estimate.
+    pub fn domain_of(&self, p: &FaceParams) -> usize {
+        if self.domains.len() < 2 {
+            return 0;
+        }
+        usize::from(yaw_deg(p) > 0.0)
+    }
+}
+
+/// The yaw of `p`'s rotation, degrees (`Pose::euler` convention).
+pub fn yaw_deg(p: &FaceParams) -> f32 {
+    Pose::new(p.rotation_matrix(), Vector3::zeros()).euler().0
 }
 
 /// A fitted SCDM: everything its runtime needs.
@@ -352,7 +370,8 @@ struct ScdmLayout {
     contour_landmarks: Vec<usize>,
     /// Subset indices of each contour row, top to bottom.
     contour_rows: Vec<Vec<usize>>,
-    stages: usize,
+    /// Descent domains of each stage.
+    domains: Vec<usize>,
     feature_components: usize,
 }
 
@@ -382,7 +401,7 @@ impl ScdmModel {
             inner: lm.map.inner.clone(),
             contour_landmarks: lm.map.contour_landmarks.clone(),
             contour_rows: lm.map.contour_rows.rows.clone(),
-            stages: self.stages.len(),
+            domains: self.stages.iter().map(|s| s.domains.len()).collect(),
             feature_components: self.stages.first().map_or(0, |s| s.projection.rows),
         };
         let meta = serde_json::json!({
@@ -419,10 +438,12 @@ impl ScdmModel {
         for (k, st) in self.stages.iter().enumerate() {
             let p = &st.projection;
             weights(&mut w, &format!("stage{k}.basis"), &[p.rows, p.d_in], &p.basis)?;
-            for (b, m) in Block::ALL.iter().zip(&st.maps) {
-                let pre = format!("stage{k}.{}", b.name());
-                weights(&mut w, &format!("{pre}.w"), &[m.d_out, m.d_in], &m.w)?;
-                w.add_f32(&format!("{pre}.b"), &[m.d_out], &m.b)?;
+            for (d, maps) in st.domains.iter().enumerate() {
+                for (b, m) in Block::ALL.iter().zip(maps) {
+                    let pre = format!("stage{k}.d{d}.{}", b.name());
+                    weights(&mut w, &format!("{pre}.w"), &[m.d_out, m.d_in], &m.w)?;
+                    w.add_f32(&format!("{pre}.b"), &[m.d_out], &m.b)?;
+                }
             }
         }
         let bytes = w.to_bytes()?.len() as u64;
@@ -501,26 +522,33 @@ impl ScdmModel {
         let phi_star = array("phi_star", &[d])?;
         let m = l.feature_components;
         let mut stages = vec![];
-        for k in 0..l.stages {
+        for (k, &n_dom) in l.domains.iter().enumerate() {
+            if !(1..=2).contains(&n_dom) {
+                return Err(bad(format!("stage {k} has {n_dom} descent domains (1 or 2)")));
+            }
             let projection = Projection {
                 d_in: d,
                 rows: m,
                 basis: array(&format!("stage{k}.basis"), &[m, d])?,
             };
-            let mut maps = vec![];
-            for b in Block::ALL {
-                let pre = format!("stage{k}.{}", b.name());
-                let out = mean.block_len(b);
-                let map = LinearMap::new(
-                    m,
-                    out,
-                    array(&format!("{pre}.w"), &[out, m])?,
-                    array(&format!("{pre}.b"), &[out])?,
-                )
-                .map_err(|e| bad(e.to_string()))?;
-                maps.push(map);
+            let mut domains = vec![];
+            for d in 0..n_dom {
+                let mut maps = vec![];
+                for b in Block::ALL {
+                    let pre = format!("stage{k}.d{d}.{}", b.name());
+                    let out = mean.block_len(b);
+                    let map = LinearMap::new(
+                        m,
+                        out,
+                        array(&format!("{pre}.w"), &[out, m])?,
+                        array(&format!("{pre}.b"), &[out])?,
+                    )
+                    .map_err(|e| bad(e.to_string()))?;
+                    maps.push(map);
+                }
+                domains.push(maps);
             }
-            stages.push(ScdmStage { projection, maps });
+            stages.push(ScdmStage { projection, domains });
         }
         Ok(ScdmModel {
             scheme: l.scheme,
@@ -586,6 +614,27 @@ mod tests {
         let r = Rotation3::from_scaled_axis(Vector3::new(0.2f32, -0.5, 0.1));
         assert_eq!(rotation_vector(&(r * r.inverse())).norm(), 0.0);
         assert!((rotation_vector(&r) - Vector3::new(0.2, -0.5, 0.1)).norm() < 1e-6);
+    }
+
+    #[test]
+    fn yaw_sign_picks_the_domain() {
+        let map = LinearMap::new(1, 1, vec![0.0], vec![0.0]).unwrap();
+        let stage = |n: usize| ScdmStage {
+            projection: Projection {
+                d_in: 1,
+                rows: 1,
+                basis: vec![1.0],
+            },
+            domains: vec![vec![map.clone(); 4]; n],
+        };
+        let mut p = params();
+        p.rotation = [0.0, 0.4, 0.0];
+        let a = stage(2).domain_of(&p);
+        p.rotation = [0.0, -0.4, 0.0];
+        let b = stage(2).domain_of(&p);
+        assert_ne!(a, b);
+        assert!((yaw_deg(&p).abs() - 0.4f32.to_degrees()).abs() < 1e-3);
+        assert_eq!(stage(1).domain_of(&p), 0);
     }
 
     #[test]

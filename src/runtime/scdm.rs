@@ -119,7 +119,8 @@ impl ScdmDetector {
         let mut delta = vec![];
         let mut history = vec![g.shape(&p, &positions)];
         for stage in &self.model.stages {
-            for (b, map) in Block::ALL.iter().zip(&stage.maps) {
+            let maps = &stage.domains[stage.domain_of(&p)];
+            for (b, map) in Block::ALL.iter().zip(maps) {
                 let shape = history.last().cloned().unwrap_or_else(|| g.shape(&p, &positions));
                 let t = self.hog.extract(crop, &shape, &mut phi)?;
                 // ΔΦ = Φ̄* - Φ (Eq. 3.24), reduced by the stage basis.

@@ -397,6 +397,12 @@ pub struct ScdmConfig {
     /// Choose the expression and identity penalties by the landmark error they leave.
     #[serde(default = "default_true")]
     pub landmark_metric: bool,
+    /// From the second stage on, two descent domains by the sign of the estimated yaw.
+    #[serde(default = "default_true")]
+    pub yaw_domains: bool,
+    /// A descent domain with fewer training samples uses the stage's global map.
+    #[serde(default = "default_scdm_min_domain")]
+    pub min_domain_samples: usize,
     /// Nominal focal length in face-box sides, or "auto" (the median of the synthetic cameras,
     /// else 3).
     #[serde(default = "default_lambda")]
@@ -415,6 +421,9 @@ pub struct ScdmConfig {
 
 fn default_scdm_components() -> usize {
     128
+}
+fn default_scdm_min_domain() -> usize {
+    200
 }
 fn default_targets() -> ScdmTargets {
     ScdmTargets::Auto
@@ -495,6 +504,8 @@ impl ScdmConfig {
             truncate: p.truncate,
             seed: self.seed,
             landmark_metric: self.landmark_metric,
+            yaw_domains: self.yaw_domains,
+            min_domain_samples: self.min_domain_samples,
             verbose: true,
         };
         let spec = params.check().map_err(|e| match e {

@@ -52,6 +52,10 @@ pub struct ScdmParams {
     /// Choose the expression and identity penalties by the landmark error they leave rather than
     /// by the coefficient error (see [`VisibleMetric`]).
     pub landmark_metric: bool,
+    /// From the second stage on, two descent domains by the sign of the estimated yaw.
+    pub yaw_domains: bool,
+    /// A domain with fewer training samples uses the stage's map over all samples.
+    pub min_domain_samples: usize,
     pub verbose: bool,
 }
 
@@ -70,6 +74,8 @@ impl Default for ScdmParams {
             truncate: 2.5,
             seed: 7,
             landmark_metric: true,
+            yaw_domains: true,
+            min_domain_samples: 200,
             verbose: false,
         }
     }
@@ -152,7 +158,10 @@ pub struct StepReport {
     pub nme: f64,
     /// RMS of the block's residual `P* - P` after the step.
     pub residual_rms: f64,
+    /// Penalty of the first domain's map.
     pub lambda: f64,
+    /// Training samples per descent domain.
+    pub domain_sizes: Vec<usize>,
     pub seconds: f64,
 }
 
@@ -331,7 +340,21 @@ impl ScdmTrainer {
         let mut steps = vec![];
         for k in 0..p.stages {
             let mut projection: Option<Projection> = None;
-            let mut maps = vec![];
+            // Descent domains from the yaw the parameters entering the stage carry; the first
+            // stage starts everyone at the mean, so it has one.
+            let n_dom = if p.yaw_domains && k > 0 { 2 } else { 1 };
+            let probe = ScdmStage {
+                projection: Projection {
+                    d_in: 0,
+                    rows: 0,
+                    basis: vec![],
+                },
+                domains: vec![vec![]; n_dom],
+            };
+            let domain: Vec<usize> = params.par_iter().map(|q| probe.domain_of(q)).collect();
+            let mut domain_sizes = vec![0usize; n_dom];
+            domain.iter().for_each(|&d| domain_sizes[d] += 1);
+            let mut maps: Vec<Vec<LinearMap>> = vec![vec![]; n_dom];
             for (bi, b) in Block::ALL.into_iter().enumerate() {
                 let ts = Instant::now();
                 let shapes: Vec<Shape> = params
@@ -355,14 +378,24 @@ impl ScdmTrainer {
                         b.to_canonical(&mut delta, t);
                         row.copy_from_slice(&delta);
                     });
-                let fit = match &metrics[bi] {
-                    Some(metric) => {
-                        metric.whiten(&mut y, n);
-                        let (map, lambda) = self.ridge(&z, &y, &owner, m, n)?;
-                        (metric.unwhiten(map)?, lambda)
-                    }
-                    None => self.ridge(&z, &y, &owner, m, n)?,
-                };
+                if let Some(metric) = &metrics[bi] {
+                    metric.whiten(&mut y, n);
+                }
+                let mut fits = vec![];
+                for d in 0..n_dom {
+                    // A domain too small for its own map shares the stage's global one.
+                    let rows: Vec<usize> = if domain_sizes[d] >= p.min_domain_samples {
+                        (0..params.len()).filter(|&r| domain[r] == d).collect()
+                    } else {
+                        (0..params.len()).collect()
+                    };
+                    let (map, lambda) = self.ridge(&z, &y, &owner, &rows, m, n)?;
+                    let map = match &metrics[bi] {
+                        Some(metric) => metric.unwhiten(map)?,
+                        None => map,
+                    };
+                    fits.push((map, lambda));
+                }
                 // Move every sample with the learned map, exactly as at detection time.
                 params
                     .par_iter_mut()
@@ -370,7 +403,7 @@ impl ScdmTrainer {
                     .enumerate()
                     .for_each(|(r, (q, pos))| {
                         let mut delta = vec![0.0f32; n];
-                        fit.0.apply(&z[r * m..(r + 1) * m], &mut delta);
+                        fits[domain[r]].0.apply(&z[r * m..(r + 1) * m], &mut delta);
                         b.from_canonical(&mut delta, &frames[r]);
                         q.apply(b, &delta);
                         if matches!(b, Block::Expression | Block::Identity) {
@@ -395,21 +428,30 @@ impl ScdmTrainer {
                     block: b.name(),
                     nme: nme_of(&params, &positions),
                     residual_rms,
-                    lambda: fit.1,
+                    lambda: fits[0].1,
+                    domain_sizes: domain_sizes.clone(),
                     seconds: ts.elapsed().as_secs_f64(),
                 };
                 if p.verbose {
                     eprintln!(
-                        "stage {} {:>12}: NME {:.4}; residual RMS {:.4}; lambda {:.3e}; {:.1} s",
-                        step.stage, step.block, step.nme, step.residual_rms, step.lambda, step.seconds
+                        "stage {} {:>12}: NME {:.4}; residual RMS {:.4}; lambda {:.3e}; domains {:?}; {:.1} s",
+                        step.stage,
+                        step.block,
+                        step.nme,
+                        step.residual_rms,
+                        step.lambda,
+                        step.domain_sizes,
+                        step.seconds
                     );
                 }
                 steps.push(step);
-                maps.push(fit.0);
+                for (d, (map, _)) in fits.into_iter().enumerate() {
+                    maps[d].push(map);
+                }
             }
             stages.push(ScdmStage {
                 projection: projection.expect("every stage fits a basis"),
-                maps,
+                domains: maps,
             });
         }
         let report = ScdmReport {
@@ -431,16 +473,26 @@ impl ScdmTrainer {
     }
 
     /// One block's ridge map; the penalty is chosen on held-out images when `auto`.
-    fn ridge(&self, z: &[f32], y: &[f32], owner: &[usize], m: usize, n: usize) -> Result<(LinearMap, f64)> {
+    fn ridge(
+        &self,
+        z: &[f32],
+        y: &[f32],
+        owner: &[usize],
+        chosen: &[usize],
+        m: usize,
+        n: usize,
+    ) -> Result<(LinearMap, f64)> {
         let p = &self.spec.params;
-        let rows = owner.len();
+        let rows = chosen.len();
         let empty = || RidgeTrainer::new(&self.spec.ridge, m, n);
         let trainer = (0..rows.div_ceil(BLOCK))
             .into_par_iter()
             .fold(empty, |mut acc, blk| {
                 let (lo, hi) = (blk * BLOCK, ((blk + 1) * BLOCK).min(rows));
                 for held in [false, true] {
-                    let idx: Vec<usize> = (lo..hi)
+                    let idx: Vec<usize> = chosen[lo..hi]
+                        .iter()
+                        .copied()
                         .filter(|&r| (unit_hash(owner[r], p.seed, 0x5CD) < p.holdout_fraction) == held)
                         .collect();
                     if idx.is_empty() {
@@ -778,10 +830,10 @@ mod tests {
         .unwrap();
         let trainer = ScdmTrainer::new(spec);
         let owner: Vec<usize> = (0..rows).collect();
-        let (plain, _) = trainer.ridge(&z, &y, &owner, m, n).unwrap();
+        let (plain, _) = trainer.ridge(&z, &y, &owner, &owner, m, n).unwrap();
         let mut yw = y.clone();
         metric.whiten(&mut yw, n);
-        let (white, _) = trainer.ridge(&z, &yw, &owner, m, n).unwrap();
+        let (white, _) = trainer.ridge(&z, &yw, &owner, &owner, m, n).unwrap();
         let back = metric.unwhiten(white).unwrap();
         for (p, q) in plain.w.iter().chain(&plain.b).zip(back.w.iter().chain(&back.b)) {
             assert!((p - q).abs() < 1e-4, "{p} vs {q}");
