@@ -382,9 +382,9 @@ impl ScdmTrainer {
                     metric.whiten(&mut y, n);
                 }
                 let mut fits = vec![];
-                for d in 0..n_dom {
+                for (d, &size) in domain_sizes.iter().enumerate() {
                     // A domain too small for its own map shares the stage's global one.
-                    let rows: Vec<usize> = if domain_sizes[d] >= p.min_domain_samples {
+                    let rows: Vec<usize> = if size >= p.min_domain_samples {
                         (0..params.len()).filter(|&r| domain[r] == d).collect()
                     } else {
                         (0..params.len()).collect()
