@@ -64,28 +64,35 @@ impl Plane {
         let (w, h) = (self.width, self.height);
         let (nw, nh) = (w / 2, h / 2);
         let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+        // Same sum, in the same order, as the clamped form at the borders; the interior just
+        // skips the clamps so it runs without branches or bounds checks.
+        let tap = |a: f32, b: f32, c: f32, d: f32| (a + 3.0 * b + 3.0 * c + d) * 0.125;
         let mut rows = vec![0.0f32; nw * h];
-        for y in 0..h {
-            let src = &self.data[y * w..(y + 1) * w];
-            for i in 0..nw {
-                let c = 2 * i as isize;
-                rows[y * nw + i] = (src[clamp(c - 1, w)]
-                    + 3.0 * src[clamp(c, w)]
-                    + 3.0 * src[clamp(c + 1, w)]
-                    + src[clamp(c + 2, w)])
-                    * 0.125;
+        for (src, dst) in self.data.chunks_exact(w).zip(rows.chunks_exact_mut(nw)) {
+            for (i, o) in dst.iter_mut().enumerate() {
+                let c = 2 * i;
+                *o = if c >= 1 && c + 2 < w {
+                    let q = &src[c - 1..c + 3];
+                    tap(q[0], q[1], q[2], q[3])
+                } else {
+                    let c = c as isize;
+                    tap(
+                        src[clamp(c - 1, w)],
+                        src[clamp(c, w)],
+                        src[clamp(c + 1, w)],
+                        src[clamp(c + 2, w)],
+                    )
+                };
             }
         }
         let mut data = vec![0.0f32; nw * nh];
-        for j in 0..nh {
+        for (j, dst) in data.chunks_exact_mut(nw).enumerate() {
             let c = 2 * j as isize;
             let r = [clamp(c - 1, h), clamp(c, h), clamp(c + 1, h), clamp(c + 2, h)];
-            for i in 0..nw {
-                data[j * nw + i] = (rows[r[0] * nw + i]
-                    + 3.0 * rows[r[1] * nw + i]
-                    + 3.0 * rows[r[2] * nw + i]
-                    + rows[r[3] * nw + i])
-                    * 0.125;
+            let row = |k: usize| &rows[r[k] * nw..(r[k] + 1) * nw];
+            let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+            for (i, o) in dst.iter_mut().enumerate() {
+                *o = tap(r0[i], r1[i], r2[i], r3[i]);
             }
         }
         Plane {

@@ -84,6 +84,142 @@ impl Projection {
     }
 }
 
+/// A [`Projection`] whose weights are all exactly representable in f16 (as in every model file
+/// written without `full_precision`), kept in f16: the projection streams its whole basis for
+/// every face and stage, so halving the bytes read nearly halves its time. f16 -> f32 is exact
+/// and the products are summed in the same lanes and order as [`dot`], so the result equals
+/// [`Projection::apply`] on the expanded weights.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HalfProjection {
+    d_in: usize,
+    rows: usize,
+    /// Row-major `rows x d_in` f16 bit patterns.
+    bits: Vec<u16>,
+}
+
+impl HalfProjection {
+    /// `None` when some weight is not an f16 value (a full-precision or freshly trained basis).
+    pub fn from_projection(p: &Projection) -> Option<Self> {
+        if p.basis.len() != p.rows * p.d_in {
+            return None;
+        }
+        let mut bits = Vec::with_capacity(p.basis.len());
+        for &v in &p.basis {
+            let h = half::f16::from_f32(v);
+            // NaN never compares equal, so a NaN weight keeps the f32 path (and its NaNs).
+            if h.to_f32() != v {
+                return None;
+            }
+            bits.push(h.to_bits());
+        }
+        Some(HalfProjection {
+            d_in: p.d_in,
+            rows: p.rows,
+            bits,
+        })
+    }
+
+    pub fn d_in(&self) -> usize {
+        self.d_in
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// `out = B x`, with F16C conversion where the CPU has it.
+    pub fn apply(&self, x: &[f32], out: &mut [f32]) {
+        debug_assert_eq!(x.len(), self.d_in);
+        debug_assert_eq!(out.len(), self.rows);
+        #[cfg(target_arch = "x86_64")]
+        if crate::features::simd_active()
+            && std::arch::is_x86_feature_detected!("avx")
+            && std::arch::is_x86_feature_detected!("f16c")
+        {
+            // SAFETY: the CPU has just been checked for both features `apply_f16c` enables.
+            unsafe { self.apply_f16c(x, out) };
+            return;
+        }
+        self.apply_portable(x, out)
+    }
+
+    /// The fallback for CPUs without F16C (public so tests can compare both paths).
+    pub fn apply_portable(&self, x: &[f32], out: &mut [f32]) {
+        let n = x.len().min(self.d_in);
+        for (o, row) in out.iter_mut().zip(self.bits.chunks_exact(self.d_in.max(1))) {
+            let mut acc = [0.0f32; 8];
+            let (cw, cx) = (row[..n].chunks_exact(8), x[..n].chunks_exact(8));
+            let (rw, rx) = (cw.remainder(), cx.remainder());
+            for (w, v) in cw.zip(cx) {
+                for k in 0..8 {
+                    acc[k] += half::f16::from_bits(w[k]).to_f32() * v[k];
+                }
+            }
+            *o = finish_dot(&acc, rw, rx);
+        }
+    }
+
+    /// Eight rows at a time so each load of `x` serves eight weight streams; lane `k` of a row's
+    /// accumulator is `acc[k]` of [`dot`].
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,f16c")]
+    unsafe fn apply_f16c(&self, x: &[f32], out: &mut [f32]) {
+        use std::arch::x86_64::*;
+        const GROUP: usize = 8;
+        let d = self.d_in.min(x.len());
+        let chunks = d / 8;
+        let rows = self.rows.min(out.len());
+        let row_ptr = |r: usize| self.bits.as_ptr().add(r * self.d_in);
+        let finish = |r: usize, acc: __m256, out: &mut [f32]| {
+            let mut lanes = [0.0f32; 8];
+            _mm256_storeu_ps(lanes.as_mut_ptr(), acc);
+            let row = &self.bits[r * self.d_in..(r + 1) * self.d_in];
+            out[r] = finish_dot(&lanes, &row[chunks * 8..d], &x[chunks * 8..d]);
+        };
+        let mut r = 0;
+        while r + GROUP <= rows {
+            let mut acc = [_mm256_setzero_ps(); GROUP];
+            let base: [*const u16; GROUP] = std::array::from_fn(|g| row_ptr(r + g));
+            for c in 0..chunks {
+                // SAFETY: c * 8 + 8 <= d <= d_in and rows r..r + GROUP exist, so every read
+                // stays inside `x` and `bits`.
+                let v = _mm256_loadu_ps(x.as_ptr().add(c * 8));
+                for g in 0..GROUP {
+                    let h = _mm_loadu_si128(base[g].add(c * 8) as *const __m128i);
+                    acc[g] = _mm256_add_ps(acc[g], _mm256_mul_ps(_mm256_cvtph_ps(h), v));
+                }
+            }
+            for (g, a) in acc.iter().enumerate() {
+                finish(r + g, *a, out);
+            }
+            r += GROUP;
+        }
+        while r < rows {
+            let mut acc = _mm256_setzero_ps();
+            let base = row_ptr(r);
+            for c in 0..chunks {
+                // SAFETY: as above, for the single row r < rows.
+                let v = _mm256_loadu_ps(x.as_ptr().add(c * 8));
+                let h = _mm_loadu_si128(base.add(c * 8) as *const __m128i);
+                acc = _mm256_add_ps(acc, _mm256_mul_ps(_mm256_cvtph_ps(h), v));
+            }
+            finish(r, acc, out);
+            r += 1;
+        }
+    }
+}
+
+/// The end of [`dot`]: the eight lanes summed in order, plus the ragged tail.
+#[inline(always)]
+fn finish_dot(acc: &[f32; 8], tail_w: &[u16], tail_x: &[f32]) -> f32 {
+    let tail: f32 = tail_w
+        .iter()
+        .zip(tail_x)
+        .map(|(w, v)| half::f16::from_bits(*w).to_f32() * v)
+        .sum();
+    acc.iter().sum::<f32>() + tail
+}
+
 /// How a stage picks the descent domain of a sample from its features.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DomainRule {
@@ -371,16 +507,24 @@ impl FaceCrop {
         let inv = t.inverse();
         let n = self.side();
         let (w, h) = (image.width() as usize, image.height() as usize);
-        let raw = image.as_raw();
-        let px = |x: usize, y: usize| raw[y * w + x] as f32 * (1.0 / 255.0);
         let mut out = vec![0.0f32; n * n];
         if w == 0 || h == 0 {
             return (out, t);
         }
+        let step = inv.apply_linear([1.0, 0.0]);
+        // Without rotation x depends only on the column and y only on the row, so the taps and
+        // weights are computed once per column and per row from the very same expressions
+        // (`start[0]` and `step[1] * i` do not vary then), and every sample is bit-identical to
+        // the per-pixel form below.
+        if inv.b == 0.0 && step[1] == 0.0 {
+            sample_separable(image, &inv, step, n, &mut out);
+            return (out, t);
+        }
+        let raw = image.as_raw();
+        let px = |x: usize, y: usize| raw[y * w + x] as f32 * (1.0 / 255.0);
         let (wm, hm) = ((w - 1) as f32, (h - 1) as f32);
         for (j, row) in out.chunks_exact_mut(n).enumerate() {
             let start = inv.apply([0.0, j as f32]);
-            let step = inv.apply_linear([1.0, 0.0]);
             for (i, o) in row.iter_mut().enumerate() {
                 let x = (start[0] + step[0] * i as f32).clamp(0.0, wm);
                 let y = (start[1] + step[1] * i as f32).clamp(0.0, hm);
@@ -393,6 +537,62 @@ impl FaceCrop {
             }
         }
         (out, t)
+    }
+}
+
+/// [`FaceCrop::sample`] for an axis-aligned crop: per column taps, per source row one
+/// horizontal pass (shared by consecutive output rows), then one vertical blend per row.
+fn sample_separable(image: &image::GrayImage, inv: &Similarity2, step: [f32; 2], n: usize, out: &mut [f32]) {
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let raw = image.as_raw();
+    let (wm, hm) = ((w - 1) as f32, (h - 1) as f32);
+    let start_x = inv.apply([0.0, 0.0])[0];
+    let mut x0s = Vec::with_capacity(n);
+    let mut x1s = Vec::with_capacity(n);
+    let mut fxs = Vec::with_capacity(n);
+    for i in 0..n {
+        let x = (start_x + step[0] * i as f32).clamp(0.0, wm);
+        let x0 = x.floor() as usize;
+        x0s.push(x0);
+        x1s.push((x0 + 1).min(w - 1));
+        fxs.push(x - x0 as f32);
+    }
+    let horizontal = |y: usize, dst: &mut [f32]| {
+        let src = &raw[y * w..(y + 1) * w];
+        let px = |x: usize| src[x] as f32 * (1.0 / 255.0);
+        for (((d, &x0), &x1), &fx) in dst.iter_mut().zip(&x0s).zip(&x1s).zip(&fxs) {
+            *d = px(x0) * (1.0 - fx) + px(x1) * fx;
+        }
+    };
+    // Two cached source rows: (row index, horizontally interpolated values).
+    let (mut top, mut bottom) = (vec![0.0f32; n], vec![0.0f32; n]);
+    let (mut top_y, mut bottom_y) = (usize::MAX, usize::MAX);
+    for (j, row) in out.chunks_exact_mut(n).enumerate() {
+        let start = inv.apply([0.0, j as f32]);
+        let y = (start[1] + step[1] * 0.0).clamp(0.0, hm);
+        let y0 = y.floor() as usize;
+        let y1 = (y0 + 1).min(h - 1);
+        let fy = y - y0 as f32;
+        if y0 != top_y {
+            if y0 == bottom_y {
+                std::mem::swap(&mut top, &mut bottom);
+                std::mem::swap(&mut top_y, &mut bottom_y);
+            } else {
+                horizontal(y0, &mut top);
+                top_y = y0;
+            }
+        }
+        if y1 != bottom_y {
+            if y1 == top_y {
+                bottom.copy_from_slice(&top);
+            } else {
+                horizontal(y1, &mut bottom);
+            }
+            bottom_y = y1;
+        }
+        for ((o, &t), &b) in row.iter_mut().zip(&top).zip(&bottom) {
+            *o = t * (1.0 - fy) + b * fy;
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 //! mapped back to image pixels.
 
 use crate::features::{PreparedImage, ShapeIndexedHog};
-use crate::model::cascade::{transform_box, CascadeModel, StageScratch};
+use crate::model::cascade::{apply_canonical_increment, transform_box, CascadeModel, HalfProjection};
 use crate::shape::{BBox, Shape, Similarity2};
 use crate::{Error, Result};
 use image::GrayImage;
@@ -30,6 +30,8 @@ impl Detection {
 pub struct LandmarkDetector {
     model: CascadeModel,
     hog: ShapeIndexedHog,
+    /// Per stage, the basis kept in f16 where it came from an f16 model file.
+    half: Vec<Option<HalfProjection>>,
 }
 
 impl LandmarkDetector {
@@ -42,7 +44,13 @@ impl LandmarkDetector {
                 got: model.cascade.phi_star.len(),
             });
         }
-        Ok(LandmarkDetector { model, hog })
+        let half = model
+            .cascade
+            .stages
+            .iter()
+            .map(|st| st.projection.as_ref().and_then(HalfProjection::from_projection))
+            .collect();
+        Ok(LandmarkDetector { model, hog, half })
     }
 
     /// Loads a model file written by `facetrain`.
@@ -78,20 +86,14 @@ impl LandmarkDetector {
 
     /// The final shape for one face box.
     pub fn detect(&self, image: &GrayImage, bbox: &BBox) -> Result<Shape> {
-        Ok(self
-            .detect_with_history(image, bbox)?
-            .shapes
-            .pop()
-            .unwrap_or_else(|| Shape::zeros(0)))
+        let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
+        let shape = self.run(&prepared, &box_in_crop, None)?;
+        Ok(shape.transformed(&to_crop.inverse()))
     }
 
     /// Every stage's shape and domain (for per-stage error plots and the partition table).
     pub fn detect_with_history(&self, image: &GrayImage, bbox: &BBox) -> Result<Detection> {
-        self.check_box(image, bbox)?;
-        let (data, to_crop) = self.model.crop.sample(image, bbox);
-        let side = self.model.crop.side();
-        let prepared = PreparedImage::from_gray(side, side, data)?;
-        let box_in_crop = transform_box(bbox, &to_crop);
+        let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
         let mut det = self.run_prepared(&prepared, &box_in_crop)?;
         let back = to_crop.inverse();
         for s in &mut det.shapes {
@@ -100,22 +102,67 @@ impl LandmarkDetector {
         Ok(det)
     }
 
+    /// The face's crop with its pyramid, the box in crop pixels and the image -> crop map.
+    fn prepare(&self, image: &GrayImage, bbox: &BBox) -> Result<(PreparedImage, BBox, Similarity2)> {
+        self.check_box(image, bbox)?;
+        let (data, to_crop) = self.model.crop.sample(image, bbox);
+        let side = self.model.crop.side();
+        let prepared = PreparedImage::from_gray(side, side, data)?;
+        Ok((prepared, transform_box(bbox, &to_crop), to_crop))
+    }
+
     /// The cascade on an already prepared crop, with the face box in crop pixels; shapes are
     /// returned in crop pixels.
     pub fn run_prepared(&self, crop: &PreparedImage, box_in_crop: &BBox) -> Result<Detection> {
+        let n = self.model.cascade.stages.len();
+        let mut det = Detection {
+            shapes: Vec::with_capacity(n + 1),
+            domains: Vec::with_capacity(n),
+        };
+        self.run(crop, box_in_crop, Some(&mut det))?;
+        Ok(det)
+    }
+
+    /// The final shape in crop pixels; every stage's shape and domain go to `history` if given.
+    fn run(
+        &self,
+        crop: &PreparedImage,
+        box_in_crop: &BBox,
+        mut history: Option<&mut Detection>,
+    ) -> Result<Shape> {
         let mut shape = crate::model::cascade::initial_shape(&self.model.mean_in_box, box_in_crop);
         let cascade = &self.model.cascade;
         let mut phi = vec![0.0f32; self.hog.dim()];
-        let mut scratch = StageScratch::default();
-        let mut shapes = Vec::with_capacity(cascade.stages.len() + 1);
-        let mut domains = Vec::with_capacity(cascade.stages.len());
-        shapes.push(shape.clone());
-        for stage in &cascade.stages {
-            let t: Similarity2 = self.hog.extract(crop, &shape, &mut phi)?;
-            domains.push(stage.update(&phi, &cascade.phi_star, &t, &mut shape, &mut scratch));
-            shapes.push(shape.clone());
+        let mut dphi = vec![0.0f32; self.hog.dim()];
+        let (mut z, mut dx, mut estimate) = (vec![], vec![], vec![]);
+        if let Some(h) = history.as_deref_mut() {
+            h.shapes.push(shape.clone());
         }
-        Ok(Detection { shapes, domains })
+        for (stage, half) in cascade.stages.iter().zip(&self.half) {
+            let t: Similarity2 = self.hog.extract(crop, &shape, &mut phi)?;
+            for ((d, a), b) in dphi.iter_mut().zip(&cascade.phi_star).zip(&phi) {
+                *d = a - b;
+            }
+            // The same residual `CascadeStage::update` computes, through the f16 basis if any.
+            let reduced: &[f32] = match half {
+                Some(p) => {
+                    z.resize(p.rows(), 0.0);
+                    p.apply(&dphi, &mut z);
+                    &z
+                }
+                None => {
+                    stage.reduce(&dphi, &mut z);
+                    &z
+                }
+            };
+            let d = stage.increment_reduced(reduced, &mut dx, &mut estimate);
+            apply_canonical_increment(&mut shape, &dx, &t);
+            if let Some(h) = history.as_deref_mut() {
+                h.shapes.push(shape.clone());
+                h.domains.push(d);
+            }
+        }
+        Ok(shape)
     }
 
     /// The descent domain chosen at each stage.

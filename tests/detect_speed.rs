@@ -1,0 +1,362 @@
+//! The fast detection paths against straightforward reference implementations kept here: the
+//! separable face crop and the clamp-free pyramid are bit-identical, the f16 projection equals
+//! the f32 one, and a small trained cascade saved in f16 predicts what the plain per-stage
+//! update (`CascadeStage::update` on the expanded weights) predicts.
+
+use facecap::features::{HogParams, PreparedImage};
+use facecap::model::cascade::{
+    initial_shape, read_model, transform_box, write_model, CascadeModel, FaceCrop, HalfProjection,
+    Projection, StageScratch,
+};
+use facecap::runtime::detector::LandmarkDetector;
+use facecap::train::cascade::CascadeParams;
+use facecap::train::data::CropFace;
+use facecap::train::partition::{PartitionKind, PartitionParams};
+use facecap::train::perturb::PerturbParams;
+use facecap::train::pipeline::{train_on_faces, PipelineSpec};
+use facecap::train::ridge::RidgeParams;
+use facecap::{BBox, LandmarkScheme, Shape, Similarity2};
+use image::GrayImage;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// `FaceCrop::sample` as it was written first: every pixel through the full inverse map.
+fn reference_crop(crop: &FaceCrop, image: &GrayImage, bbox: &BBox) -> (Vec<f32>, Similarity2) {
+    let t = crop.image_to_crop(bbox);
+    let inv = t.inverse();
+    let n = crop.side();
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let raw = image.as_raw();
+    let px = |x: usize, y: usize| raw[y * w + x] as f32 * (1.0 / 255.0);
+    let mut out = vec![0.0f32; n * n];
+    let (wm, hm) = ((w - 1) as f32, (h - 1) as f32);
+    for (j, row) in out.chunks_exact_mut(n).enumerate() {
+        let start = inv.apply([0.0, j as f32]);
+        let step = inv.apply_linear([1.0, 0.0]);
+        for (i, o) in row.iter_mut().enumerate() {
+            let x = (start[0] + step[0] * i as f32).clamp(0.0, wm);
+            let y = (start[1] + step[1] * i as f32).clamp(0.0, hm);
+            let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+            let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+            let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+            let top = px(x0, y0) * (1.0 - fx) + px(x1, y0) * fx;
+            let bottom = px(x0, y1) * (1.0 - fx) + px(x1, y1) * fx;
+            *o = top * (1.0 - fy) + bottom * fy;
+        }
+    }
+    (out, t)
+}
+
+/// The 2x reduction with every tap clamped.
+fn reference_reduce(w: usize, h: usize, src: &[f32]) -> (usize, usize, Vec<f32>) {
+    let (nw, nh) = (w / 2, h / 2);
+    let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+    let mut rows = vec![0.0f32; nw * h];
+    for y in 0..h {
+        for i in 0..nw {
+            let c = 2 * i as isize;
+            let s = |k: isize| src[y * w + clamp(c + k, w)];
+            rows[y * nw + i] = (s(-1) + 3.0 * s(0) + 3.0 * s(1) + s(2)) * 0.125;
+        }
+    }
+    let mut out = vec![0.0f32; nw * nh];
+    for j in 0..nh {
+        let c = 2 * j as isize;
+        for i in 0..nw {
+            let s = |k: isize| rows[clamp(c + k, h) * nw + i];
+            out[j * nw + i] = (s(-1) + 3.0 * s(0) + 3.0 * s(1) + s(2)) * 0.125;
+        }
+    }
+    (nw, nh, out)
+}
+
+fn noise_image(rng: &mut ChaCha8Rng, w: u32, h: u32) -> GrayImage {
+    GrayImage::from_fn(w, h, |_, _| image::Luma([rng.gen::<u8>()]))
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn face_crop_is_bit_identical_to_the_per_pixel_form() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let crops = [
+        FaceCrop::default(),
+        FaceCrop {
+            margin: 1.3,
+            face_size: 37.0,
+        },
+    ];
+    let mut checked = 0;
+    for case in 0..24 {
+        let (w, h) = (rng.gen_range(1..300u32), rng.gen_range(1..260u32));
+        let img = noise_image(&mut rng, w, h);
+        // Boxes inside, across the border, far outside, much smaller and much larger than the
+        // crop (up- and down-sampling, repeated source rows).
+        let size = rng.gen_range(3.0..400.0f32);
+        let c = [
+            rng.gen_range(-50.0..w as f32 + 50.0),
+            rng.gen_range(-50.0..h as f32 + 50.0),
+        ];
+        let aspect = rng.gen_range(0.7..1.4f32);
+        let bbox = BBox::new(c[0] - 0.5 * size, c[1] - 0.5 * size * aspect, size, size * aspect);
+        let crop = crops[case % 2];
+        let (fast, t) = crop.sample(&img, &bbox);
+        let (slow, t_ref) = reference_crop(&crop, &img, &bbox);
+        assert_eq!(t, t_ref);
+        assert_eq!(bits(&fast), bits(&slow), "case {case}: {w}x{h}, {bbox:?}");
+        checked += fast.len();
+    }
+    assert!(checked > 24 * 1000);
+}
+
+#[test]
+fn pyramid_levels_are_bit_identical_to_the_clamped_reduction() {
+    let mut rng = ChaCha8Rng::seed_from_u64(32);
+    for (w, h) in [(192, 192), (17, 16), (33, 65), (101, 40)] {
+        let data: Vec<f32> = (0..w * h).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let img = PreparedImage::from_gray(w, h, data.clone()).unwrap();
+        assert!(img.n_levels() >= 2, "{w}x{h}");
+        let (mut cw, mut ch, mut cur) = (w, h, data);
+        for k in 1..img.n_levels() {
+            let (nw, nh, next) = reference_reduce(cw, ch, &cur);
+            let level = img.level(k);
+            assert_eq!((level.width(), level.height()), (nw, nh));
+            assert_eq!(bits(level.data()), bits(&next), "{w}x{h} level {k}");
+            (cw, ch, cur) = (nw, nh, next);
+        }
+    }
+}
+
+/// A basis of f16 values, as read from a model file saved without `full_precision`.
+fn half_basis(rng: &mut ChaCha8Rng, rows: usize, d_in: usize) -> Projection {
+    let basis = (0..rows * d_in)
+        .map(|_| half::f16::from_f32(rng.gen_range(-0.2..0.2f32)).to_f32())
+        .collect();
+    Projection { d_in, rows, basis }
+}
+
+#[test]
+fn f16_projection_equals_the_f32_projection() {
+    let mut rng = ChaCha8Rng::seed_from_u64(33);
+    // The detector's shape (192 x 4352), then ragged row counts and lengths.
+    for (rows, d_in) in [(192, 4352), (13, 37), (8, 8), (3, 5)] {
+        let p = half_basis(&mut rng, rows, d_in);
+        let h = HalfProjection::from_projection(&p).expect("f16 weights are kept in f16");
+        assert_eq!((h.rows(), h.d_in()), (rows, d_in));
+        let x: Vec<f32> = (0..d_in).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let (mut want, mut fast, mut portable) = (vec![0.0; rows], vec![1.0; rows], vec![1.0; rows]);
+        p.apply(&x, &mut want);
+        h.apply(&x, &mut fast);
+        h.apply_portable(&x, &mut portable);
+        // Same products summed in the same lanes and order: equal, not merely close.
+        assert_eq!(fast, want, "{rows}x{d_in}");
+        assert_eq!(portable, want, "{rows}x{d_in}");
+        if d_in > 100 {
+            let scale = want.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+            assert!(scale > 0.1, "a real projection, not zeros: {scale}");
+        }
+    }
+}
+
+#[test]
+fn a_full_precision_basis_keeps_the_f32_path() {
+    let mut rng = ChaCha8Rng::seed_from_u64(34);
+    let mut p = half_basis(&mut rng, 4, 16);
+    assert!(HalfProjection::from_projection(&p).is_some());
+    // One weight that f16 would round.
+    p.basis[5] = 0.1;
+    assert!(HalfProjection::from_projection(&p).is_none());
+    p.basis[5] = f32::NAN;
+    assert!(HalfProjection::from_projection(&p).is_none());
+}
+
+// --- End to end on a small trained cascade (the drawn faces of tests/train_cascade.rs). ---
+
+const SIDE: u32 = 128;
+
+fn face_points(yaw: f32) -> Vec<[f32; 2]> {
+    let s = 0.18 * yaw;
+    vec![
+        [-0.5 + 0.1 * yaw.max(0.0), 0.0],
+        [0.5 + 0.1 * yaw.min(0.0), 0.0],
+        [0.0 + 0.5 * s, 0.55],
+        [0.0, -0.55],
+        [-0.22 + s, -0.15],
+        [0.22 + s, -0.15],
+        [0.0 + 1.6 * s, 0.1],
+        [-0.18 + s, 0.3],
+        [0.18 + s, 0.3],
+    ]
+}
+
+struct Drawn {
+    image: GrayImage,
+    truth: Shape,
+    bbox: BBox,
+}
+
+fn draw(rng: &mut ChaCha8Rng) -> Drawn {
+    let yaw = if rng.gen::<bool>() { 1.0 } else { -1.0 } * rng.gen_range(0.4..1.0f32);
+    let size = rng.gen_range(50.0..60.0f32);
+    let t = Similarity2::from_parts(
+        size,
+        rng.gen_range(-0.1..0.1f32),
+        64.0 + rng.gen_range(-4.0..4.0f32),
+        64.0 + rng.gen_range(-4.0..4.0f32),
+    );
+    let pts: Vec<[f32; 2]> = face_points(yaw).iter().map(|p| t.apply(*p)).collect();
+    let truth = Shape::from_points(&pts);
+    let mut image = GrayImage::new(SIDE, SIDE);
+    for (x, y, px) in image.enumerate_pixels_mut() {
+        let mut v = 200.0 + rng.gen_range(-10.0..10.0f32);
+        for p in &pts {
+            let d2 = (x as f32 - p[0]).powi(2) + (y as f32 - p[1]).powi(2);
+            v -= 150.0 * (-d2 / 12.5).exp();
+        }
+        px.0 = [v.clamp(0.0, 255.0) as u8];
+    }
+    let b = truth.bbox();
+    let bbox = BBox::new(b.x - 2.0, b.y - 2.0, b.width + 4.0, b.height + 4.0);
+    Drawn { image, truth, bbox }
+}
+
+fn spec(kind: PartitionKind) -> PipelineSpec {
+    PipelineSpec {
+        scheme: LandmarkScheme::generic(9),
+        hog: HogParams::new().canonical_face_size(48.0).scales(vec![1.0, 2.0]),
+        crop: FaceCrop {
+            margin: 1.8,
+            face_size: 48.0,
+        },
+        cascade: CascadeParams {
+            stages: 3,
+            partition: PartitionParams {
+                kind,
+                min_domain_samples: 10,
+                ..PartitionParams::default()
+            },
+            ridge: RidgeParams::new().lambda(0.05),
+            feature_components: 40,
+            pca_samples: 200,
+            ..CascadeParams::default()
+        }
+        .check()
+        .unwrap(),
+        perturb: PerturbParams {
+            count: 4,
+            scale_std: 0.06,
+            translation_std: 0.05,
+            rotation_std_deg: 5.0,
+            truncate: 2.0,
+        },
+    }
+}
+
+fn train(kind: PartitionKind, seed: u64) -> CascadeModel {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let s = spec(kind);
+    let faces: Vec<CropFace> = (0..50)
+        .map(|i| {
+            let f = draw(&mut rng);
+            let (data, t) = s.crop.sample(&f.image, &f.bbox);
+            CropFace {
+                image: PreparedImage::from_gray(s.crop.side(), s.crop.side(), data).unwrap(),
+                truth: f.truth.transformed(&t),
+                bbox: transform_box(&f.bbox, &t),
+                mirrored: false,
+                source: i,
+            }
+        })
+        .collect();
+    train_on_faces(&faces, &s, serde_json::json!({})).unwrap().0
+}
+
+/// Detection the plain way: the reference crop, then `CascadeStage::update` per stage on the
+/// model's f32 weights; every stage's shape in image pixels.
+fn reference_detect(det: &LandmarkDetector, f: &Drawn) -> Vec<Shape> {
+    let model = det.model();
+    let (data, to_crop) = reference_crop(&model.crop, &f.image, &f.bbox);
+    let side = model.crop.side();
+    let img = PreparedImage::from_gray(side, side, data).unwrap();
+    let mut shape = initial_shape(&model.mean_in_box, &transform_box(&f.bbox, &to_crop));
+    let mut phi = vec![0.0; det.features().dim()];
+    let mut scratch = StageScratch::default();
+    let back = to_crop.inverse();
+    let mut shapes = vec![shape.transformed(&back)];
+    for stage in &model.cascade.stages {
+        let t = det.features().extract(&img, &shape, &mut phi).unwrap();
+        stage.update(&phi, &model.cascade.phi_star, &t, &mut shape, &mut scratch);
+        shapes.push(shape.transformed(&back));
+    }
+    shapes
+}
+
+fn worst_px(a: &Shape, b: &Shape) -> f32 {
+    a.as_flat()
+        .iter()
+        .zip(b.as_flat())
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
+}
+
+#[test]
+fn f16_models_detect_what_the_plain_stage_updates_detect() {
+    let dir = tempfile::tempdir().unwrap();
+    for (k, kind) in [
+        PartitionKind::None,
+        PartitionKind::SignCorrelation,
+        PartitionKind::Pca,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let model = train(kind, 40 + k as u64);
+        let path = dir.path().join(format!("m{k}.bin"));
+        write_model(&model, &path, false).unwrap();
+        let loaded = LandmarkDetector::load(&path).unwrap();
+        assert!(loaded.model().cascade.stages.iter().all(|s| s
+            .projection
+            .as_ref()
+            .and_then(HalfProjection::from_projection)
+            .is_some()));
+        let fresh = LandmarkDetector::new(model).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(50 + k as u64);
+        let mut moved = 0.0f32;
+        for _ in 0..8 {
+            let f = draw(&mut rng);
+            for det in [&loaded, &fresh] {
+                let want = reference_detect(det, &f);
+                let got = det.detect_with_history(&f.image, &f.bbox).unwrap();
+                assert_eq!(got.shapes.len(), want.len());
+                for (s, (g, w)) in got.shapes.iter().zip(&want).enumerate() {
+                    let e = worst_px(g, w);
+                    assert!(e < 1e-3, "{kind:?} stage {s}: {e} px");
+                }
+                let last = det.detect(&f.image, &f.bbox).unwrap();
+                assert_eq!(&last, got.shape());
+                moved = moved.max(worst_px(&want[0], &want[want.len() - 1]));
+            }
+        }
+        // The cascade really moves the shape, so agreement is not trivial.
+        assert!(moved > 0.5, "{kind:?}: largest move {moved} px");
+    }
+    // A reloaded f32 file keeps predicting exactly what the in-memory model predicts.
+    let model = train(PartitionKind::SignCorrelation, 60);
+    let path = dir.path().join("full.bin");
+    write_model(&model, &path, true).unwrap();
+    assert_eq!(read_model(&path).unwrap(), model);
+    let (a, b) = (
+        LandmarkDetector::new(model).unwrap(),
+        LandmarkDetector::load(&path).unwrap(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(61);
+    for _ in 0..4 {
+        let f = draw(&mut rng);
+        assert_eq!(
+            a.detect_with_history(&f.image, &f.bbox).unwrap(),
+            b.detect_with_history(&f.image, &f.bbox).unwrap()
+        );
+    }
+}
