@@ -4,6 +4,10 @@
 //! `FACECAP_DATASET` the faces to run on (default `/work/shared/data/lfpw/trainset`, first 32).
 //! Run: `cargo bench --bench detect` (one core: `RAYON_NUM_THREADS=1`; detection itself is
 //! single-threaded per face).
+//!
+//! On a busy machine wall-clock medians mostly measure the other processes; with
+//! `FACECAP_CPU_ITERS=N` each model also runs N detections and reports the thread's on-CPU time
+//! per face (Linux `schedstat`), which time slicing does not inflate.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use facecap::io::{Dataset, DatasetOptions};
@@ -28,6 +32,10 @@ fn detect(c: &mut Criterion) {
                 .map(|img| (img, s.bbox))
         })
         .collect();
+    let iters: usize = std::env::var("FACECAP_CPU_ITERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
     let mut group = c.benchmark_group("detect");
     group.throughput(Throughput::Elements(1));
     for path in models.split(',').filter(|p| !p.is_empty()) {
@@ -36,6 +44,9 @@ fn detect(c: &mut Criterion) {
             Err(e) => panic!("benchmark model: {e} (train one with facetrain or set FACECAP_MODELS)"),
         };
         let name = format!("{} ({})", det.model().kind, path);
+        if iters > 0 {
+            cpu_time_per_face(&det, &faces, iters, &name);
+        }
         let mut i = 0usize;
         group.bench_function(BenchmarkId::new("face", name), |b| {
             b.iter(|| {
@@ -46,6 +57,39 @@ fn detect(c: &mut Criterion) {
         });
     }
     group.finish();
+}
+
+/// This thread's on-CPU time in nanoseconds, where the kernel reports it.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+fn cpu_time_per_face(
+    det: &LandmarkDetector,
+    faces: &[(image::GrayImage, facecap::BBox)],
+    iters: usize,
+    name: &str,
+) {
+    let mut rounds = vec![];
+    // Five rounds; the fastest is the one least disturbed by cache sharing.
+    for _ in 0..5 {
+        let Some(start) = thread_cpu_ns() else {
+            eprintln!("no /proc/thread-self/schedstat; skipping the on-CPU timing");
+            return;
+        };
+        for k in 0..iters {
+            let (img, bbox) = &faces[k % faces.len()];
+            black_box(det.detect(img, bbox).map(|s| s.len()).unwrap_or(0));
+        }
+        let end = thread_cpu_ns().unwrap_or(start);
+        rounds.push((end - start) as f64 / iters as f64 / 1e6);
+    }
+    rounds.sort_by(f64::total_cmp);
+    println!(
+        "on-CPU ms/face {name}: min {:.3} median {:.3} (5 rounds of {iters})",
+        rounds[0], rounds[2]
+    );
 }
 
 criterion_group!(benches, detect);
