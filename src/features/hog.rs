@@ -31,9 +31,6 @@ pub struct PatchHog {
     /// and the spatial weights of the pixels from there on (whole rows).
     cell_support: Vec<(usize, std::ops::Range<usize>)>,
     cell_weights: Vec<f32>,
-    /// `cells x patch_size`: the weight of every patch row (or column, the grid being square)
-    /// in every cell row (column); the separable factors of `cell_weights`.
-    axis_weights: Vec<f32>,
 }
 
 impl PatchHog {
@@ -93,9 +90,6 @@ impl PatchHog {
                 cell_support.push((r0 * size, start..cell_weights.len()));
             }
         }
-        let axis_weights = (0..cells)
-            .flat_map(|c| axis.iter().map(move |a| axis_weight(c, a)))
-            .collect();
         PatchHog {
             patch_size: p.patch_size,
             n_bins: p.n_bins,
@@ -105,7 +99,6 @@ impl PatchHog {
             clip: p.clip,
             cell_support,
             cell_weights,
-            axis_weights,
         }
     }
 
@@ -115,11 +108,10 @@ impl PatchHog {
     }
 
     /// Values in the work buffer [`describe`](Self::describe) needs: per-pixel magnitudes
-    /// and bin positions, one bin's weighted magnitudes (or per bin and cell row the column
-    /// sums), the cell histograms.
+    /// and bin positions, one bin's row, its column sums per cell row, the cell histograms.
     pub fn work_len(&self) -> usize {
         let p = self.patch_size;
-        2 * p * p + (p * p).max(self.n_bins * self.cells * p) + self.cells * self.cells * self.n_bins
+        3 * p * p + self.cells * self.cells * self.n_bins
     }
 
     /// Values written per patch: `blocks^2 * block^2 * n_bins`.
@@ -140,51 +132,25 @@ impl PatchHog {
         self.describe_portable(patch, work, out)
     }
 
-    /// The same gradients and block normalisation compiled for 8-wide vectors (the build targets
-    /// baseline x86-64), with the histograms of the default 2x2-cell layout in intrinsics.
+    /// The same code compiled for 8-wide vectors (the build targets baseline x86-64).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn describe_avx2(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
-        let (mags, bins, scratch, hist) = self.split_work(work);
-        self.gradients(patch, mags, bins);
-        if self.cells == 2 && self.patch_size % 8 == 0 {
-            // SAFETY: AVX2 is enabled on this function, whose callers checked the CPU for it.
-            unsafe { self.histograms_2x2_avx2(mags, bins, scratch, hist) };
-        } else {
-            self.histograms(mags, bins, scratch, hist);
-        }
-        self.normalise_blocks(hist, out);
+        self.describe_portable(patch, work, out)
     }
 
     #[inline(always)]
     fn describe_portable(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
-        let (mags, bins, scratch, hist) = self.split_work(work);
-        self.gradients(patch, mags, bins);
-        self.histograms(mags, bins, scratch, hist);
-        self.normalise_blocks(hist, out);
-    }
-
-    /// Magnitudes, bin positions, scratch for pass 2 and the cell histograms.
-    #[inline(always)]
-    #[allow(clippy::type_complexity)]
-    fn split_work<'a>(
-        &self,
-        work: &'a mut [f32],
-    ) -> (&'a mut [f32], &'a mut [f32], &'a mut [f32], &'a mut [f32]) {
         let (n, size, cells) = (self.n_bins, self.patch_size, self.cells);
+        let s = size + 2;
         let (mags, rest) = work.split_at_mut(size * size);
         let (bins, rest) = rest.split_at_mut(size * size);
-        let (scratch, rest) = rest.split_at_mut((size * size).max(n * cells * size));
-        (mags, bins, scratch, &mut rest[..cells * cells * n])
-    }
+        let (one_bin, rest) = rest.split_at_mut(size * size);
+        let hist = &mut rest[..cells * cells * n];
 
-    /// Pass 1, branch-free so it vectorises: gradient magnitude and the orientation in bin
-    /// units, shifted by +1 so it is >= 0.5 (bin k is centred at (k + 0.5) pi / n).
-    #[inline(always)]
-    fn gradients(&self, patch: &[f32], mags: &mut [f32], bins: &mut [f32]) {
-        let size = self.patch_size;
-        let s = size + 2;
-        let bins_per_radian = self.n_bins as f32 / PI;
+        // Pass 1, branch-free so it vectorises: gradient magnitude and the orientation in bin
+        // units, shifted by +1 so it is >= 0.5 (bin k is centred at (k + 0.5) pi / n).
+        let bins_per_radian = n as f32 / PI;
         for v in 0..size {
             let row = (v + 1) * s + 1;
             let above = &patch[row - s..row - s + size];
@@ -201,15 +167,10 @@ impl PatchHog {
                 *b = unsigned_orientation(gx, gy) * bins_per_radian + 0.5;
             }
         }
-    }
 
-    /// Pass 2, one bin at a time so every loop runs over many pixels and vectorises (a
-    /// per-pixel scatter serialises on repeated stores to the same bins): the bin's
-    /// weighted magnitudes, then one dot product with each cell's spatial weights.
-    #[inline(always)]
-    fn histograms(&self, mags: &[f32], bins: &[f32], one_bin: &mut [f32], hist: &mut [f32]) {
-        let n = self.n_bins;
-        let one_bin = &mut one_bin[..mags.len()];
+        // Pass 2, one bin at a time so every loop runs over many pixels and vectorises (a
+        // per-pixel scatter serialises on repeated stores to the same bins): the bin's
+        // weighted magnitudes, then one dot product with each cell's spatial weights.
         let nf = n as f32;
         for k in 0..n {
             let centre = k as f32 + 1.0;
@@ -223,74 +184,7 @@ impl PatchHog {
                 hist[c * n + k] = dot(weights, &one_bin[*start..*start + weights.len()]);
             }
         }
-    }
 
-    /// [`histograms`](Self::histograms) for 2x2 cells and rows of whole 8-lane vectors, using
-    /// that a pixel's spatial weight is separable, w(v) w(u): each row's weighted magnitudes are
-    /// summed down the two cell rows in registers, two bins at a time (four independent chains
-    /// of adds), then across the columns. The same sums in another order; the dense form above
-    /// spent most of its time on one dependent chain of adds per cell and bin.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn histograms_2x2_avx2(&self, mags: &[f32], bins: &[f32], columns: &mut [f32], hist: &mut [f32]) {
-        use std::arch::x86_64::*;
-        let (n, size) = (self.n_bins, self.patch_size);
-        debug_assert!(self.cells == 2 && size % 8 == 0);
-        let columns = &mut columns[..n * 2 * size];
-        let (wy0, wy1) = self.axis_weights.split_at(size);
-        let nf = _mm256_set1_ps(n as f32);
-        let one = _mm256_set1_ps(1.0);
-        let zero = _mm256_setzero_ps();
-        let abs_mask = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fff_ffff));
-        // Linear orientation weight by circular distance (in bins) to the bin centred at `c`.
-        let weight = |m: __m256, b: __m256, c: __m256| {
-            let d = _mm256_and_ps(_mm256_sub_ps(b, c), abs_mask);
-            let d = _mm256_min_ps(d, _mm256_sub_ps(nf, d));
-            _mm256_mul_ps(m, _mm256_max_ps(_mm256_sub_ps(one, d), zero))
-        };
-        let mut k = 0;
-        while k < n {
-            // The second bin of the pair is a repeat of the first when n is odd.
-            let k2 = (k + 1).min(n - 1);
-            let (c1, c2) = (_mm256_set1_ps(k as f32 + 1.0), _mm256_set1_ps(k2 as f32 + 1.0));
-            for h in (0..size).step_by(8) {
-                let mut acc = [zero; 4];
-                for v in 0..size {
-                    // SAFETY: v < size and h + 8 <= size, so the reads stay in row v.
-                    let at = v * size + h;
-                    let m = _mm256_loadu_ps(mags.as_ptr().add(at));
-                    let b = _mm256_loadu_ps(bins.as_ptr().add(at));
-                    let (w0, w1) = (_mm256_set1_ps(wy0[v]), _mm256_set1_ps(wy1[v]));
-                    let (o1, o2) = (weight(m, b, c1), weight(m, b, c2));
-                    acc[0] = _mm256_add_ps(acc[0], _mm256_mul_ps(w0, o1));
-                    acc[1] = _mm256_add_ps(acc[1], _mm256_mul_ps(w1, o1));
-                    acc[2] = _mm256_add_ps(acc[2], _mm256_mul_ps(w0, o2));
-                    acc[3] = _mm256_add_ps(acc[3], _mm256_mul_ps(w1, o2));
-                }
-                // columns[(bin * 2 + cell row) * size + u]
-                // SAFETY: k2 < n, so every store lands inside `columns` (n * 2 * size values).
-                let base = columns.as_mut_ptr();
-                _mm256_storeu_ps(base.add(2 * k * size + h), acc[0]);
-                _mm256_storeu_ps(base.add((2 * k + 1) * size + h), acc[1]);
-                _mm256_storeu_ps(base.add(2 * k2 * size + h), acc[2]);
-                _mm256_storeu_ps(base.add((2 * k2 + 1) * size + h), acc[3]);
-            }
-            k += 2;
-        }
-        let (wx0, wx1) = self.axis_weights.split_at(size);
-        for k in 0..n {
-            for cy in 0..2 {
-                let sums = &columns[(2 * k + cy) * size..(2 * k + cy + 1) * size];
-                hist[(cy * 2) * n + k] = dot(wx0, sums);
-                hist[(cy * 2 + 1) * n + k] = dot(wx1, sums);
-            }
-        }
-    }
-
-    /// L2-Hys of every block of cells into `out`.
-    #[inline(always)]
-    fn normalise_blocks(&self, hist: &[f32], out: &mut [f32]) {
-        let (n, cells) = (self.n_bins, self.cells);
         let block_len = self.block * self.block * n;
         for by in 0..self.blocks {
             for bx in 0..self.blocks {
