@@ -9,8 +9,8 @@
 
 use super::camera::PinholeCamera;
 use super::huber::{huber_loss, huber_weight};
-use super::lm::{gauss_newton, minimise, LeastSquares, LmOutcome, LmSettings, Normal};
-use super::rigid::Rigid;
+use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal, NormalAccumulator};
+use super::rigid::{skew, Rigid};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
@@ -125,7 +125,7 @@ pub struct LinearFrame<'a> {
 }
 
 impl LinearFrame<'_> {
-    fn check(&self, k: usize) -> Result<()> {
+    pub(crate) fn check(&self, k: usize) -> Result<()> {
         let n = self.targets.len();
         if self.base.len() != n || self.basis.nrows() != 3 * n || self.basis.ncols() != k {
             return Err(Error::Dimension {
@@ -147,6 +147,62 @@ impl LinearFrame<'_> {
             p.z += self.basis[(3 * j + 2, k)] * ck;
         }
         p
+    }
+
+    /// Every landmark in model space, `base + B c`, as one matrix-vector product (the strided
+    /// per-landmark sums of [`LinearFrame::point`] dominated the cost evaluations).
+    pub fn points(&self, c: &[f64]) -> Vec<Vector3<f64>> {
+        let bc = self.basis * DVector::from_column_slice(c);
+        self.base
+            .iter()
+            .enumerate()
+            .map(|(j, b)| b + Vector3::new(bc[3 * j], bc[3 * j + 1], bc[3 * j + 2]))
+            .collect()
+    }
+
+    /// Adds this frame's Huber-IRLS normal equations to `acc` landmark by landmark and returns
+    /// its Huber cost; `None` when a landmark is behind the camera. With `pose`, columns 0..6 are
+    /// the increments `(w, t)` of Eq. 4.5 (`-Jproj R [X]x`, `Jproj`) and the coefficients follow;
+    /// coefficient `i`'s column is `Jproj R B_j` (Eq. 4.11 / 4.17) times `dc_i/dx_i` (Eq. 5.4).
+    pub fn accumulate(
+        &self,
+        c: &[f64],
+        slopes: &[f64],
+        delta: f64,
+        pose: bool,
+        acc: &mut NormalAccumulator,
+    ) -> Option<f64> {
+        let k = c.len();
+        let off = if pose { 6 } else { 0 };
+        let rows = self.basis.nrows();
+        let data = self.basis.as_slice();
+        let (mut a, mut b) = (vec![0.0; off + k], vec![0.0; off + k]);
+        let mut cost = 0.0;
+        for (j, p) in self.points(c).iter().enumerate() {
+            let (pixel, jp) = self.camera.project_with_jacobian(&self.pose.apply(p))?;
+            let r = pixel - self.targets[j];
+            let dist = r.norm();
+            cost += huber_loss(dist, delta);
+            let sw = huber_weight(dist, delta).sqrt();
+            let jps = jp * sw;
+            let m = jps * self.pose.rotation;
+            if pose {
+                let d_rot = -(m * skew(p));
+                for q in 0..3 {
+                    a[q] = d_rot[(0, q)];
+                    b[q] = d_rot[(1, q)];
+                    a[3 + q] = jps[(0, q)];
+                    b[3 + q] = jps[(1, q)];
+                }
+            }
+            for (col, s) in slopes.iter().enumerate() {
+                let bj = &data[col * rows + 3 * j..col * rows + 3 * j + 3];
+                a[off + col] = s * (m[(0, 0)] * bj[0] + m[(0, 1)] * bj[1] + m[(0, 2)] * bj[2]);
+                b[off + col] = s * (m[(1, 0)] * bj[0] + m[(1, 1)] * bj[1] + m[(1, 2)] * bj[2]);
+            }
+            acc.add_rows(&a, &b, sw * r.x, sw * r.y);
+        }
+        Some(cost)
     }
 }
 
@@ -209,32 +265,24 @@ impl LeastSquares for CoefficientProblem<'_> {
 
     fn normal_equations(&self, x: &DVector<f64>) -> Result<Normal> {
         let c = self.bounds.coefficients(x);
-        let (r, mut jac) = self
-            .residuals_and_jacobian(&c)
-            .ok_or_else(|| Error::numerical("coefficient fit", "a landmark lies behind the camera"))?;
-        let mut cost = self.prior_cost(&c);
         let slopes = self.bounds.slopes(x);
-        for (col, s) in slopes.iter().enumerate() {
-            jac.column_mut(col).scale_mut(*s);
+        let mut acc = NormalAccumulator::new(c.len());
+        let mut cost = self.prior_cost(&c);
+        for f in self.frames {
+            cost += f
+                .accumulate(&c, &slopes, self.delta, false, &mut acc)
+                .ok_or_else(|| Error::numerical("coefficient fit", "a landmark lies behind the camera"))?;
         }
-        // IRLS: scale both rows of a landmark by the square root of its Huber weight
-        let mut rw = r.clone();
-        for l in 0..r.len() / 2 {
-            let a = (r[2 * l] * r[2 * l] + r[2 * l + 1] * r[2 * l + 1]).sqrt();
-            cost += huber_loss(a, self.delta);
-            let sw = huber_weight(a, self.delta).sqrt();
-            rw[2 * l] *= sw;
-            rw[2 * l + 1] *= sw;
-            jac.row_mut(2 * l).scale_mut(sw);
-            jac.row_mut(2 * l + 1).scale_mut(sw);
-        }
-        let (mut hessian, mut gradient) = gauss_newton(&jac, &rw);
         if let Some(p) = self.prior {
             for i in 0..c.len() {
-                hessian[(i, i)] += p.weights[i] * slopes[i] * slopes[i];
-                gradient[i] += p.weights[i] * (c[i] - p.mean[i]) * slopes[i];
+                acc.add_diagonal(
+                    i,
+                    p.weights[i] * slopes[i] * slopes[i],
+                    p.weights[i] * (c[i] - p.mean[i]) * slopes[i],
+                );
             }
         }
+        let (hessian, gradient) = acc.finish();
         Ok(Normal {
             cost,
             hessian,
@@ -246,8 +294,8 @@ impl LeastSquares for CoefficientProblem<'_> {
         let c = self.bounds.coefficients(x);
         let mut cost = self.prior_cost(&c);
         for f in self.frames {
-            for (j, l) in f.targets.iter().enumerate() {
-                match f.camera.project(&f.pose.apply(&f.point(j, &c))) {
+            for (p, l) in f.points(&c).iter().zip(f.targets) {
+                match f.camera.project(&f.pose.apply(p)) {
                     Some(px) => cost += huber_loss((px - l).norm(), self.delta),
                     None => return f64::INFINITY,
                 }
@@ -469,5 +517,62 @@ mod tests {
             prior: None,
         };
         assert!(out.cost < problem.cost(&bounds.free(&init)));
+    }
+
+    #[test]
+    fn accumulated_normal_equations_equal_the_explicit_weighted_jacobian_products() {
+        let (base, basis) = random_model(8, 3, 12);
+        let (base2, basis2) = random_model(8, 3, 13);
+        let camera = PinholeCamera::centred(500.0, 256, 256);
+        let poses = [
+            Rigid::from_euler(0.2, -0.3, 0.0, Vector3::new(1.0, 0.0, 480.0)),
+            Rigid::from_euler(-0.1, 0.6, 0.1, Vector3::new(0.0, -4.0, 530.0)),
+        ];
+        let targets: Vec<Vector2<f64>> = (0..8)
+            .map(|j| Vector2::new(80.0 + 13.0 * j as f64, 170.0 - 9.0 * j as f64))
+            .collect();
+        let frames = [
+            LinearFrame {
+                base: &base,
+                basis: &basis,
+                pose: poses[0],
+                camera,
+                targets: &targets,
+            },
+            LinearFrame {
+                base: &base2,
+                basis: &basis2,
+                pose: poses[1],
+                camera,
+                targets: &targets,
+            },
+        ];
+        let bounds = CoefficientBox::uniform(3, -1.0, 1.0).unwrap();
+        let delta = 30.0;
+        let problem = CoefficientProblem {
+            frames: &frames,
+            bounds: &bounds,
+            delta,
+            prior: None,
+        };
+        let c = [0.2, -0.6, 0.4];
+        let x = bounds.free(&c);
+        let ne = problem.normal_equations(&x).unwrap();
+        let (r, mut jac) = problem.residuals_and_jacobian(&c).unwrap();
+        let slopes = bounds.slopes(&x);
+        for (col, s) in slopes.iter().enumerate() {
+            jac.column_mut(col).scale_mut(*s);
+        }
+        let w = DVector::from_fn(r.len(), |i, _| {
+            let l = i / 2;
+            huber_weight(r[2 * l].hypot(r[2 * l + 1]), delta)
+        });
+        assert!(w.min() < 1.0 && w.max() == 1.0, "weights {w}");
+        let wm = DMatrix::from_diagonal(&w);
+        let h = jac.transpose() * &wm * &jac;
+        let g = jac.transpose() * &wm * &r;
+        assert!((&ne.hessian - &h).amax() < 1e-10 * h.amax());
+        assert!((&ne.gradient - &g).amax() < 1e-10 * (1.0 + g.amax()));
+        assert!((ne.cost - problem.cost(&x)).abs() < 1e-9 * ne.cost);
     }
 }

@@ -4,7 +4,7 @@
 use super::coeffs::CoefficientBox;
 use crate::face3d::FaceModel;
 use crate::{Error, Result};
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 /// `C ×2 u ×3 e` on a vertex subset (Eq. 3.15), laid out `[local vertex][xyz][id][exp]`.
 #[derive(Clone, Debug)]
@@ -180,6 +180,12 @@ impl PersonBlendshapes {
             p.z += self.basis[(3 * l + 2, k)] * ek;
         }
         p
+    }
+
+    /// Every kept vertex for expression `e`, as one matrix-vector product: `3l..3l+3` is local
+    /// vertex `l` (contour association projects all candidates at once).
+    pub fn points(&self, e: &[f64]) -> DVector<f64> {
+        &self.basis * DVector::from_column_slice(e)
     }
 
     /// The rows of the listed local vertices, stacked (the landmark basis of one association).

@@ -186,11 +186,16 @@ impl LandmarkFitter {
         e: &[f64],
         camera: &PinholeCamera,
     ) -> Vec<usize> {
+        if e.len() != person.basis.ncols() {
+            // a caller's mismatched expression: no candidate can be placed
+            return self.model.landmarks.vertices_for(|_| [f32::NAN; 2]);
+        }
+        let all = person.points(e);
         self.model.landmarks.vertices_for(|v| match self.core.local(v) {
-            Some(l) => camera
-                .project(&pose.apply(&person.point(l, e)))
+            Some(l) if 3 * l + 2 < all.len() => camera
+                .project(&pose.apply(&Vector3::new(all[3 * l], all[3 * l + 1], all[3 * l + 2])))
                 .map_or([f32::NAN; 2], |p| [p.x as f32, p.y as f32]),
-            None => [f32::NAN; 2],
+            _ => [f32::NAN; 2],
         })
     }
 
@@ -245,6 +250,21 @@ impl LandmarkFitter {
         init: Option<&FitResult>,
     ) -> Result<FitResult> {
         let targets = self.targets(landmarks)?;
+        let (rows, cols) = person.basis.shape();
+        if rows != 3 * self.core.n_local() || cols != self.core.n_exp() {
+            return Err(Error::Dimension {
+                context: "person blendshapes (3 x landmark candidates rows, expression columns)".into(),
+                expected: 3 * self.core.n_local(),
+                got: rows,
+            });
+        }
+        if let Some(r) = init.filter(|r| r.expression.len() != self.core.n_exp()) {
+            return Err(Error::Dimension {
+                context: "warm-start expression coefficients".into(),
+                expected: self.core.n_exp(),
+                got: r.expression.len(),
+            });
+        }
         let p = &self.spec.params;
         let delta = p.huber_delta;
         let u = identity.to_vec();
@@ -264,7 +284,7 @@ impl LandmarkFitter {
                 let inner = &self.model.landmarks.inner;
                 let locals = self.locals(&inner.iter().map(|&(_, v)| v).collect::<Vec<_>>())?;
                 let px: Vec<Vector2<f64>> = inner.iter().map(|&(l, _)| targets[l]).collect();
-                let points: Vec<Vector3<f64>> = locals.iter().map(|&l| person.point(l, &e)).collect();
+                let points = landmark_points(person, &e, &locals);
                 let pose0 = dlt_pose(&points, &px, camera)?;
                 let basis = person.rows(&locals);
                 let base = vec![Vector3::zeros(); px.len()];
@@ -296,11 +316,7 @@ impl LandmarkFitter {
         let mut converged = false;
         let zeros = vec![Vector3::zeros(); targets.len()];
         for _ in 0..p.n_alternations {
-            let pts: Vec<Vector3<f64>> = self
-                .locals(&vertices)?
-                .iter()
-                .map(|&l| person.point(l, &e))
-                .collect();
+            let pts = landmark_points(person, &e, &self.locals(&vertices)?);
             let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
             pose = fit.state;
             iterations += fit.iterations;
@@ -363,11 +379,7 @@ impl LandmarkFitter {
             }
         } else {
             // a last pose step so the pose matches the final expression and contour
-            let pts: Vec<Vector3<f64>> = self
-                .locals(&vertices)?
-                .iter()
-                .map(|&l| person.point(l, &e))
-                .collect();
+            let pts = landmark_points(person, &e, &self.locals(&vertices)?);
             let fit = refine_pose(&pts, &targets, camera, pose, delta, &self.spec.pose_lm)?;
             pose = fit.state;
             iterations += fit.iterations;
@@ -395,13 +407,12 @@ impl LandmarkFitter {
         camera: &PinholeCamera,
         targets: &[Vector2<f64>],
     ) -> Result<Vec<f64>> {
-        let locals = self.locals(vertices)?;
-        locals
+        landmark_points(person, e, &self.locals(vertices)?)
             .iter()
             .zip(targets)
-            .map(|(&l, t)| {
+            .map(|(p, t)| {
                 camera
-                    .project(&pose.apply(&person.point(l, e)))
+                    .project(&pose.apply(p))
                     .map(|px| (px - t).norm())
                     .ok_or_else(|| {
                         Error::numerical("landmark fit", "a fitted landmark lies behind the camera")
@@ -642,6 +653,15 @@ impl LandmarkFitter {
         }
         Ok(())
     }
+}
+
+/// The listed local vertices of `C x2 u x3 e` (dimensions checked by the caller).
+fn landmark_points(person: &PersonBlendshapes, e: &[f64], locals: &[usize]) -> Vec<Vector3<f64>> {
+    let all = person.points(e);
+    locals
+        .iter()
+        .map(|&l| Vector3::new(all[3 * l], all[3 * l + 1], all[3 * l + 2]))
+        .collect()
 }
 
 fn median(v: &mut [f64]) -> f64 {

@@ -3,12 +3,10 @@
 //! directions where the two are coupled (a jaw drop against a pitch), the joint step does not.
 
 use super::coeffs::{CoefficientBox, CoefficientPrior, CoefficientProblem, LinearFrame};
-use super::huber::{huber_loss, huber_weight};
-use super::lm::{gauss_newton, minimise, LeastSquares, LmOutcome, LmSettings, Normal};
-use super::pose::PoseProblem;
+use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal, NormalAccumulator};
 use super::rigid::Rigid;
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 
 /// One frame's landmarks as `base + B c` (`B` the person-specific blendshapes of Eq. 4.9),
 /// with the pose `(w, t)` and the free variables of `c` in one state.
@@ -42,49 +40,22 @@ impl LeastSquares for JointProblem<'_> {
         let k = self.bounds.len();
         let c = self.bounds.coefficients(x);
         let slopes = self.bounds.slopes(x);
-        let frames = [self.frame_at(*pose)];
-        let coeff = self.with_pose(*pose, &frames);
-        let (r, jc) = coeff.residuals_and_jacobian(&c).ok_or_else(|| {
-            Error::numerical("pose and expression fit", "a landmark lies behind the camera")
-        })?;
-        let points: Vec<Vector3<f64>> = (0..self.frame.targets.len())
-            .map(|j| frames[0].point(j, &c))
-            .collect();
-        let pose_problem = PoseProblem {
-            points: &points,
-            targets: self.frame.targets,
-            camera: &self.frame.camera,
-            delta: self.delta,
-        };
-        let n = 6 + k;
-        let mut jac = DMatrix::zeros(r.len(), n);
-        let mut rw = r.clone();
-        let mut cost = 0.0;
-        for j in 0..points.len() {
-            let (_, jp) = pose_problem.landmark_jacobian(pose, j).ok_or_else(|| {
-                Error::numerical("pose and expression fit", "a landmark lies behind the camera")
-            })?;
-            let a = (r[2 * j] * r[2 * j] + r[2 * j + 1] * r[2 * j + 1]).sqrt();
-            cost += huber_loss(a, self.delta);
-            let sw = huber_weight(a, self.delta).sqrt();
-            for row in 0..2 {
-                for col in 0..6 {
-                    jac[(2 * j + row, col)] = sw * jp[(row, col)];
-                }
-                for col in 0..k {
-                    jac[(2 * j + row, 6 + col)] = sw * slopes[col] * jc[(2 * j + row, col)];
-                }
-                rw[2 * j + row] *= sw;
-            }
-        }
-        let (mut hessian, mut gradient) = gauss_newton(&jac, &rw);
+        let mut acc = NormalAccumulator::new(6 + k);
+        let mut cost = self
+            .frame_at(*pose)
+            .accumulate(&c, &slopes, self.delta, true, &mut acc)
+            .ok_or_else(|| Error::numerical("pose and expression fit", "a landmark lies behind the camera"))?;
         if let Some(p) = self.prior {
             for i in 0..k {
                 cost += 0.5 * p.weights[i] * (c[i] - p.mean[i]).powi(2);
-                hessian[(6 + i, 6 + i)] += p.weights[i] * slopes[i] * slopes[i];
-                gradient[6 + i] += p.weights[i] * (c[i] - p.mean[i]) * slopes[i];
+                acc.add_diagonal(
+                    6 + i,
+                    p.weights[i] * slopes[i] * slopes[i],
+                    p.weights[i] * (c[i] - p.mean[i]) * slopes[i],
+                );
             }
         }
+        let (hessian, gradient) = acc.finish();
         Ok(Normal {
             cost,
             hessian,
@@ -120,6 +91,7 @@ pub fn refine_pose_and_coefficients(
             got: init.len(),
         });
     }
+    frame.check(bounds.len())?;
     let problem = JointProblem {
         frame,
         bounds,
@@ -139,7 +111,9 @@ pub fn refine_pose_and_coefficients(
 mod tests {
     use super::*;
     use crate::runtime::fit::camera::PinholeCamera;
-    use nalgebra::Vector2;
+    use crate::runtime::fit::huber::huber_weight;
+    use crate::runtime::fit::pose::PoseProblem;
+    use nalgebra::{DMatrix, Vector2};
     use rand::{Rng, SeedableRng};
 
     #[test]
@@ -195,5 +169,98 @@ mod tests {
                 ne.gradient[k]
             );
         }
+    }
+
+    #[test]
+    fn accumulated_normal_equations_equal_the_explicit_weighted_jacobian_products() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(33);
+        let (n, k) = (9, 4);
+        let base: Vec<Vector3<f64>> = (0..n)
+            .map(|_| {
+                Vector3::new(
+                    rng.gen_range(-70.0..70.0),
+                    rng.gen_range(-90.0..90.0),
+                    rng.gen_range(-40.0..40.0),
+                )
+            })
+            .collect();
+        let basis = DMatrix::from_fn(3 * n, k, |_, _| rng.gen_range(-10.0..10.0));
+        let camera = PinholeCamera {
+            k1: -0.12,
+            k2: 0.02,
+            ..PinholeCamera::centred(500.0, 256, 256)
+        };
+        let pose = Rigid::from_euler(-0.2, 0.5, 0.1, Vector3::new(-3.0, 2.0, 520.0));
+        // targets scattered so that some landmarks fall outside delta and get IRLS weights < 1
+        let targets: Vec<Vector2<f64>> = (0..n)
+            .map(|_| Vector2::new(rng.gen_range(60.0..200.0), rng.gen_range(60.0..200.0)))
+            .collect();
+        let frame = LinearFrame {
+            base: &base,
+            basis: &basis,
+            pose,
+            camera,
+            targets: &targets,
+        };
+        let bounds = CoefficientBox::new(vec![-1.0, -0.5, 0.0, -2.0], vec![1.0, 0.5, 1.0, 1.0]).unwrap();
+        let prior = CoefficientPrior {
+            mean: vec![0.1, 0.0, 0.5, -0.5],
+            weights: vec![3.0, 0.5, 1.0, 2.0],
+        };
+        let delta = 40.0;
+        let problem = JointProblem {
+            frame: &frame,
+            bounds: &bounds,
+            delta,
+            prior: Some(&prior),
+        };
+        let cvals = [0.3, -0.2, 0.7, 0.4];
+        let x = bounds.free(&cvals);
+        let ne = problem.normal_equations(&(pose, x.clone())).unwrap();
+
+        // the explicit 2n x (6 + k) Jacobian, then J^T W J and J^T W r
+        let frames = [LinearFrame { pose, ..frame }];
+        let coeff = CoefficientProblem {
+            frames: &frames,
+            bounds: &bounds,
+            delta,
+            prior: None,
+        };
+        let (r, jc) = coeff.residuals_and_jacobian(&cvals).unwrap();
+        let points: Vec<Vector3<f64>> = (0..n).map(|j| frame.point(j, &cvals)).collect();
+        let pp = PoseProblem {
+            points: &points,
+            targets: &targets,
+            camera: &camera,
+            delta,
+        };
+        let slopes = bounds.slopes(&x);
+        let mut jac = DMatrix::zeros(2 * n, 6 + k);
+        let mut w = DMatrix::zeros(2 * n, 2 * n);
+        let mut n_down = 0;
+        for j in 0..n {
+            let (_, jp) = pp.landmark_jacobian(&pose, j).unwrap();
+            let wj = huber_weight((r[2 * j]).hypot(r[2 * j + 1]), delta);
+            n_down += usize::from(wj < 1.0);
+            for row in 0..2 {
+                w[(2 * j + row, 2 * j + row)] = wj;
+                for col in 0..6 {
+                    jac[(2 * j + row, col)] = jp[(row, col)];
+                }
+                for col in 0..k {
+                    jac[(2 * j + row, 6 + col)] = jc[(2 * j + row, col)] * slopes[col];
+                }
+            }
+        }
+        assert!(n_down > 0 && n_down < n, "{n_down} landmarks down-weighted");
+        let mut h = jac.transpose() * &w * &jac;
+        let mut g = jac.transpose() * &w * &r;
+        for i in 0..k {
+            h[(6 + i, 6 + i)] += prior.weights[i] * slopes[i] * slopes[i];
+            g[6 + i] += prior.weights[i] * (cvals[i] - prior.mean[i]) * slopes[i];
+        }
+        assert!((&ne.hessian - &h).amax() < 1e-10 * h.amax(), "{} vs {h}", ne.hessian);
+        assert!((&ne.gradient - &g).amax() < 1e-10 * (1.0 + g.amax()));
+        assert!((ne.cost - problem.cost(&(pose, x))).abs() < 1e-9 * ne.cost);
     }
 }

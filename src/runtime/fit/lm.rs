@@ -77,6 +77,61 @@ pub fn gauss_newton(jac: &DMatrix<f64>, r: &DVector<f64>) -> (DMatrix<f64>, DVec
     (h, g)
 }
 
+/// Upper-triangle accumulator of `H = sum_j A_j^T A_j`, `g = sum_j A_j^T r_j` over 2-row
+/// landmark blocks `A_j` (already scaled by the square root of the IRLS weight), so the normal
+/// equations are formed without the `2n x p` Jacobian.
+pub struct NormalAccumulator {
+    n: usize,
+    /// Row-major `n x n`; only `j >= i` is written until [`NormalAccumulator::finish`].
+    h: Vec<f64>,
+    g: Vec<f64>,
+}
+
+impl NormalAccumulator {
+    pub fn new(n: usize) -> Self {
+        NormalAccumulator {
+            n,
+            h: vec![0.0; n * n],
+            g: vec![0.0; n],
+        }
+    }
+
+    /// `H += a a^T + b b^T`, `g += a ra + b rb`: one landmark's two Jacobian rows and residuals.
+    pub fn add_rows(&mut self, a: &[f64], b: &[f64], ra: f64, rb: f64) {
+        let n = self.n;
+        for i in 0..n {
+            let (ai, bi) = (a[i], b[i]);
+            self.g[i] += ai * ra + bi * rb;
+            if ai == 0.0 && bi == 0.0 {
+                continue;
+            }
+            let row = &mut self.h[i * n + i..(i + 1) * n];
+            for ((h, x), y) in row.iter_mut().zip(&a[i..]).zip(&b[i..]) {
+                *h += ai * x + bi * y;
+            }
+        }
+    }
+
+    /// Adds `v` to `H[i][i]` and `d` to `g[i]` (a quadratic prior on one variable).
+    pub fn add_diagonal(&mut self, i: usize, v: f64, d: f64) {
+        self.h[i * self.n + i] += v;
+        self.g[i] += d;
+    }
+
+    /// The symmetric `H` and `g`.
+    pub fn finish(self) -> (DMatrix<f64>, DVector<f64>) {
+        let n = self.n;
+        let h = DMatrix::from_fn(n, n, |i, j| {
+            if j >= i {
+                self.h[i * n + j]
+            } else {
+                self.h[j * n + i]
+            }
+        });
+        (h, DVector::from_vec(self.g))
+    }
+}
+
 /// Minimise `problem` from `init`; every accepted step lowers the cost.
 pub fn minimise<P: LeastSquares>(
     problem: &P,
@@ -136,16 +191,17 @@ pub fn minimise<P: LeastSquares>(
         };
         iterations += 1;
         let decrease = (normal.cost - cost) / normal.cost.max(1e-300);
-        state = candidate;
-        normal = problem.normal_equations(&state)?;
         if decrease < settings.tolerance {
+            // no linearisation at the final state: nothing would use it
             return Ok(LmOutcome {
-                state,
-                cost: normal.cost,
+                state: candidate,
+                cost,
                 iterations,
                 converged: true,
             });
         }
+        state = candidate;
+        normal = problem.normal_equations(&state)?;
     }
     Ok(LmOutcome {
         state,
@@ -189,6 +245,27 @@ mod tests {
         let (h, g) = gauss_newton(&j, &r);
         assert!((h - j.transpose() * &j).amax() < 1e-12);
         assert!((g - j.transpose() * &r).amax() < 1e-12);
+    }
+
+    #[test]
+    fn accumulated_normal_equations_match_the_explicit_products() {
+        let j = DMatrix::from_fn(14, 5, |r, c| ((r * 5 + c * 7) % 13) as f64 - 6.0 + 0.1 * c as f64);
+        let r = DVector::from_fn(14, |i, _| (1.3 * i as f64).cos());
+        let mut acc = NormalAccumulator::new(5);
+        for l in 0..7 {
+            let a: Vec<f64> = j.row(2 * l).iter().copied().collect();
+            let b: Vec<f64> = j.row(2 * l + 1).iter().copied().collect();
+            acc.add_rows(&a, &b, r[2 * l], r[2 * l + 1]);
+        }
+        acc.add_diagonal(2, 0.5, -0.25);
+        let (h, g) = acc.finish();
+        let mut h_ref = j.transpose() * &j;
+        h_ref[(2, 2)] += 0.5;
+        let mut g_ref = j.transpose() * &r;
+        g_ref[2] -= 0.25;
+        assert!((&h - &h_ref).amax() < 1e-12 * h_ref.amax(), "{h} vs {h_ref}");
+        assert!((g - g_ref).amax() < 1e-12 * (1.0 + h_ref.amax()));
+        assert_eq!(h, h.transpose());
     }
 
     #[test]

@@ -6,7 +6,7 @@ use super::huber::{huber_loss, huber_weight};
 use super::lm::{minimise, LeastSquares, LmOutcome, LmSettings, Normal};
 use super::rigid::{skew, Rigid};
 use crate::{Error, Result};
-use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix2x6, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix2x6, Matrix6, Vector2, Vector3, Vector6};
 
 /// The pose problem on fixed 3D points: residual `project(R X_j + t) - L_j` per landmark.
 pub struct PoseProblem<'a> {
@@ -35,8 +35,9 @@ impl LeastSquares for PoseProblem<'_> {
     type State = Rigid;
 
     fn normal_equations(&self, pose: &Rigid) -> Result<Normal> {
-        let mut hessian = DMatrix::zeros(6, 6);
-        let mut gradient = DVector::zeros(6);
+        // fixed-size accumulation: the 6x6 system stays on the stack
+        let mut hessian = Matrix6::zeros();
+        let mut gradient = Vector6::zeros();
         let mut cost = 0.0;
         for j in 0..self.points.len() {
             let (r, jac) = self.landmark_jacobian(pose, j).ok_or_else(|| {
@@ -45,13 +46,14 @@ impl LeastSquares for PoseProblem<'_> {
             let a = r.norm();
             cost += huber_loss(a, self.delta);
             let w = huber_weight(a, self.delta);
-            hessian += (jac.transpose() * jac) * w;
-            gradient += (jac.transpose() * r) * w;
+            let jw = jac * w;
+            hessian += jw.transpose() * jac;
+            gradient += jw.transpose() * r;
         }
         Ok(Normal {
             cost,
-            hessian,
-            gradient,
+            hessian: DMatrix::from_column_slice(6, 6, hessian.as_slice()),
+            gradient: DVector::from_column_slice(gradient.as_slice()),
         })
     }
 
