@@ -39,7 +39,14 @@ pub fn convex_hull(points: &[[f32; 2]]) -> Vec<usize> {
         .filter(|&i| points[i][0].is_finite() && points[i][1].is_finite())
         .collect();
     let p = |i: usize| [points[i][0] as f64, points[i][1] as f64];
-    idx.sort_by(|&a, &b| p(a).partial_cmp(&p(b)).unwrap_or(std::cmp::Ordering::Equal));
+    // Finite values only, so the order is total; an unstable sort can only swap identical
+    // points, which dedup then merges (the fitter calls this at every re-association, and the
+    // stable sort through f64 pairs was a tenth of a frame fit).
+    let key = |a: f32, b: f32| a.partial_cmp(&b).unwrap_or(std::cmp::Ordering::Equal);
+    idx.sort_unstable_by(|&a, &b| {
+        let (pa, pb) = (points[a], points[b]);
+        key(pa[0], pb[0]).then(key(pa[1], pb[1]))
+    });
     idx.dedup_by(|a, b| p(*a) == p(*b));
     if idx.len() < 3 {
         return idx;
@@ -70,8 +77,18 @@ fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }
 
+/// The first of the closest points (each distance computed once: this scan over all
+/// candidates runs for every contour sample).
 fn nearest(points: &[[f32; 2]], among: impl Iterator<Item = usize>, q: [f32; 2]) -> Option<usize> {
-    among.min_by(|&a, &b| dist2(points[a], q).total_cmp(&dist2(points[b], q)))
+    let mut best: Option<(usize, f32)> = None;
+    for i in among {
+        let d = dist2(points[i], q);
+        match best {
+            Some((_, bd)) if !d.total_cmp(&bd).is_lt() => {}
+            _ => best = Some((i, d)),
+        }
+    }
+    best.map(|(i, _)| i)
 }
 
 /// The `n` contour vertices for the current projection (Fig. 4.1). Returns an empty vector

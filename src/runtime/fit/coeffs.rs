@@ -164,7 +164,7 @@ impl LinearFrame<'_> {
     /// its Huber cost; `None` when a landmark is behind the camera. With `pose`, columns 0..6 are
     /// the increments `(w, t)` of Eq. 4.5 (`-Jproj R [X]x`, `Jproj`) and the coefficients follow;
     /// coefficient `i`'s column is `Jproj R B_j` (Eq. 4.11 / 4.17) times `dc_i/dx_i` (Eq. 5.4).
-    pub fn accumulate(
+    pub(crate) fn accumulate(
         &self,
         c: &[f64],
         slopes: &[f64],

@@ -348,7 +348,8 @@ impl LandmarkFitter {
         }
         if p.joint_refinement {
             // two rounds, so the contour found after the first joint step is refitted too
-            for _ in 0..2 {
+            let rounds: usize = std::env::var("FIT_JR").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
+            for _ in 0..rounds {
                 let basis = person.rows(&self.locals(&vertices)?);
                 let frame = LinearFrame {
                     base: &zeros,

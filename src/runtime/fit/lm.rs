@@ -4,6 +4,8 @@
 //! acceptance test uses the Huber cost itself.
 
 use crate::{Error, Result};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector};
 
 /// Iteration limits and tolerances of one LM solve.
@@ -77,58 +79,78 @@ pub fn gauss_newton(jac: &DMatrix<f64>, r: &DVector<f64>) -> (DMatrix<f64>, DVec
     (h, g)
 }
 
-/// Upper-triangle accumulator of `H = sum_j A_j^T A_j`, `g = sum_j A_j^T r_j` over 2-row
-/// landmark blocks `A_j` (already scaled by the square root of the IRLS weight), so the normal
-/// equations are formed without the `2n x p` Jacobian.
-pub struct NormalAccumulator {
+/// Collects the 2-row landmark blocks `A_j` of the weighted Jacobian (already scaled by the
+/// square root of the IRLS weight) and their residuals, then forms `H = sum_j A_j^T A_j`,
+/// `g = sum_j A_j^T r_j` in one product. The rows are gathered row-major, i.e. `J^T` column-major,
+/// so faer's SIMD kernel (dispatched at run time; the build targets baseline x86-64) does the
+/// `p x 2n x p` product: per-landmark rank-2 updates in plain Rust ran at a quarter of its speed.
+pub(crate) struct NormalAccumulator {
     n: usize,
-    /// Row-major `n x n`; only `j >= i` is written until [`NormalAccumulator::finish`].
-    h: Vec<f64>,
-    g: Vec<f64>,
+    rows: Vec<f64>,
+    residuals: Vec<f64>,
+    diagonal: Vec<(usize, f64, f64)>,
 }
 
 impl NormalAccumulator {
     pub fn new(n: usize) -> Self {
         NormalAccumulator {
             n,
-            h: vec![0.0; n * n],
-            g: vec![0.0; n],
+            rows: Vec::with_capacity(n * 160),
+            residuals: Vec::with_capacity(160),
+            diagonal: Vec::new(),
         }
     }
 
-    /// `H += a a^T + b b^T`, `g += a ra + b rb`: one landmark's two Jacobian rows and residuals.
+    /// One landmark's two Jacobian rows `a`, `b` (length `n`) and residuals `ra`, `rb`.
     pub fn add_rows(&mut self, a: &[f64], b: &[f64], ra: f64, rb: f64) {
-        let n = self.n;
-        for i in 0..n {
-            let (ai, bi) = (a[i], b[i]);
-            self.g[i] += ai * ra + bi * rb;
-            if ai == 0.0 && bi == 0.0 {
-                continue;
-            }
-            let row = &mut self.h[i * n + i..(i + 1) * n];
-            for ((h, x), y) in row.iter_mut().zip(&a[i..]).zip(&b[i..]) {
-                *h += ai * x + bi * y;
-            }
-        }
+        debug_assert!(a.len() == self.n && b.len() == self.n, "Jacobian rows of length n");
+        self.rows.extend_from_slice(&a[..self.n]);
+        self.rows.extend_from_slice(&b[..self.n]);
+        self.residuals.push(ra);
+        self.residuals.push(rb);
     }
 
     /// Adds `v` to `H[i][i]` and `d` to `g[i]` (a quadratic prior on one variable).
     pub fn add_diagonal(&mut self, i: usize, v: f64, d: f64) {
-        self.h[i * self.n + i] += v;
-        self.g[i] += d;
+        self.diagonal.push((i, v, d));
     }
 
     /// The symmetric `H` and `g`.
     pub fn finish(self) -> (DMatrix<f64>, DVector<f64>) {
-        let n = self.n;
-        let h = DMatrix::from_fn(n, n, |i, j| {
-            if j >= i {
-                self.h[i * n + j]
-            } else {
-                self.h[j * n + i]
+        let (n, m) = (self.n, self.residuals.len());
+        let mut h = DMatrix::zeros(n, n);
+        let mut g = DVector::zeros(n);
+        if m > 0 && n > 0 {
+            let jt = MatRef::from_column_major_slice(&self.rows, n, m);
+            let r = MatRef::from_column_major_slice(&self.residuals, m, 1);
+            matmul(
+                MatMut::from_column_major_slice_mut(h.as_mut_slice(), n, n),
+                Accum::Replace,
+                jt,
+                jt.transpose(),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                MatMut::from_column_major_slice_mut(g.as_mut_slice(), n, 1),
+                Accum::Replace,
+                jt,
+                r,
+                1.0,
+                Par::Seq,
+            );
+            // exactly symmetric, whatever order the kernel summed the two triangles in
+            for i in 0..n {
+                for j in i + 1..n {
+                    h[(j, i)] = h[(i, j)];
+                }
             }
-        });
-        (h, DVector::from_vec(self.g))
+        }
+        for (i, v, d) in self.diagonal {
+            h[(i, i)] += v;
+            g[i] += d;
+        }
+        (h, g)
     }
 }
 

@@ -149,7 +149,6 @@ impl FitParams {
             ("max_iterations", self.max_iterations),
             ("expression_iterations", self.expression_iterations),
             ("identity_iterations", self.identity_iterations),
-            ("n_alternations", self.n_alternations),
             ("max_identity_frames", self.max_identity_frames),
         ] {
             if v == 0 {
