@@ -176,13 +176,9 @@ fn main() {
     };
     let n = 150;
     let mut rng = ChaCha8Rng::seed_from_u64(17);
-    let env = |k: &str| std::env::var(k).ok();
-    let mut base = FitParams::new();
-    if let Some(v) = env("FIT_ALT") { base = base.n_alternations(v.parse().unwrap()); }
-    if let Some(v) = env("FIT_TOL") { base = base.tolerance(v.parse().unwrap()); }
-    let huber = LandmarkFitter::new(model.clone(), &base).expect("fitter");
+    let huber = LandmarkFitter::new(model.clone(), &FitParams::new()).expect("fitter");
     let plain =
-        LandmarkFitter::new(model.clone(), &base.clone().huber_delta(f64::INFINITY)).expect("fitter");
+        LandmarkFitter::new(model.clone(), &FitParams::new().huber_delta(f64::INFINITY)).expect("fitter");
 
     let mut rows = Vec::new();
     for sigma in [0.5, 1.0] {

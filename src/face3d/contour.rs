@@ -35,19 +35,31 @@ fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 /// Convex hull (Andrew's monotone chain) as indices into `points`, counter-clockwise in a
 /// y-up frame (clockwise on screen), collinear points dropped. Non-finite points are ignored.
 pub fn convex_hull(points: &[[f32; 2]]) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..points.len())
+    // Sorted on packed order-preserving integer keys (x major, y minor): a contiguous sort
+    // without indirection, since the fitter builds this hull at every re-association and the
+    // comparison sort through the points was a tenth of a frame fit. Equal keys are equal points
+    // (-0 and +0 are merged first), which dedup then merges as before.
+    let order_key = |v: f32| {
+        let b = (v + 0.0).to_bits();
+        if b >> 31 == 1 {
+            !b
+        } else {
+            b | 1 << 31
+        }
+    };
+    let mut keyed: Vec<(u64, usize)> = (0..points.len())
         .filter(|&i| points[i][0].is_finite() && points[i][1].is_finite())
+        .map(|i| {
+            (
+                (u64::from(order_key(points[i][0])) << 32) | u64::from(order_key(points[i][1])),
+                i,
+            )
+        })
         .collect();
+    keyed.sort_unstable();
+    keyed.dedup_by_key(|k| k.0);
+    let idx: Vec<usize> = keyed.into_iter().map(|k| k.1).collect();
     let p = |i: usize| [points[i][0] as f64, points[i][1] as f64];
-    // Finite values only, so the order is total; an unstable sort can only swap identical
-    // points, which dedup then merges (the fitter calls this at every re-association, and the
-    // stable sort through f64 pairs was a tenth of a frame fit).
-    let key = |a: f32, b: f32| a.partial_cmp(&b).unwrap_or(std::cmp::Ordering::Equal);
-    idx.sort_unstable_by(|&a, &b| {
-        let (pa, pb) = (points[a], points[b]);
-        key(pa[0], pb[0]).then(key(pa[1], pb[1]))
-    });
-    idx.dedup_by(|a, b| p(*a) == p(*b));
     if idx.len() < 3 {
         return idx;
     }

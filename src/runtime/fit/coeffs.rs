@@ -152,11 +152,11 @@ impl LinearFrame<'_> {
     /// Every landmark in model space, `base + B c`, as one matrix-vector product (the strided
     /// per-landmark sums of [`LinearFrame::point`] dominated the cost evaluations).
     pub fn points(&self, c: &[f64]) -> Vec<Vector3<f64>> {
-        let bc = self.basis * DVector::from_column_slice(c);
+        let bc = basis_times(self.basis, c);
         self.base
             .iter()
-            .enumerate()
-            .map(|(j, b)| b + Vector3::new(bc[3 * j], bc[3 * j + 1], bc[3 * j + 2]))
+            .zip(bc.chunks_exact(3))
+            .map(|(b, p)| b + Vector3::new(p[0], p[1], p[2]))
             .collect()
     }
 
@@ -204,6 +204,22 @@ impl LinearFrame<'_> {
         }
         Some(cost)
     }
+}
+
+/// `B c` for a column-major `B`, one contiguous axpy per column (nalgebra's generic product
+/// took the matrix-matrix path here); columns beyond `c` are left out.
+pub(crate) fn basis_times(basis: &DMatrix<f64>, c: &[f64]) -> Vec<f64> {
+    let rows = basis.nrows();
+    let mut out = vec![0.0; rows];
+    if rows == 0 {
+        return out;
+    }
+    for (col, ck) in basis.as_slice().chunks_exact(rows).zip(c) {
+        for (o, b) in out.iter_mut().zip(col) {
+            *o += ck * b;
+        }
+    }
+    out
 }
 
 /// A quadratic pull `sum_i weights_i / 2 (c_i - mean_i)^2` (regularises directions the landmarks

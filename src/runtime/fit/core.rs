@@ -185,7 +185,7 @@ impl PersonBlendshapes {
     /// Every kept vertex for expression `e`, as one matrix-vector product: `3l..3l+3` is local
     /// vertex `l` (contour association projects all candidates at once).
     pub fn points(&self, e: &[f64]) -> DVector<f64> {
-        &self.basis * DVector::from_column_slice(e)
+        DVector::from_vec(super::coeffs::basis_times(&self.basis, e))
     }
 
     /// The rows of the listed local vertices, stacked (the landmark basis of one association).

@@ -18,6 +18,11 @@ use crate::{Error, Result, Shape};
 use nalgebra::{Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
 
+/// Joint pose + expression solves at most, each after a contour re-association; the loop ends
+/// early once the association no longer changes (two rounds left it changing on about one
+/// large-pose frame in ten).
+const JOINT_ROUNDS: usize = 4;
+
 /// The fitted parameters of one frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitResult {
@@ -313,7 +318,8 @@ impl LandmarkFitter {
         } else {
             self.frontal_vertices.clone()
         };
-        let mut converged = false;
+        // without alternation or joint rounds, the final pose step alone decides
+        let mut converged = true;
         let zeros = vec![Vector3::zeros(); targets.len()];
         for _ in 0..p.n_alternations {
             let pts = landmark_points(person, &e, &self.locals(&vertices)?);
@@ -347,9 +353,8 @@ impl LandmarkFitter {
             }
         }
         if p.joint_refinement {
-            // two rounds, so the contour found after the first joint step is refitted too
-            let rounds: usize = std::env::var("FIT_JR").ok().and_then(|v| v.parse().ok()).unwrap_or(2);
-            for _ in 0..rounds {
+            // refit until the contour found after a joint step is the one it was fitted with
+            for _ in 0..JOINT_ROUNDS {
                 let basis = person.rows(&self.locals(&vertices)?);
                 let frame = LinearFrame {
                     base: &zeros,

@@ -24,9 +24,12 @@ pub struct FitParams {
     /// One `[lower, upper]` for every expression coefficient; `None` takes the model's
     /// per-knob range over its training expressions (Sec. 5.2.1).
     pub expression_bounds: Option<[f64; 2]>,
-    /// Pose / expression alternations per frame.
+    /// Pose / expression alternations per frame before the joint refinement; 0 (the default)
+    /// goes from the cold-start stage straight to the joint solves, which reach the same
+    /// accuracy in a third of the LM steps (docs/fitting.md).
     pub n_alternations: usize,
-    /// After the alternation, refine pose and expression jointly (Sec. 5.2.1).
+    /// After the alternation, refine pose and expression jointly (Sec. 5.2.1), re-associating
+    /// the contour between rounds until it is stable (at most 4 rounds).
     pub joint_refinement: bool,
     /// Re-associate contour landmarks to the silhouette at every outer iteration.
     pub contour_reassociation: bool,
@@ -57,7 +60,7 @@ impl Default for FitParams {
             tolerance: 1e-6,
             lm_lambda0: 1e-3,
             expression_bounds: None,
-            n_alternations: 3,
+            n_alternations: 0,
             joint_refinement: true,
             contour_reassociation: true,
             identity_rounds: 3,
@@ -106,7 +109,7 @@ impl FitParams {
         self
     }
 
-    /// Pose / expression alternations.
+    /// Pose / expression alternations (0 allowed: cold start, then joint solves only).
     pub fn n_alternations(mut self, v: usize) -> Self {
         self.n_alternations = v;
         self
