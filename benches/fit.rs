@@ -41,14 +41,19 @@ fn bench_fit(c: &mut Criterion) {
     let fitter = LandmarkFitter::new(model, &FitParams::new()).expect("fitter");
     let n = fitter.n_landmarks();
 
-    if let Some(loops) = std::env::var("FIT_CPU_LOOPS").ok().and_then(|v| v.parse::<usize>().ok()) {
+    if let Some(loops) = std::env::var("FIT_CPU_LOOPS")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+    {
         // CPU time instead of wall time: on a shared machine preemption inflates criterion's
         // wall-clock samples, the process's own user + system time is what the fit costs
         let person = fitter.core().person(&u);
         let cpu_ms = || -> f64 {
             let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
             let f: Vec<&str> = stat.rsplit(')').next().unwrap_or("").split_whitespace().collect();
-            let ticks: f64 = f.get(11..13).map_or(0.0, |t| t.iter().filter_map(|v| v.parse::<f64>().ok()).sum());
+            let ticks: f64 = f
+                .get(11..13)
+                .map_or(0.0, |t| t.iter().filter_map(|v| v.parse::<f64>().ok()).sum());
             ticks * 10.0
         };
         let t0 = cpu_ms();

@@ -174,11 +174,14 @@ impl LinearFrame<'_> {
     ) -> Option<f64> {
         let k = c.len();
         let off = if pose { 6 } else { 0 };
+        let n = off + k;
         let rows = self.basis.nrows();
-        let data = self.basis.as_slice();
-        let (mut a, mut b) = (vec![0.0; off + k], vec![0.0; off + k]);
+        let points = self.points(c);
+        let (jac, res) = acc.push_rows(2 * points.len());
+        // per landmark: the weighted 2x3 `sqrt(w) Jproj R` and the pose columns
+        let mut ms = Vec::with_capacity(points.len());
         let mut cost = 0.0;
-        for (j, p) in self.points(c).iter().enumerate() {
+        for (j, p) in points.iter().enumerate() {
             let (pixel, jp) = self.camera.project_with_jacobian(&self.pose.apply(p))?;
             let r = pixel - self.targets[j];
             let dist = r.norm();
@@ -188,6 +191,7 @@ impl LinearFrame<'_> {
             let m = jps * self.pose.rotation;
             if pose {
                 let d_rot = -(m * skew(p));
+                let (a, b) = jac[2 * j * n..(2 * j + 2) * n].split_at_mut(n);
                 for q in 0..3 {
                     a[q] = d_rot[(0, q)];
                     b[q] = d_rot[(1, q)];
@@ -195,12 +199,20 @@ impl LinearFrame<'_> {
                     b[3 + q] = jps[(1, q)];
                 }
             }
-            for (col, s) in slopes.iter().enumerate() {
-                let bj = &data[col * rows + 3 * j..col * rows + 3 * j + 3];
-                a[off + col] = s * (m[(0, 0)] * bj[0] + m[(0, 1)] * bj[1] + m[(0, 2)] * bj[2]);
-                b[off + col] = s * (m[(1, 0)] * bj[0] + m[(1, 1)] * bj[1] + m[(1, 2)] * bj[2]);
+            res[2 * j] = sw * r.x;
+            res[2 * j + 1] = sw * r.y;
+            ms.push(m);
+        }
+        if rows > 0 {
+            // coefficient columns: each basis column read once, contiguously
+            for (col, (bcol, s)) in self.basis.as_slice().chunks_exact(rows).zip(slopes).enumerate() {
+                for (j, (m, bj)) in ms.iter().zip(bcol.chunks_exact(3)).enumerate() {
+                    let x = s * (m[(0, 0)] * bj[0] + m[(0, 1)] * bj[1] + m[(0, 2)] * bj[2]);
+                    let y = s * (m[(1, 0)] * bj[0] + m[(1, 1)] * bj[1] + m[(1, 2)] * bj[2]);
+                    jac[2 * j * n + off + col] = x;
+                    jac[(2 * j + 1) * n + off + col] = y;
+                }
             }
-            acc.add_rows(&a, &b, sw * r.x, sw * r.y);
         }
         Some(cost)
     }

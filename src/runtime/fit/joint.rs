@@ -44,7 +44,9 @@ impl LeastSquares for JointProblem<'_> {
         let mut cost = self
             .frame_at(*pose)
             .accumulate(&c, &slopes, self.delta, true, &mut acc)
-            .ok_or_else(|| Error::numerical("pose and expression fit", "a landmark lies behind the camera"))?;
+            .ok_or_else(|| {
+                Error::numerical("pose and expression fit", "a landmark lies behind the camera")
+            })?;
         if let Some(p) = self.prior {
             for i in 0..k {
                 cost += 0.5 * p.weights[i] * (c[i] - p.mean[i]).powi(2);
@@ -259,7 +261,11 @@ mod tests {
             h[(6 + i, 6 + i)] += prior.weights[i] * slopes[i] * slopes[i];
             g[6 + i] += prior.weights[i] * (cvals[i] - prior.mean[i]) * slopes[i];
         }
-        assert!((&ne.hessian - &h).amax() < 1e-10 * h.amax(), "{} vs {h}", ne.hessian);
+        assert!(
+            (&ne.hessian - &h).amax() < 1e-10 * h.amax(),
+            "{} vs {h}",
+            ne.hessian
+        );
         assert!((&ne.gradient - &g).amax() < 1e-10 * (1.0 + g.amax()));
         assert!((ne.cost - problem.cost(&(pose, x))).abs() < 1e-9 * ne.cost);
     }

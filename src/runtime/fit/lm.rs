@@ -102,12 +102,25 @@ impl NormalAccumulator {
     }
 
     /// One landmark's two Jacobian rows `a`, `b` (length `n`) and residuals `ra`, `rb`.
+    #[cfg(test)]
     pub fn add_rows(&mut self, a: &[f64], b: &[f64], ra: f64, rb: f64) {
-        debug_assert!(a.len() == self.n && b.len() == self.n, "Jacobian rows of length n");
+        debug_assert!(
+            a.len() == self.n && b.len() == self.n,
+            "Jacobian rows of length n"
+        );
         self.rows.extend_from_slice(&a[..self.n]);
         self.rows.extend_from_slice(&b[..self.n]);
         self.residuals.push(ra);
         self.residuals.push(rb);
+    }
+
+    /// `m` new zeroed Jacobian rows (row-major, `n` each) and their residuals, to be filled in
+    /// place.
+    pub fn push_rows(&mut self, m: usize) -> (&mut [f64], &mut [f64]) {
+        let (r0, e0) = (self.rows.len(), self.residuals.len());
+        self.rows.resize(r0 + m * self.n, 0.0);
+        self.residuals.resize(e0 + m, 0.0);
+        (&mut self.rows[r0..], &mut self.residuals[e0..])
     }
 
     /// Adds `v` to `H[i][i]` and `d` to `g[i]` (a quadratic prior on one variable).
