@@ -18,10 +18,11 @@ use crate::{Error, Result, Shape};
 use nalgebra::{Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
 
-/// Joint pose + expression solves at most, each after a contour re-association; the loop ends
-/// early once the association no longer changes (two rounds left it changing on about one
-/// large-pose frame in ten).
-const JOINT_ROUNDS: usize = 4;
+/// Joint pose + expression solves at most, each followed by a contour re-association; the loop
+/// ends early once the association no longer changes. With one alternation before them, a third
+/// round settles the contour that the second still moved at large yaw; more rounds chased the
+/// contour of outlier-heavy frames and cost accuracy (docs/fitting.md).
+const JOINT_ROUNDS: usize = 3;
 
 /// The fitted parameters of one frame.
 #[derive(Clone, Debug, PartialEq)]

@@ -24,12 +24,12 @@ pub struct FitParams {
     /// One `[lower, upper]` for every expression coefficient; `None` takes the model's
     /// per-knob range over its training expressions (Sec. 5.2.1).
     pub expression_bounds: Option<[f64; 2]>,
-    /// Pose / expression alternations per frame before the joint refinement; 0 (the default)
-    /// goes from the cold-start stage straight to the joint solves, which reach the same
-    /// accuracy in a third of the LM steps (docs/fitting.md).
+    /// Pose / expression alternations per frame before the joint refinement (default 1; 0 goes
+    /// from the cold-start stage straight to the joint solves, faster but less robust to outlier
+    /// landmarks, docs/fitting.md).
     pub n_alternations: usize,
     /// After the alternation, refine pose and expression jointly (Sec. 5.2.1), re-associating
-    /// the contour between rounds until it is stable (at most 4 rounds).
+    /// the contour between rounds until it is stable (at most 3 rounds).
     pub joint_refinement: bool,
     /// Re-associate contour landmarks to the silhouette at every outer iteration.
     pub contour_reassociation: bool,
@@ -60,7 +60,7 @@ impl Default for FitParams {
             tolerance: 1e-6,
             lm_lambda0: 1e-3,
             expression_bounds: None,
-            n_alternations: 0,
+            n_alternations: 1,
             joint_refinement: true,
             contour_reassociation: true,
             identity_rounds: 3,
