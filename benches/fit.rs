@@ -1,6 +1,8 @@
 //! Pose plus expression fitting speed for 68 landmarks (one frame, one core).
 //!
 //! `cargo bench --bench fit`; report the median of `fit_frame/pose+expression/68`.
+//! `FIT_CPU_LOOPS=N cargo bench --bench fit` instead prints the CPU time per default fit over
+//! `N` fits (steadier than criterion's wall time when other jobs share the cores).
 
 #[path = "../tests/fit_support/mod.rs"]
 mod fit_support;
