@@ -35,12 +35,31 @@ fn cross(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 /// Convex hull (Andrew's monotone chain) as indices into `points`, counter-clockwise in a
 /// y-up frame (clockwise on screen), collinear points dropped. Non-finite points are ignored.
 pub fn convex_hull(points: &[[f32; 2]]) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..points.len())
+    // Sorted on packed order-preserving integer keys (x major, y minor): a contiguous sort
+    // without indirection, since the fitter builds this hull at every re-association and the
+    // comparison sort through the points was a tenth of a frame fit. Equal keys are equal points
+    // (-0 and +0 are merged first), which dedup then merges as before.
+    let order_key = |v: f32| {
+        let b = (v + 0.0).to_bits();
+        if b >> 31 == 1 {
+            !b
+        } else {
+            b | 1 << 31
+        }
+    };
+    let mut keyed: Vec<(u64, usize)> = (0..points.len())
         .filter(|&i| points[i][0].is_finite() && points[i][1].is_finite())
+        .map(|i| {
+            (
+                (u64::from(order_key(points[i][0])) << 32) | u64::from(order_key(points[i][1])),
+                i,
+            )
+        })
         .collect();
+    keyed.sort_unstable();
+    keyed.dedup_by_key(|k| k.0);
+    let idx: Vec<usize> = keyed.into_iter().map(|k| k.1).collect();
     let p = |i: usize| [points[i][0] as f64, points[i][1] as f64];
-    idx.sort_by(|&a, &b| p(a).partial_cmp(&p(b)).unwrap_or(std::cmp::Ordering::Equal));
-    idx.dedup_by(|a, b| p(*a) == p(*b));
     if idx.len() < 3 {
         return idx;
     }
@@ -70,8 +89,18 @@ fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }
 
+/// The first of the closest points (each distance computed once: this scan over all
+/// candidates runs for every contour sample).
 fn nearest(points: &[[f32; 2]], among: impl Iterator<Item = usize>, q: [f32; 2]) -> Option<usize> {
-    among.min_by(|&a, &b| dist2(points[a], q).total_cmp(&dist2(points[b], q)))
+    let mut best: Option<(usize, f32)> = None;
+    for i in among {
+        let d = dist2(points[i], q);
+        match best {
+            Some((_, bd)) if !d.total_cmp(&bd).is_lt() => {}
+            _ => best = Some((i, d)),
+        }
+    }
+    best.map(|(i, _)| i)
 }
 
 /// The `n` contour vertices for the current projection (Fig. 4.1). Returns an empty vector

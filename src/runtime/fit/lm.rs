@@ -4,6 +4,8 @@
 //! acceptance test uses the Huber cost itself.
 
 use crate::{Error, Result};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 use nalgebra::{DMatrix, DVector};
 
 /// Iteration limits and tolerances of one LM solve.
@@ -77,6 +79,94 @@ pub fn gauss_newton(jac: &DMatrix<f64>, r: &DVector<f64>) -> (DMatrix<f64>, DVec
     (h, g)
 }
 
+/// Collects the 2-row landmark blocks `A_j` of the weighted Jacobian (already scaled by the
+/// square root of the IRLS weight) and their residuals, then forms `H = sum_j A_j^T A_j`,
+/// `g = sum_j A_j^T r_j` in one product. The rows are gathered row-major, i.e. `J^T` column-major,
+/// so faer's SIMD kernel (dispatched at run time; the build targets baseline x86-64) does the
+/// `p x 2n x p` product: per-landmark rank-2 updates in plain Rust ran at a quarter of its speed.
+pub(crate) struct NormalAccumulator {
+    n: usize,
+    rows: Vec<f64>,
+    residuals: Vec<f64>,
+    diagonal: Vec<(usize, f64, f64)>,
+}
+
+impl NormalAccumulator {
+    pub fn new(n: usize) -> Self {
+        NormalAccumulator {
+            n,
+            rows: Vec::with_capacity(n * 160),
+            residuals: Vec::with_capacity(160),
+            diagonal: Vec::new(),
+        }
+    }
+
+    /// One landmark's two Jacobian rows `a`, `b` (length `n`) and residuals `ra`, `rb`.
+    #[cfg(test)]
+    pub fn add_rows(&mut self, a: &[f64], b: &[f64], ra: f64, rb: f64) {
+        debug_assert!(
+            a.len() == self.n && b.len() == self.n,
+            "Jacobian rows of length n"
+        );
+        self.rows.extend_from_slice(&a[..self.n]);
+        self.rows.extend_from_slice(&b[..self.n]);
+        self.residuals.push(ra);
+        self.residuals.push(rb);
+    }
+
+    /// `m` new zeroed Jacobian rows (row-major, `n` each) and their residuals, to be filled in
+    /// place.
+    pub fn push_rows(&mut self, m: usize) -> (&mut [f64], &mut [f64]) {
+        let (r0, e0) = (self.rows.len(), self.residuals.len());
+        self.rows.resize(r0 + m * self.n, 0.0);
+        self.residuals.resize(e0 + m, 0.0);
+        (&mut self.rows[r0..], &mut self.residuals[e0..])
+    }
+
+    /// Adds `v` to `H[i][i]` and `d` to `g[i]` (a quadratic prior on one variable).
+    pub fn add_diagonal(&mut self, i: usize, v: f64, d: f64) {
+        self.diagonal.push((i, v, d));
+    }
+
+    /// The symmetric `H` and `g`.
+    pub fn finish(self) -> (DMatrix<f64>, DVector<f64>) {
+        let (n, m) = (self.n, self.residuals.len());
+        let mut h = DMatrix::zeros(n, n);
+        let mut g = DVector::zeros(n);
+        if m > 0 && n > 0 {
+            let jt = MatRef::from_column_major_slice(&self.rows, n, m);
+            let r = MatRef::from_column_major_slice(&self.residuals, m, 1);
+            matmul(
+                MatMut::from_column_major_slice_mut(h.as_mut_slice(), n, n),
+                Accum::Replace,
+                jt,
+                jt.transpose(),
+                1.0,
+                Par::Seq,
+            );
+            matmul(
+                MatMut::from_column_major_slice_mut(g.as_mut_slice(), n, 1),
+                Accum::Replace,
+                jt,
+                r,
+                1.0,
+                Par::Seq,
+            );
+            // exactly symmetric, whatever order the kernel summed the two triangles in
+            for i in 0..n {
+                for j in i + 1..n {
+                    h[(j, i)] = h[(i, j)];
+                }
+            }
+        }
+        for (i, v, d) in self.diagonal {
+            h[(i, i)] += v;
+            g[i] += d;
+        }
+        (h, g)
+    }
+}
+
 /// Minimise `problem` from `init`; every accepted step lowers the cost.
 pub fn minimise<P: LeastSquares>(
     problem: &P,
@@ -136,16 +226,17 @@ pub fn minimise<P: LeastSquares>(
         };
         iterations += 1;
         let decrease = (normal.cost - cost) / normal.cost.max(1e-300);
-        state = candidate;
-        normal = problem.normal_equations(&state)?;
         if decrease < settings.tolerance {
+            // no linearisation at the final state: nothing would use it
             return Ok(LmOutcome {
-                state,
-                cost: normal.cost,
+                state: candidate,
+                cost,
                 iterations,
                 converged: true,
             });
         }
+        state = candidate;
+        normal = problem.normal_equations(&state)?;
     }
     Ok(LmOutcome {
         state,
@@ -189,6 +280,27 @@ mod tests {
         let (h, g) = gauss_newton(&j, &r);
         assert!((h - j.transpose() * &j).amax() < 1e-12);
         assert!((g - j.transpose() * &r).amax() < 1e-12);
+    }
+
+    #[test]
+    fn accumulated_normal_equations_match_the_explicit_products() {
+        let j = DMatrix::from_fn(14, 5, |r, c| ((r * 5 + c * 7) % 13) as f64 - 6.0 + 0.1 * c as f64);
+        let r = DVector::from_fn(14, |i, _| (1.3 * i as f64).cos());
+        let mut acc = NormalAccumulator::new(5);
+        for l in 0..7 {
+            let a: Vec<f64> = j.row(2 * l).iter().copied().collect();
+            let b: Vec<f64> = j.row(2 * l + 1).iter().copied().collect();
+            acc.add_rows(&a, &b, r[2 * l], r[2 * l + 1]);
+        }
+        acc.add_diagonal(2, 0.5, -0.25);
+        let (h, g) = acc.finish();
+        let mut h_ref = j.transpose() * &j;
+        h_ref[(2, 2)] += 0.5;
+        let mut g_ref = j.transpose() * &r;
+        g_ref[2] -= 0.25;
+        assert!((&h - &h_ref).amax() < 1e-12 * h_ref.amax(), "{h} vs {h_ref}");
+        assert!((g - g_ref).amax() < 1e-12 * (1.0 + h_ref.amax()));
+        assert_eq!(h, h.transpose());
     }
 
     #[test]

@@ -24,9 +24,12 @@ pub struct FitParams {
     /// One `[lower, upper]` for every expression coefficient; `None` takes the model's
     /// per-knob range over its training expressions (Sec. 5.2.1).
     pub expression_bounds: Option<[f64; 2]>,
-    /// Pose / expression alternations per frame.
+    /// Pose / expression alternations per frame before the joint refinement (default 1; 0 goes
+    /// from the cold-start stage straight to the joint solves, faster but less robust to outlier
+    /// landmarks, docs/fitting.md).
     pub n_alternations: usize,
-    /// After the alternation, refine pose and expression jointly (Sec. 5.2.1).
+    /// After the alternation, refine pose and expression jointly (Sec. 5.2.1), re-associating
+    /// the contour between rounds until it is stable (at most 3 rounds).
     pub joint_refinement: bool,
     /// Re-associate contour landmarks to the silhouette at every outer iteration.
     pub contour_reassociation: bool,
@@ -57,7 +60,7 @@ impl Default for FitParams {
             tolerance: 1e-6,
             lm_lambda0: 1e-3,
             expression_bounds: None,
-            n_alternations: 3,
+            n_alternations: 1,
             joint_refinement: true,
             contour_reassociation: true,
             identity_rounds: 3,
@@ -106,7 +109,7 @@ impl FitParams {
         self
     }
 
-    /// Pose / expression alternations.
+    /// Pose / expression alternations (0 allowed: cold start, then joint solves only).
     pub fn n_alternations(mut self, v: usize) -> Self {
         self.n_alternations = v;
         self
@@ -149,7 +152,6 @@ impl FitParams {
             ("max_iterations", self.max_iterations),
             ("expression_iterations", self.expression_iterations),
             ("identity_iterations", self.identity_iterations),
-            ("n_alternations", self.n_alternations),
             ("max_identity_frames", self.max_identity_frames),
         ] {
             if v == 0 {
