@@ -5,7 +5,7 @@
 
 use crate::face3d::{Blendshapes, Camera, FaceModel, Pose};
 use crate::features::{PreparedImage, ShapeIndexedHog};
-use crate::model::cascade::transform_box;
+use crate::model::cascade::{transform_box, HalfProjection};
 use crate::model::scdm::{Block, FaceParams, ScdmModel};
 use crate::shape::{BBox, Shape, Similarity2};
 use crate::{Error, Result};
@@ -45,6 +45,9 @@ pub struct ScdmDetector {
     hog: ShapeIndexedHog,
     /// `C ×2 ū` and the landmark-vertex positions of `P̄`, shared by every detection.
     mean_person: Blendshapes,
+    /// Each stage's basis kept in f16 when the file stored it so (half the bytes read per step;
+    /// the same sums as the f32 path).
+    half: Vec<Option<HalfProjection>>,
 }
 
 impl ScdmDetector {
@@ -60,10 +63,16 @@ impl ScdmDetector {
                 got: model.phi_star.len(),
             });
         }
+        let half = model
+            .stages
+            .iter()
+            .map(|st| HalfProjection::from_projection(&st.projection))
+            .collect();
         Ok(ScdmDetector {
             model,
             hog,
             mean_person,
+            half,
         })
     }
 
@@ -118,7 +127,7 @@ impl ScdmDetector {
         let mut z = vec![];
         let mut delta = vec![];
         let mut history = vec![g.shape(&p, &positions)];
-        for stage in &self.model.stages {
+        for (k, stage) in self.model.stages.iter().enumerate() {
             let maps = &stage.domains[stage.domain_of(&p)];
             for (b, map) in Block::ALL.iter().zip(maps) {
                 let shape = history.last().cloned().unwrap_or_else(|| g.shape(&p, &positions));
@@ -128,7 +137,10 @@ impl ScdmDetector {
                     .zip(&self.model.phi_star)
                     .for_each(|(v, s)| *v = s - *v);
                 z.resize(stage.projection.rows, 0.0);
-                stage.projection.apply(&phi, &mut z);
+                match &self.half[k] {
+                    Some(h) => h.apply(&phi, &mut z),
+                    None => stage.projection.apply(&phi, &mut z),
+                }
                 delta.resize(map.d_out, 0.0);
                 map.apply(&z, &mut delta);
                 b.from_canonical(&mut delta, &t);
