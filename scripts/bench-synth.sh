@@ -14,3 +14,7 @@ bin=target/release
 "$bin/faceeval" report --config configs/report-synth.toml
 "$bin/faceeval" partition --model models/gsdm-pca-synth.bin --model models/gsdm-sc-synth.bin \
   --dataset data/synth-300w --split test --out reports/synth-300w/partition
+# SCDM and the thesis Table 3.3 analogue (mesh error against GSDM-SC followed by the 3D fit).
+"$bin/facetrain" scdm --config configs/scdm-synth.toml
+"$bin/faceeval" mesh --scdm models/scdm-synth.bin --model models/gsdm-sc-synth.bin \
+  --dataset data/synth-300w --split test --out reports/scdm-synth
