@@ -325,11 +325,16 @@ impl ScdmStage {
     /// estimated it so far, is turned to image-right. GSDM must infer the domain from features;
     /// SCDM carries the pose, so the yaw sign is read off its own estimate.
     pub fn domain_of(&self, p: &FaceParams) -> usize {
-        if self.domains.len() < 2 {
-            return 0;
-        }
-        usize::from(yaw_deg(p) > 0.0)
+        yaw_domain(self.domains.len(), p)
     }
+}
+
+/// The domain of `p` among `n_domains` (1, or 2 split by the yaw sign).
+pub fn yaw_domain(n_domains: usize, p: &FaceParams) -> usize {
+    if n_domains < 2 {
+        return 0;
+    }
+    usize::from(yaw_deg(p) > 0.0)
 }
 
 /// The yaw of `p`'s rotation, degrees (`Pose::euler` convention).

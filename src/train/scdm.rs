@@ -11,7 +11,9 @@
 use crate::face3d::Pose;
 use crate::features::{HogParams, ShapeIndexedHog};
 use crate::model::cascade::{FaceCrop, LinearMap, Projection};
-use crate::model::scdm::{rotation_vector, Block, FaceParams, ScdmGeometry, ScdmModel, ScdmStage};
+use crate::model::scdm::{
+    rotation_vector, yaw_domain, Block, FaceParams, ScdmGeometry, ScdmModel, ScdmStage,
+};
 use crate::runtime::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
 use crate::scheme::LandmarkScheme;
 use crate::shape::{Shape, Similarity2};
@@ -343,15 +345,7 @@ impl ScdmTrainer {
             // Descent domains from the yaw the parameters entering the stage carry; the first
             // stage starts everyone at the mean, so it has one.
             let n_dom = if p.yaw_domains && k > 0 { 2 } else { 1 };
-            let probe = ScdmStage {
-                projection: Projection {
-                    d_in: 0,
-                    rows: 0,
-                    basis: vec![],
-                },
-                domains: vec![vec![]; n_dom],
-            };
-            let domain: Vec<usize> = params.par_iter().map(|q| probe.domain_of(q)).collect();
+            let domain: Vec<usize> = params.par_iter().map(|q| yaw_domain(n_dom, q)).collect();
             let mut domain_sizes = vec![0usize; n_dom];
             domain.iter().for_each(|&d| domain_sizes[d] += 1);
             let mut maps: Vec<Vec<LinearMap>> = vec![vec![]; n_dom];
@@ -648,6 +642,67 @@ fn perturbed_start(mean: &FaceParams, face: &CropFace, k: usize, image: usize, p
     q
 }
 
+/// The 3D ground truth in a facesynth sidecar's `params`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SyntheticTruth {
+    pub rotation: Rotation3<f32>,
+    /// Camera-space translation.
+    pub translation: [f32; 3],
+    pub identity: Vec<f32>,
+    pub expression: Vec<f32>,
+    /// The rendering camera's focal length, pixels, when recorded.
+    pub focal: Option<f32>,
+}
+
+impl SyntheticTruth {
+    /// Reads `params.{rotation (3x3 rows), translation, identity, expression, camera.fx}`;
+    /// an error names the missing or malformed key.
+    pub fn from_meta(meta: &serde_json::Value) -> Result<SyntheticTruth> {
+        let params = meta.get("params").ok_or_else(|| {
+            Error::invalid(
+                "sidecar",
+                "no `params`",
+                "3D ground truth needs synthetic parameters",
+            )
+        })?;
+        let floats = |key: &'static str| -> Result<Vec<f32>> {
+            serde_json::from_value::<Vec<f32>>(params.get(key).cloned().unwrap_or_default())
+                .map_err(|e| Error::invalid("sidecar params", key, format!("expected numbers: {e}")))
+        };
+        let rows: Vec<Vec<f32>> = serde_json::from_value(params.get("rotation").cloned().unwrap_or_default())
+            .map_err(|e| {
+                Error::invalid(
+                    "sidecar params",
+                    "rotation",
+                    format!("expected a 3x3 matrix: {e}"),
+                )
+            })?;
+        if rows.len() != 3 || rows.iter().any(|r| r.len() != 3) {
+            return Err(Error::invalid(
+                "sidecar params",
+                "rotation",
+                "expected a 3x3 matrix",
+            ));
+        }
+        let t = floats("translation")?;
+        let translation: [f32; 3] = t
+            .as_slice()
+            .try_into()
+            .map_err(|_| Error::invalid("sidecar params", "translation", "expected 3 numbers"))?;
+        Ok(SyntheticTruth {
+            rotation: Rotation3::from_matrix(&Matrix3::from_fn(|i, j| rows[i][j])),
+            translation,
+            identity: floats("identity")?,
+            expression: floats("expression")?,
+            focal: params
+                .get("camera")
+                .and_then(|c| c.get("fx"))
+                .and_then(|v| v.as_f64())
+                .map(|v| v as f32),
+        })
+    }
+}
+
 /// `P*` from a synthetic face's ground truth (the sidecar's `params`: rotation, translation,
 /// camera, identity, expression): `R*`, `u*`, `e*` are taken as they are; the translation is
 /// re-solved under the nominal crop camera (the true focal length is unknown at detection time)
@@ -658,56 +713,23 @@ pub fn targets_from_truth(
     to_crop: &Similarity2,
     truth: &Shape,
 ) -> Result<FaceParams> {
-    let params = meta.get("params").ok_or_else(|| {
-        Error::invalid(
-            "sidecar",
-            "no `params`",
-            "SCDM ground-truth targets need synthetic 3D parameters",
-        )
-    })?;
-    let floats = |key: &str| -> Result<Vec<f32>> {
-        serde_json::from_value::<Vec<f32>>(params.get(key).cloned().unwrap_or_default()).map_err(|e| {
-            Error::invalid(
-                "sidecar params",
-                key.to_string(),
-                format!("expected numbers: {e}"),
-            )
-        })
-    };
-    let rows: Vec<Vec<f32>> = serde_json::from_value(params.get("rotation").cloned().unwrap_or_default())
-        .map_err(|e| {
-            Error::invalid(
-                "sidecar params",
-                "rotation",
-                format!("expected a 3x3 matrix: {e}"),
-            )
-        })?;
-    if rows.len() != 3 || rows.iter().any(|r| r.len() != 3) {
-        return Err(Error::invalid(
-            "sidecar params",
-            "rotation",
-            "expected a 3x3 matrix",
-        ));
-    }
-    let m = Matrix3::from_fn(|i, j| rows[i][j]);
-    let rotation = Rotation3::from_matrix(&m);
-    let t_true = floats("translation")?;
-    let identity = floats("identity")?;
-    let expression = floats("expression")?;
-    if t_true.len() != 3 || identity.len() != g.n_id() || expression.len() != g.n_exp() {
+    let SyntheticTruth {
+        rotation,
+        translation: t_true,
+        identity,
+        expression,
+        focal: fx_true,
+    } = SyntheticTruth::from_meta(meta)?;
+    if identity.len() != g.n_id() || expression.len() != g.n_exp() {
         return Err(Error::Dimension {
-            context: "sidecar translation / identity / expression vs the face model".into(),
-            expected: 3 + g.n_id() + g.n_exp(),
-            got: t_true.len() + identity.len() + expression.len(),
+            context: "sidecar identity / expression vs the face model".into(),
+            expected: g.n_id() + g.n_exp(),
+            got: identity.len() + expression.len(),
         });
     }
     let positions = g.positions(&g.person(&identity), &expression);
     // Start from the true translation rescaled to the nominal focal (same projected size).
-    let fx_true = params
-        .get("camera")
-        .and_then(|c| c.get("fx"))
-        .and_then(|v| v.as_f64())
-        .unwrap_or(g.focal as f64 / to_crop.scale() as f64) as f32;
+    let fx_true = fx_true.unwrap_or(g.focal / to_crop.scale());
     let depth = t_true[2] * g.focal / (fx_true * to_crop.scale());
     let mut t = Vector3::new(
         t_true[0] * depth / t_true[2],
@@ -749,7 +771,7 @@ pub fn targets_from_truth(
         }
     }
     let (rot, centre, log_depth) = g.pose_params(&rotation, &t);
-    let mut q = FaceParams {
+    let q = FaceParams {
         rotation: rot,
         centre,
         log_depth,
@@ -757,14 +779,7 @@ pub fn targets_from_truth(
         expression,
         identity,
     };
-    let (projected, _) = g.projected(&q, &positions);
-    q.displacement = truth
-        .as_flat()
-        .iter()
-        .zip(projected.as_flat())
-        .map(|(a, b)| a - b)
-        .collect();
-    Ok(q)
+    Ok(with_residual_displacement(g, q, &positions, truth))
 }
 
 /// `P*` for a face annotated in 2D only (Eq. 3.18-3.19): pose and expression fitted with the
@@ -774,7 +789,7 @@ pub fn targets_by_fitting(g: &ScdmGeometry, fitter: &LandmarkFitter, truth: &Sha
     let fit = fit_single_image(fitter, truth, &PinholeCamera::from(&g.camera()))?;
     let r = fit.face3d_pose();
     let (rot, centre, log_depth) = g.pose_params(&r.rotation, &r.translation);
-    let mut q = FaceParams {
+    let q = FaceParams {
         rotation: rot,
         centre,
         log_depth,
@@ -783,14 +798,24 @@ pub fn targets_by_fitting(g: &ScdmGeometry, fitter: &LandmarkFitter, truth: &Sha
         identity: fit.identity.iter().map(|&v| v as f32).collect(),
     };
     let positions = g.positions(&g.person(&q.identity), &q.expression);
-    let (projected, _) = g.projected(&q, &positions);
+    Ok(with_residual_displacement(g, q, &positions, truth))
+}
+
+/// `D* = s - Π(...)`: what the projection of `q` leaves of the annotation, so `s(P*) = s`.
+fn with_residual_displacement(
+    g: &ScdmGeometry,
+    mut q: FaceParams,
+    positions: &[[f32; 3]],
+    truth: &Shape,
+) -> FaceParams {
+    let (projected, _) = g.projected(&q, positions);
     q.displacement = truth
         .as_flat()
         .iter()
         .zip(projected.as_flat())
         .map(|(a, b)| a - b)
         .collect();
-    Ok(q)
+    q
 }
 
 #[cfg(test)]

@@ -21,8 +21,9 @@ use facecap::io::{write_atomic_bytes, DatasetOptions, Sample};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::runtime::fit::{fit_single_image, FitParams, LandmarkFitter, PinholeCamera};
 use facecap::runtime::scdm::ScdmDetector;
+use facecap::train::scdm::SyntheticTruth;
 use facecap::Shape;
-use nalgebra::{Matrix3, Rotation3};
+use nalgebra::Rotation3;
 use rayon::prelude::*;
 use std::path::PathBuf;
 
@@ -74,39 +75,30 @@ struct Scores {
 }
 
 fn truth_of(sample: &Sample, face: &FaceModel) -> Result<Truth> {
-    let p = sample
+    let meta = sample
         .meta
         .as_ref()
-        .and_then(|m| m.get("params"))
-        .with_context(|| format!("{}: no synthetic `params` in the sidecar", sample.key))?;
-    let rows: Vec<Vec<f32>> = serde_json::from_value(p.get("rotation").cloned().unwrap_or_default())
-        .with_context(|| format!("{}: params.rotation", sample.key))?;
-    let floats = |k: &str| -> Result<Vec<f32>> {
-        serde_json::from_value(p.get(k).cloned().unwrap_or_default())
-            .with_context(|| format!("{}: params.{k}", sample.key))
-    };
-    let (u, e) = (floats("identity")?, floats("expression")?);
-    if rows.len() != 3
-        || rows.iter().any(|r| r.len() != 3)
-        || u.len() != face.core.n_id()
-        || e.len() != face.core.n_exp()
-    {
+        .with_context(|| format!("{}: no sidecar", sample.key))?;
+    let t = SyntheticTruth::from_meta(meta).with_context(|| format!("{}: 3D ground truth", sample.key))?;
+    if t.identity.len() != face.core.n_id() || t.expression.len() != face.core.n_exp() {
         bail!(
-            "{}: the sidecar's rotation / identity / expression do not fit the face model",
+            "{}: the sidecar's identity / expression do not fit the face model",
             sample.key
         );
     }
-    let rotation = Rotation3::from_matrix(&Matrix3::from_fn(|i, j| rows[i][j]));
     let mesh = face
         .core
-        .mesh(&u, &e)
+        .mesh(&t.identity, &t.expression)
         .into_iter()
         .map(|v| {
-            let q = rotation * nalgebra::Vector3::new(v[0], v[1], v[2]);
+            let q = t.rotation * nalgebra::Vector3::new(v[0], v[1], v[2]);
             [q.x, q.y, q.z]
         })
         .collect();
-    Ok(Truth { mesh, rotation })
+    Ok(Truth {
+        mesh,
+        rotation: t.rotation,
+    })
 }
 
 pub fn run(args: &MeshArgs) -> Result<()> {
