@@ -72,6 +72,21 @@ pub struct CascadeSpec {
     pub ridge: RidgeSpec,
 }
 
+/// The checks every trainer shares: the PCA basis sample count and the held-out share.
+pub(crate) fn check_sampling(pca_samples: usize, holdout_fraction: f64) -> Result<()> {
+    if pca_samples < 10 {
+        return Err(Error::invalid("pca_samples", pca_samples, "must be >= 10"));
+    }
+    if !(0.0..0.9).contains(&holdout_fraction) {
+        return Err(Error::invalid(
+            "holdout_fraction",
+            holdout_fraction,
+            "must be in [0, 0.9)",
+        ));
+    }
+    Ok(())
+}
+
 impl CascadeParams {
     pub fn check(&self) -> Result<CascadeSpec> {
         if !(1..=20).contains(&self.stages) {
@@ -85,16 +100,7 @@ impl CascadeParams {
                 "must be <= 4096",
             ));
         }
-        if self.pca_samples < 10 {
-            return Err(Error::invalid("pca_samples", self.pca_samples, "must be >= 10"));
-        }
-        if !(0.0..0.9).contains(&self.holdout_fraction) {
-            return Err(Error::invalid(
-                "holdout_fraction",
-                self.holdout_fraction,
-                "must be in [0, 0.9)",
-            ));
-        }
+        check_sampling(self.pca_samples, self.holdout_fraction)?;
         Ok(CascadeSpec {
             params: self.clone(),
             ridge: self.ridge.check()?,

@@ -17,7 +17,7 @@ use crate::model::scdm::{
 use crate::runtime::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
 use crate::scheme::LandmarkScheme;
 use crate::shape::{Shape, Similarity2};
-use crate::train::cascade::{normalised_error, unit_hash, ErrorStats};
+use crate::train::cascade::{check_sampling, normalised_error, unit_hash, ErrorStats};
 use crate::train::data::CropFace;
 use crate::train::pca::Pca;
 use crate::train::pipeline::normalising_distance;
@@ -111,16 +111,7 @@ impl ScdmParams {
                 "must be in 1..=1024",
             ));
         }
-        if self.pca_samples < 10 {
-            return Err(Error::invalid("pca_samples", self.pca_samples, "must be >= 10"));
-        }
-        if !(0.0..0.9).contains(&self.holdout_fraction) {
-            return Err(Error::invalid(
-                "holdout_fraction",
-                self.holdout_fraction,
-                "must be in [0, 0.9)",
-            ));
-        }
+        check_sampling(self.pca_samples, self.holdout_fraction)?;
         if !(1..=100).contains(&self.perturbations) {
             return Err(Error::invalid(
                 "perturbations.count",
