@@ -10,28 +10,21 @@
 //! per face (Linux `schedstat`), which time slicing does not inflate.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use facecap::io::{Dataset, DatasetOptions};
+#[path = "support/mod.rs"]
+mod support;
+
+use facecap::io::SplitFilter;
 use facecap::runtime::detector::LandmarkDetector;
 use std::hint::black_box;
 
 fn detect(c: &mut Criterion) {
     let models = std::env::var("FACECAP_MODELS").unwrap_or_else(|_| "models/gsdm-sc-lfpw.bin".into());
-    let dataset =
-        std::env::var("FACECAP_DATASET").unwrap_or_else(|_| "/work/shared/data/lfpw/trainset".into());
-    let ds = match Dataset::open(&dataset, &DatasetOptions::new()) {
-        Ok(d) => d,
-        Err(e) => panic!("benchmark dataset: {e} (set FACECAP_DATASET)"),
-    };
-    let faces: Vec<_> = ds
-        .samples
-        .iter()
-        .take(32)
-        .filter_map(|s| {
-            facecap::io::load_gray(&s.image_path)
-                .ok()
-                .map(|img| (img, s.bbox))
-        })
-        .collect();
+    let faces = support::faces(
+        "FACECAP_DATASET",
+        "/work/shared/data/lfpw/trainset",
+        SplitFilter::All,
+        32,
+    );
     let iters: usize = std::env::var("FACECAP_CPU_ITERS")
         .ok()
         .and_then(|v| v.parse().ok())

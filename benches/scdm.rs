@@ -7,27 +7,16 @@
 //! `RAYON_NUM_THREADS=1 cargo bench --bench scdm`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use facecap::io::{Dataset, DatasetOptions, SplitFilter};
+#[path = "support/mod.rs"]
+mod support;
+
+use facecap::io::SplitFilter;
 use facecap::runtime::scdm::ScdmDetector;
 use std::hint::black_box;
 
 fn scdm(c: &mut Criterion) {
     let model = std::env::var("FACECAP_SCDM").unwrap_or_else(|_| "models/scdm-synth.bin".into());
-    let dataset = std::env::var("FACECAP_DATASET").unwrap_or_else(|_| "data/synth-300w".into());
-    let ds = match Dataset::open(&dataset, &DatasetOptions::new().split(SplitFilter::Test)) {
-        Ok(d) => d,
-        Err(e) => panic!("benchmark dataset: {e} (set FACECAP_DATASET)"),
-    };
-    let faces: Vec<_> = ds
-        .samples
-        .iter()
-        .take(32)
-        .filter_map(|s| {
-            facecap::io::load_gray(&s.image_path)
-                .ok()
-                .map(|img| (img, s.bbox))
-        })
-        .collect();
+    let faces = support::faces("FACECAP_DATASET", "data/synth-300w", SplitFilter::Test, 32);
     let det = match ScdmDetector::load(&model) {
         Ok(d) => d,
         Err(e) => panic!("benchmark model: {e} (train one with facetrain scdm or set FACECAP_SCDM)"),

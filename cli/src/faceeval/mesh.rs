@@ -74,6 +74,18 @@ struct Scores {
     rotation_deg: f64,
 }
 
+/// `R (C ×2 u ×3 e)`: a mesh in camera orientation, without translation.
+fn rotated_mesh(face: &FaceModel, u: &[f32], e: &[f32], r: &Rotation3<f32>) -> Vec<[f32; 3]> {
+    face.core
+        .mesh(u, e)
+        .into_iter()
+        .map(|v| {
+            let q = r * nalgebra::Vector3::new(v[0], v[1], v[2]);
+            [q.x, q.y, q.z]
+        })
+        .collect()
+}
+
 fn truth_of(sample: &Sample, face: &FaceModel) -> Result<Truth> {
     let meta = sample
         .meta
@@ -86,17 +98,8 @@ fn truth_of(sample: &Sample, face: &FaceModel) -> Result<Truth> {
             sample.key
         );
     }
-    let mesh = face
-        .core
-        .mesh(&t.identity, &t.expression)
-        .into_iter()
-        .map(|v| {
-            let q = t.rotation * nalgebra::Vector3::new(v[0], v[1], v[2]);
-            [q.x, q.y, q.z]
-        })
-        .collect();
     Ok(Truth {
-        mesh,
+        mesh: rotated_mesh(face, &t.identity, &t.expression, &t.rotation),
         rotation: t.rotation,
     })
 }
@@ -187,12 +190,8 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                     let (shape, rotation, mesh): (Shape, Rotation3<f32>, Vec<[f32; 3]>) = match m {
                         Method::Scdm(d) => {
                             let fit = d.detect(&img, &s.bbox)?;
+                            // Camera space; the metric centres both meshes, so `t` drops out.
                             let mesh = d.mesh(&face, &fit)?;
-                            let t = fit.pose.translation;
-                            let mesh = mesh
-                                .into_iter()
-                                .map(|v| [v[0] - t.x, v[1] - t.y, v[2] - t.z])
-                                .collect();
                             (fit.shape, fit.pose.rotation, mesh)
                         }
                         Method::Fitted(_) | Method::Oracle => {
@@ -205,16 +204,7 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                             let pose = fit.face3d_pose();
                             let u: Vec<f32> = fit.identity.iter().map(|&v| v as f32).collect();
                             let e: Vec<f32> = fit.expression.iter().map(|&v| v as f32).collect();
-                            let mesh = face
-                                .core
-                                .mesh(&u, &e)
-                                .into_iter()
-                                .map(|v| {
-                                    let q = pose.rotation * nalgebra::Vector3::new(v[0], v[1], v[2]);
-                                    [q.x, q.y, q.z]
-                                })
-                                .collect();
-                            (shape, pose.rotation, mesh)
+                            (shape, pose.rotation, rotated_mesh(&face, &u, &e, &pose.rotation))
                         }
                     };
                     Ok(Scores {

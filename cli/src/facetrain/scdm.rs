@@ -11,6 +11,7 @@ use facecap::runtime::fit::{FitParams, LandmarkFitter};
 use facecap::train::config::{ResolvedScdm, ScdmConfig, ScdmTargets};
 use facecap::train::data::crop_faces;
 use facecap::train::scdm::{targets_by_fitting, targets_from_truth, ScdmTrainer};
+use facecap_synth::config::{FaceKind, SynthConfig};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -55,34 +56,22 @@ pub fn face_model_for(explicit: Option<&Path>, dataset_root: &Path) -> Result<Fa
         return facecap::model::face_model_file::load_face_model(p)
             .with_context(|| format!("loading the face model {}", p.display()));
     }
-    let (mut n_id, mut n_exp, mut seed) = (50usize, 25usize, 7u64);
+    // The same parser (and defaults) facesynth used to write the dataset.
     let synth_cfg = dataset_root.join("facesynth.toml");
-    if synth_cfg.exists() {
-        let text = std::fs::read_to_string(&synth_cfg)
-            .with_context(|| format!("reading {}", synth_cfg.display()))?;
-        let v: toml::Value =
-            toml::from_str(&text).with_context(|| format!("parsing {}", synth_cfg.display()))?;
-        let get = |k: &str| {
-            v.get("dataset")
-                .and_then(|d| d.get(k))
-                .and_then(|x| x.as_integer())
-        };
-        if let Some(face) = v
-            .get("dataset")
-            .and_then(|d| d.get("face"))
-            .and_then(|f| f.as_str())
-        {
-            if face != "morphable" {
-                bail!(
-                    "{}: face = \"{face}\" has no bilinear model; SCDM needs face = \"morphable\"",
-                    synth_cfg.display()
-                );
-            }
-        }
-        n_id = get("n_id").map_or(n_id, |x| x as usize);
-        n_exp = get("n_exp").map_or(n_exp, |x| x as usize);
-        seed = get("model_seed").map_or(seed, |x| x as u64);
+    let d = if synth_cfg.exists() {
+        SynthConfig::load(&synth_cfg)
+            .with_context(|| format!("reading {}", synth_cfg.display()))?
+            .dataset
+    } else {
+        SynthConfig::default().dataset
+    };
+    if d.face != FaceKind::Morphable {
+        bail!(
+            "{}: the dataset's face has no bilinear model; SCDM needs face = \"morphable\"",
+            synth_cfg.display()
+        );
     }
+    let (n_id, n_exp, seed) = (d.n_id, d.n_exp, d.model_seed);
     eprintln!("building the procedural face model (seed {seed}, {n_id} identity x {n_exp} expression knobs)");
     facecap_synth::morphable::face_model(n_id, n_exp, seed)
         .with_context(|| format!("building the procedural face model (seed {seed})"))
@@ -124,6 +113,21 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
         .training_samples()
         .context("opening the training set")?;
     let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
+    // The targets' source is settled before the face model is built or any face is cropped.
+    let has_truth = samples
+        .iter()
+        .all(|s| s.meta.as_ref().is_some_and(|m| m.get("params").is_some()));
+    let mode = match cfg.targets {
+        ScdmTargets::Auto if has_truth => ScdmTargets::GroundTruth,
+        ScdmTargets::Auto => ScdmTargets::Fit,
+        ScdmTargets::GroundTruth if !has_truth => {
+            bail!(
+                "{}: targets = \"ground-truth\" but some sidecars have no synthetic `params`",
+                resolved.source.display()
+            )
+        }
+        m => m,
+    };
     let face = face_model_for(cfg.face_model.as_deref(), &ds.root)?;
     let crop = cfg.crop;
     let faces = crop_faces(&samples, &crop, None).context("cropping faces")?;
@@ -140,20 +144,6 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
             ds.scheme.name
         );
     }
-    let has_truth = samples
-        .iter()
-        .all(|s| s.meta.as_ref().is_some_and(|m| m.get("params").is_some()));
-    let mode = match cfg.targets {
-        ScdmTargets::Auto if has_truth => ScdmTargets::GroundTruth,
-        ScdmTargets::Auto => ScdmTargets::Fit,
-        ScdmTargets::GroundTruth if !has_truth => {
-            bail!(
-                "{}: targets = \"ground-truth\" but some sidecars have no synthetic `params`",
-                resolved.source.display()
-            )
-        }
-        m => m,
-    };
     eprintln!(
         "{} training faces from {}; nominal focal {:.1} crop px; targets from {:?}",
         faces.len(),
