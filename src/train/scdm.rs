@@ -230,7 +230,7 @@ impl VisibleMetric {
 
     fn whiten(&self, rows: &mut [f32], n: usize) {
         for row in rows.chunks_exact_mut(n) {
-            let y = self.sqrt.clone() * DVector::from_iterator(n, row.iter().map(|&v| v as f64));
+            let y = &self.sqrt * DVector::from_iterator(n, row.iter().map(|&v| v as f64));
             row.iter_mut().zip(y.iter()).for_each(|(o, &v)| *o = v as f32);
         }
     }
