@@ -42,7 +42,8 @@ pub struct CedPlot {
     pub title: String,
     pub x_label: String,
     pub x_max: f64,
-    pub threshold: f64,
+    /// The failure threshold, marked when there is one.
+    pub threshold: Option<f64>,
     pub curves: Vec<CedCurve>,
 }
 
@@ -67,7 +68,7 @@ impl CedPlot {
                 eval.spec.norm.describe()
             ),
             x_max: eval.spec.ced_max,
-            threshold: eval.spec.threshold,
+            threshold: Some(eval.spec.threshold),
             curves,
         }
     }
@@ -110,17 +111,19 @@ impl CedPlot {
             .light_line_style(RGBColor(242, 242, 242))
             .draw()
             .map_err(|e| err(&e))?;
-        let t = 100.0 * self.threshold;
-        chart
-            .draw_series(DashedLineSeries::new(
-                [(t, 0.0), (t, 1.0)],
-                8,
-                5,
-                THRESHOLD_COLOUR.stroke_width(2),
-            ))
-            .map_err(|e| err(&e))?
-            .label(format!("threshold {t}%"))
-            .legend(|(x, y)| PathElement::new([(x, y), (x + 24, y)], THRESHOLD_COLOUR.stroke_width(2)));
+        if let Some(threshold) = self.threshold {
+            let t = 100.0 * threshold;
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(t, 0.0), (t, 1.0)],
+                    8,
+                    5,
+                    THRESHOLD_COLOUR.stroke_width(2),
+                ))
+                .map_err(|e| err(&e))?
+                .label(format!("threshold {t}%"))
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 24, y)], THRESHOLD_COLOUR.stroke_width(2)));
+        }
         for (k, c) in self.curves.iter().enumerate() {
             let colour = Palette99::pick(k).to_rgba();
             chart
@@ -184,7 +187,7 @@ mod tests {
             title: "CED test".into(),
             x_label: "error (%)".into(),
             x_max: 0.1,
-            threshold: 0.08,
+            threshold: Some(0.08),
             curves: vec![CedCurve {
                 label: "A".into(),
                 steps: vec![(0.02, 0.25), (0.04, 0.5), (0.2, 0.75)],

@@ -282,10 +282,9 @@ fn write_outputs(
                 num(mean(|r| r.rotation_deg), 2),
             ]);
             if subset == "full" {
-                let errs: Vec<f64> = mesh.iter().map(|v| 100.0 * v).collect();
                 curves.push(CedCurve {
                     label: format!("{name} (mean {:.2}%)", 100.0 * mean(|r| r.mesh)),
-                    steps: Ced::new(&errs).steps(),
+                    steps: Ced::new(&mesh).steps(),
                 });
             }
         }
@@ -323,16 +322,20 @@ fn write_outputs(
         }
     }
     write_atomic_bytes(args.out.join("per_image.csv"), csv.as_bytes())?;
-    let x_max = curves
-        .iter()
-        .flat_map(|c| c.steps.iter().map(|s| s.0))
-        .fold(0.0f64, f64::max)
-        .clamp(1.0, 40.0);
+    // Errors are fractions (the plot shows percent); the axis ends where 95 % of every
+    // method's faces are, in 5 % steps, so one wild face does not squash the curves.
+    let p95 = (0..methods.len())
+        .map(|mi| {
+            let mut e: Vec<f64> = scores.iter().map(|s| s[mi].mesh).collect();
+            e.sort_by(f64::total_cmp);
+            e[(e.len() * 95 / 100).min(e.len() - 1)]
+        })
+        .fold(0.0f64, f64::max);
     CedPlot {
         title: "Mesh error CED (full set)".into(),
         x_label: "mesh error (% of 3D inter-pupil distance)".into(),
-        x_max,
-        threshold: x_max,
+        x_max: ((p95 / 0.05).ceil() * 0.05).clamp(0.05, 2.0),
+        threshold: None,
         curves,
     }
     .write(&args.out, "mesh_ced")?;
