@@ -1,11 +1,12 @@
 //! Box-constrained linear coefficients (expression with identity fixed, Eq. 4.9-4.11 / 4.16-4.17;
 //! identity over several frames, Eq. 4.13 / 4.18), solved by LM on the Huber loss.
 //!
-//! The box is enforced by the tanh reparametrisation of Eq. 5.4: the solver moves a free variable
-//! `x` and the coefficient is `c = m + h tanh((x - m) / h)` with `m = (u + l) / 2`,
-//! `h = (u - l) / 2`, so every iterate lies strictly inside `[l, u]` whatever the target. Its
-//! derivative is `dc/dx = 1 - tanh^2((x - m) / h)` (Eq. 5.5 as printed multiplies by `x`; the
-//! chain rule gives the factor 1).
+//! The box is kept by projection (the "projected steps", in place of the tanh
+//! reparametrisation of Eq. 5.4-5.5): the state is the coefficient vector itself, every step is
+//! clamped into `[l, u]`, and a coefficient that sits on a bound while the gradient pushes it out
+//! is held there for that linearisation (an active set). The Gauss-Newton model stays linear in
+//! `c`, so a coefficient on its bound neither needs a huge step in a flat free variable to move
+//! (the tanh slope is near 0 there) nor overshoots to the opposite bound (docs/fitting.md).
 
 use super::camera::PinholeCamera;
 use super::huber::{huber_loss, huber_weight};
@@ -20,9 +21,6 @@ pub struct CoefficientBox {
     lower: Vec<f64>,
     upper: Vec<f64>,
 }
-
-/// How far inside the box a starting coefficient is pulled so `atanh` stays finite.
-const INTERIOR: f64 = 1e-9;
 
 impl CoefficientBox {
     pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Self> {
@@ -73,44 +71,43 @@ impl CoefficientBox {
                 .all(|(v, (l, u))| *l <= *v && *v <= *u)
     }
 
-    fn mid_half(&self, i: usize) -> (f64, f64) {
-        (
-            0.5 * (self.upper[i] + self.lower[i]),
-            0.5 * (self.upper[i] - self.lower[i]),
-        )
-    }
-
-    /// Eq. 5.4: the coefficient of a free variable.
-    pub fn coefficients(&self, x: &DVector<f64>) -> Vec<f64> {
-        (0..self.len())
-            .map(|i| {
-                let (m, h) = self.mid_half(i);
-                m + h * ((x[i] - m) / h).tanh()
-            })
+    /// `c` clamped into the box.
+    pub fn project(&self, c: &[f64]) -> Vec<f64> {
+        c.iter()
+            .zip(self.lower.iter().zip(&self.upper))
+            .map(|(v, (l, u))| v.clamp(*l, *u))
             .collect()
     }
 
-    /// `dc/dx` at a free variable.
-    pub fn slopes(&self, x: &DVector<f64>) -> Vec<f64> {
-        (0..self.len())
-            .map(|i| {
-                let (m, h) = self.mid_half(i);
-                let t = ((x[i] - m) / h).tanh();
-                1.0 - t * t
-            })
-            .collect()
-    }
-
-    /// The free variable of a coefficient vector, clamped strictly inside the box first.
-    pub fn free(&self, c: &[f64]) -> DVector<f64> {
-        DVector::from_iterator(
-            self.len(),
-            c.iter().enumerate().map(|(i, &v)| {
-                let (m, h) = self.mid_half(i);
-                let s = ((v - m) / h).clamp(-1.0 + INTERIOR, 1.0 - INTERIOR);
-                m + h * s.atanh()
-            }),
-        )
+    /// Holds the coefficients that sit on a bound with the descent direction `-g` pointing out of
+    /// the box: their rows and columns of `H` become the identity's and their gradient 0, so the
+    /// step leaves them where they are. Coefficient `i` is variable `offset + i` of the system;
+    /// returns how many were held.
+    pub(crate) fn hold_active(
+        &self,
+        c: &[f64],
+        offset: usize,
+        hessian: &mut DMatrix<f64>,
+        gradient: &mut DVector<f64>,
+    ) -> usize {
+        let n = gradient.len();
+        let mut held = 0;
+        for (i, (v, (l, u))) in c.iter().zip(self.lower.iter().zip(&self.upper)).enumerate() {
+            let q = offset + i;
+            let g = gradient[q];
+            let at_lower = *v <= *l && g > 0.0;
+            let at_upper = *v >= *u && g < 0.0;
+            if at_lower || at_upper {
+                for r in 0..n {
+                    hessian[(r, q)] = 0.0;
+                    hessian[(q, r)] = 0.0;
+                }
+                hessian[(q, q)] = 1.0;
+                gradient[q] = 0.0;
+                held += 1;
+            }
+        }
+        held
     }
 }
 
@@ -160,23 +157,34 @@ impl LinearFrame<'_> {
             .collect()
     }
 
-    /// Adds this frame's Huber-IRLS normal equations to `acc` landmark by landmark and returns
-    /// its Huber cost; `None` when a landmark is behind the camera. With `pose`, columns 0..6 are
-    /// the increments `(w, t)` of Eq. 4.5 (`-Jproj R [X]x`, `Jproj`) and the coefficients follow;
-    /// coefficient `i`'s column is `Jproj R B_j` (Eq. 4.11 / 4.17) times `dc_i/dx_i` (Eq. 5.4).
+    /// Adds this frame's Huber-IRLS normal equations at coefficients `c` to `acc` and returns
+    /// its Huber cost; `None` when a landmark is behind the camera.
     pub(crate) fn accumulate(
         &self,
         c: &[f64],
-        slopes: &[f64],
         delta: f64,
         pose: bool,
         acc: &mut NormalAccumulator,
     ) -> Option<f64> {
-        let k = c.len();
+        self.accumulate_at(&self.points(c), delta, pose, acc)
+    }
+
+    /// [`LinearFrame::accumulate`] with the model-space landmark points given (a frame whose
+    /// basis holds the derivatives of a point that is not `base + B c`, as in the multi-frame
+    /// identity solve). With `pose`, columns 0..6 are the increments `(w, t)` of Eq. 4.5
+    /// (`-Jproj R [X]x`, `Jproj`); then one column per basis column, `Jproj R B_j`
+    /// (Eq. 4.11 / 4.17).
+    pub(crate) fn accumulate_at(
+        &self,
+        points: &[Vector3<f64>],
+        delta: f64,
+        pose: bool,
+        acc: &mut NormalAccumulator,
+    ) -> Option<f64> {
         let off = if pose { 6 } else { 0 };
-        let n = off + k;
+        let n = off + self.basis.ncols();
+        debug_assert_eq!(n, acc.n(), "accumulator width");
         let rows = self.basis.nrows();
-        let points = self.points(c);
         let (jac, res) = acc.push_rows(2 * points.len());
         // per landmark: the weighted 2x3 `sqrt(w) Jproj R` and the pose columns
         let mut ms = Vec::with_capacity(points.len());
@@ -205,10 +213,10 @@ impl LinearFrame<'_> {
         }
         if rows > 0 {
             // coefficient columns: each basis column read once, contiguously
-            for (col, (bcol, s)) in self.basis.as_slice().chunks_exact(rows).zip(slopes).enumerate() {
+            for (col, bcol) in self.basis.as_slice().chunks_exact(rows).enumerate() {
                 for (j, (m, bj)) in ms.iter().zip(bcol.chunks_exact(3)).enumerate() {
-                    let x = s * (m[(0, 0)] * bj[0] + m[(0, 1)] * bj[1] + m[(0, 2)] * bj[2]);
-                    let y = s * (m[(1, 0)] * bj[0] + m[(1, 1)] * bj[1] + m[(1, 2)] * bj[2]);
+                    let x = m[(0, 0)] * bj[0] + m[(0, 1)] * bj[1] + m[(0, 2)] * bj[2];
+                    let y = m[(1, 0)] * bj[0] + m[(1, 1)] * bj[1] + m[(1, 2)] * bj[2];
                     jac[2 * j * n + off + col] = x;
                     jac[(2 * j + 1) * n + off + col] = y;
                 }
@@ -249,19 +257,30 @@ pub struct CoefficientProblem<'a> {
     pub prior: Option<&'a CoefficientPrior>,
 }
 
-impl CoefficientProblem<'_> {
-    fn prior_cost(&self, c: &[f64]) -> f64 {
-        self.prior.map_or(0.0, |p| {
-            0.5 * c
-                .iter()
-                .zip(&p.mean)
-                .zip(&p.weights)
-                .map(|((a, b), w)| w * (a - b) * (a - b))
-                .sum::<f64>()
-        })
+impl CoefficientPrior {
+    pub(crate) fn cost(&self, c: &[f64]) -> f64 {
+        0.5 * c
+            .iter()
+            .zip(&self.mean)
+            .zip(&self.weights)
+            .map(|((a, b), w)| w * (a - b) * (a - b))
+            .sum::<f64>()
     }
 
-    /// Residuals and the Jacobian with respect to the coefficients `c` (not the free variable).
+    /// Its Hessian and gradient, coefficient `i` being variable `offset + i`.
+    pub(crate) fn accumulate(&self, c: &[f64], offset: usize, acc: &mut NormalAccumulator) {
+        for (i, ((ci, m), w)) in c.iter().zip(&self.mean).zip(&self.weights).enumerate() {
+            acc.add_diagonal(offset + i, *w, w * (ci - m));
+        }
+    }
+}
+
+impl CoefficientProblem<'_> {
+    fn prior_cost(&self, c: &[f64]) -> f64 {
+        self.prior.map_or(0.0, |p| p.cost(c))
+    }
+
+    /// Residuals and the Jacobian with respect to the coefficients `c`.
     pub fn residuals_and_jacobian(&self, c: &[f64]) -> Option<(DVector<f64>, DMatrix<f64>)> {
         let k = self.bounds.len();
         let rows: usize = self.frames.iter().map(|f| 2 * f.targets.len()).sum();
@@ -290,27 +309,22 @@ impl CoefficientProblem<'_> {
 
 impl LeastSquares for CoefficientProblem<'_> {
     type State = DVector<f64>;
+    type Normal = Normal;
 
-    fn normal_equations(&self, x: &DVector<f64>) -> Result<Normal> {
-        let c = self.bounds.coefficients(x);
-        let slopes = self.bounds.slopes(x);
+    fn normal_equations(&self, c: &DVector<f64>) -> Result<Normal> {
+        let c = c.as_slice();
         let mut acc = NormalAccumulator::new(c.len());
-        let mut cost = self.prior_cost(&c);
+        let mut cost = self.prior_cost(c);
         for f in self.frames {
             cost += f
-                .accumulate(&c, &slopes, self.delta, false, &mut acc)
+                .accumulate(c, self.delta, false, &mut acc)
                 .ok_or_else(|| Error::numerical("coefficient fit", "a landmark lies behind the camera"))?;
         }
         if let Some(p) = self.prior {
-            for i in 0..c.len() {
-                acc.add_diagonal(
-                    i,
-                    p.weights[i] * slopes[i] * slopes[i],
-                    p.weights[i] * (c[i] - p.mean[i]) * slopes[i],
-                );
-            }
+            p.accumulate(c, 0, &mut acc);
         }
-        let (hessian, gradient) = acc.finish();
+        let (mut hessian, mut gradient) = acc.finish();
+        self.bounds.hold_active(c, 0, &mut hessian, &mut gradient);
         Ok(Normal {
             cost,
             hessian,
@@ -318,11 +332,11 @@ impl LeastSquares for CoefficientProblem<'_> {
         })
     }
 
-    fn cost(&self, x: &DVector<f64>) -> f64 {
-        let c = self.bounds.coefficients(x);
-        let mut cost = self.prior_cost(&c);
+    fn cost(&self, c: &DVector<f64>) -> f64 {
+        let c = c.as_slice();
+        let mut cost = self.prior_cost(c);
         for f in self.frames {
-            for (p, l) in f.points(&c).iter().zip(f.targets) {
+            for (p, l) in f.points(c).iter().zip(f.targets) {
                 match f.camera.project(&f.pose.apply(p)) {
                     Some(px) => cost += huber_loss((px - l).norm(), self.delta),
                     None => return f64::INFINITY,
@@ -332,8 +346,8 @@ impl LeastSquares for CoefficientProblem<'_> {
         cost
     }
 
-    fn retract(&self, x: &DVector<f64>, delta: &DVector<f64>) -> DVector<f64> {
-        x + delta
+    fn retract(&self, c: &DVector<f64>, delta: &DVector<f64>) -> DVector<f64> {
+        DVector::from_vec(self.bounds.project((c + delta).as_slice()))
     }
 }
 
@@ -375,9 +389,9 @@ pub fn solve_coefficients(
         delta,
         prior,
     };
-    let out = minimise(&problem, bounds.free(init), settings)?;
+    let out = minimise(&problem, DVector::from_vec(bounds.project(init)), settings)?;
     Ok(LmOutcome {
-        state: bounds.coefficients(&out.state),
+        state: out.state.data.into(),
         cost: out.cost,
         iterations: out.iterations,
         converged: out.converged,
@@ -424,23 +438,37 @@ mod tests {
     }
 
     #[test]
-    fn tanh_box_round_trips_and_its_slope_matches_differences() {
-        let b = CoefficientBox::new(vec![0.0, -2.0], vec![1.0, 3.0]).unwrap();
-        let c = [0.3, 2.2];
-        let x = b.free(&c);
-        let back = b.coefficients(&x);
-        assert!((back[0] - 0.3).abs() < 1e-12 && (back[1] - 2.2).abs() < 1e-12);
-        let s = b.slopes(&x);
-        let h = 1e-6;
-        for i in 0..2 {
-            let mut hi = x.clone();
-            let mut lo = x.clone();
-            hi[i] += h;
-            lo[i] -= h;
-            let num = (b.coefficients(&hi)[i] - b.coefficients(&lo)[i]) / (2.0 * h);
-            assert!((num - s[i]).abs() < 1e-8);
-        }
+    fn projection_clamps_and_only_outward_pushed_bound_coefficients_are_held() {
+        let b = CoefficientBox::new(vec![0.0, -2.0, -1.0, 0.0], vec![1.0, 3.0, 1.0, 2.0]).unwrap();
+        assert_eq!(b.project(&[1.5, -2.5, 0.25, 2.0]), vec![1.0, -2.0, 0.25, 2.0]);
         assert!(CoefficientBox::new(vec![1.0], vec![1.0]).is_err());
+        // 0: on the upper bound, pushed up (g < 0) -> held; 1: on the lower bound, pulled inward
+        // (g < 0) -> free; 2: interior -> free; 3: on the lower bound, pushed down (g > 0) -> held
+        let c = [1.0, -2.0, 0.3, 0.0];
+        let mut h = DMatrix::from_fn(4, 4, |r, q| if r == q { 4.0 } else { 0.5 + (r + q) as f64 });
+        h = &h + h.transpose();
+        let mut g = DVector::from_vec(vec![-1.0, -3.0, 2.0, 0.5]);
+        let (h0, g0) = (h.clone(), g.clone());
+        assert_eq!(b.hold_active(&c, 0, &mut h, &mut g), 2);
+        for q in [0, 3] {
+            assert_eq!(g[q], 0.0);
+            for r in 0..4 {
+                assert_eq!(h[(r, q)], f64::from(r == q));
+                assert_eq!(h[(q, r)], f64::from(r == q));
+            }
+        }
+        for (r, q) in [(1, 1), (1, 2), (2, 1), (2, 2)] {
+            assert_eq!(h[(r, q)], h0[(r, q)]);
+        }
+        assert_eq!((g[1], g[2]), (g0[1], g0[2]));
+        // the damped step then leaves the held coefficients exactly on their bounds
+        let step = -(h.cholesky().unwrap().solve(&g));
+        assert_eq!((step[0], step[3]), (0.0, 0.0));
+        // with an offset the coefficient block starts after the pose variables
+        let mut h6 = DMatrix::identity(10, 10) * 2.0;
+        let mut g6 = DVector::from_element(10, -1.0);
+        assert_eq!(b.hold_active(&c, 6, &mut h6, &mut g6), 1);
+        assert_eq!((g6[5], g6[6]), (-1.0, 0.0));
     }
 
     #[test]
@@ -544,7 +572,7 @@ mod tests {
             delta: 2.0,
             prior: None,
         };
-        assert!(out.cost < problem.cost(&bounds.free(&init)));
+        assert!(out.cost < problem.cost(&DVector::from_column_slice(&init)));
     }
 
     #[test]
@@ -584,13 +612,9 @@ mod tests {
             prior: None,
         };
         let c = [0.2, -0.6, 0.4];
-        let x = bounds.free(&c);
+        let x = DVector::from_column_slice(&c);
         let ne = problem.normal_equations(&x).unwrap();
-        let (r, mut jac) = problem.residuals_and_jacobian(&c).unwrap();
-        let slopes = bounds.slopes(&x);
-        for (col, s) in slopes.iter().enumerate() {
-            jac.column_mut(col).scale_mut(*s);
-        }
+        let (r, jac) = problem.residuals_and_jacobian(&c).unwrap();
         let w = DVector::from_fn(r.len(), |i, _| {
             let l = i / 2;
             huber_weight(r[2 * l].hypot(r[2 * l + 1]), delta)

@@ -9,7 +9,7 @@ use crate::{Error, Result};
 use nalgebra::{DVector, Vector3};
 
 /// One frame's landmarks as `base + B c` (`B` the person-specific blendshapes of Eq. 4.9),
-/// with the pose `(w, t)` and the free variables of `c` in one state.
+/// with the pose `(w, t)` and the coefficients `c` (kept in their box by projection) in one state.
 pub struct JointProblem<'a> {
     pub frame: &'a LinearFrame<'a>,
     pub bounds: &'a CoefficientBox,
@@ -35,29 +35,23 @@ impl JointProblem<'_> {
 
 impl LeastSquares for JointProblem<'_> {
     type State = (Rigid, DVector<f64>);
+    type Normal = Normal;
 
-    fn normal_equations(&self, (pose, x): &Self::State) -> Result<Normal> {
-        let k = self.bounds.len();
-        let c = self.bounds.coefficients(x);
-        let slopes = self.bounds.slopes(x);
-        let mut acc = NormalAccumulator::new(6 + k);
+    fn normal_equations(&self, (pose, c): &Self::State) -> Result<Normal> {
+        let c = c.as_slice();
+        let mut acc = NormalAccumulator::new(6 + c.len());
         let mut cost = self
             .frame_at(*pose)
-            .accumulate(&c, &slopes, self.delta, true, &mut acc)
+            .accumulate(c, self.delta, true, &mut acc)
             .ok_or_else(|| {
                 Error::numerical("pose and expression fit", "a landmark lies behind the camera")
             })?;
         if let Some(p) = self.prior {
-            for i in 0..k {
-                cost += 0.5 * p.weights[i] * (c[i] - p.mean[i]).powi(2);
-                acc.add_diagonal(
-                    6 + i,
-                    p.weights[i] * slopes[i] * slopes[i],
-                    p.weights[i] * (c[i] - p.mean[i]) * slopes[i],
-                );
-            }
+            cost += p.cost(c);
+            p.accumulate(c, 6, &mut acc);
         }
-        let (hessian, gradient) = acc.finish();
+        let (mut hessian, mut gradient) = acc.finish();
+        self.bounds.hold_active(c, 6, &mut hessian, &mut gradient);
         Ok(Normal {
             cost,
             hessian,
@@ -65,15 +59,19 @@ impl LeastSquares for JointProblem<'_> {
         })
     }
 
-    fn cost(&self, (pose, x): &Self::State) -> f64 {
+    fn cost(&self, (pose, c): &Self::State) -> f64 {
         let frames = [self.frame_at(*pose)];
-        self.with_pose(*pose, &frames).cost(x)
+        self.with_pose(*pose, &frames).cost(c)
     }
 
-    fn retract(&self, (pose, x): &Self::State, delta: &DVector<f64>) -> Self::State {
+    fn retract(&self, (pose, c): &Self::State, delta: &DVector<f64>) -> Self::State {
         let w = Vector3::new(delta[0], delta[1], delta[2]);
         let t = Vector3::new(delta[3], delta[4], delta[5]);
-        (pose.perturbed(&w, &t), x + delta.rows(6, x.len()))
+        let moved = c + delta.rows(6, c.len());
+        (
+            pose.perturbed(&w, &t),
+            DVector::from_vec(self.bounds.project(moved.as_slice())),
+        )
     }
 }
 
@@ -100,9 +98,10 @@ pub fn refine_pose_and_coefficients(
         delta,
         prior,
     };
-    let out = minimise(&problem, (frame.pose, bounds.free(init)), settings)?;
+    let init = DVector::from_vec(bounds.project(init));
+    let out = minimise(&problem, (frame.pose, init), settings)?;
     Ok(LmOutcome {
-        state: (out.state.0, bounds.coefficients(&out.state.1)),
+        state: (out.state.0, out.state.1.data.into()),
         cost: out.cost,
         iterations: out.iterations,
         converged: out.converged,
@@ -154,7 +153,7 @@ mod tests {
             delta: 1e9,
             prior: None,
         };
-        let state = (pose, bounds.free(&[0.2, -0.3, 0.5]));
+        let state = (pose, DVector::from_vec(vec![0.2, -0.3, 0.5]));
         let ne = problem.normal_equations(&state).unwrap();
         // the gradient of the cost equals J^T r: compare to central differences of the cost
         let h = 1e-6;
@@ -217,7 +216,7 @@ mod tests {
             prior: Some(&prior),
         };
         let cvals = [0.3, -0.2, 0.7, 0.4];
-        let x = bounds.free(&cvals);
+        let x = DVector::from_column_slice(&cvals);
         let ne = problem.normal_equations(&(pose, x.clone())).unwrap();
 
         // the explicit 2n x (6 + k) Jacobian, then J^T W J and J^T W r
@@ -236,7 +235,6 @@ mod tests {
             camera: &camera,
             delta,
         };
-        let slopes = bounds.slopes(&x);
         let mut jac = DMatrix::zeros(2 * n, 6 + k);
         let mut w = DMatrix::zeros(2 * n, 2 * n);
         let mut n_down = 0;
@@ -250,7 +248,7 @@ mod tests {
                     jac[(2 * j + row, col)] = jp[(row, col)];
                 }
                 for col in 0..k {
-                    jac[(2 * j + row, 6 + col)] = jc[(2 * j + row, col)] * slopes[col];
+                    jac[(2 * j + row, 6 + col)] = jc[(2 * j + row, col)];
                 }
             }
         }
@@ -258,8 +256,8 @@ mod tests {
         let mut h = jac.transpose() * &w * &jac;
         let mut g = jac.transpose() * &w * &r;
         for i in 0..k {
-            h[(6 + i, 6 + i)] += prior.weights[i] * slopes[i] * slopes[i];
-            g[6 + i] += prior.weights[i] * (cvals[i] - prior.mean[i]) * slopes[i];
+            h[(6 + i, 6 + i)] += prior.weights[i];
+            g[6 + i] += prior.weights[i] * (cvals[i] - prior.mean[i]);
         }
         assert!(
             (&ne.hessian - &h).amax() < 1e-10 * h.amax(),

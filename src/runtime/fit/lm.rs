@@ -26,11 +26,48 @@ pub struct Normal {
     pub gradient: DVector<f64>,
 }
 
+/// A linearisation as the LM driver sees it: the cost there, its gradient, and the damped
+/// Gauss-Newton step. Dense problems use [`Normal`]; a problem with block structure (many
+/// frames sharing an identity) solves its step by elimination instead.
+pub trait NormalSystem {
+    fn cost(&self) -> f64;
+    fn gradient(&self) -> &DVector<f64>;
+    /// `-(H + lambda D)^-1 g` with the Marquardt diagonal `D_ii = max(H_ii, 1e-9 max_k H_kk)`
+    /// (floored so unobservable directions stay solvable); `None` when the damped system is not
+    /// positive definite.
+    fn damped_step(&self, lambda: f64) -> Option<DVector<f64>>;
+}
+
+/// The Marquardt damping of one diagonal entry, given the largest diagonal entry `scale`.
+pub(crate) fn marquardt(h_ii: f64, scale: f64) -> f64 {
+    h_ii.max(1e-9 * scale)
+}
+
+impl NormalSystem for Normal {
+    fn cost(&self) -> f64 {
+        self.cost
+    }
+
+    fn gradient(&self) -> &DVector<f64> {
+        &self.gradient
+    }
+
+    fn damped_step(&self, lambda: f64) -> Option<DVector<f64>> {
+        let scale = self.hessian.diagonal().amax().max(1e-300);
+        let mut damped = self.hessian.clone();
+        for i in 0..damped.nrows() {
+            damped[(i, i)] += lambda * marquardt(self.hessian[(i, i)], scale);
+        }
+        damped.cholesky().map(|chol| -chol.solve(&self.gradient))
+    }
+}
+
 /// A robust least-squares problem on a state that may live on a manifold (a rotation).
 pub trait LeastSquares {
     type State: Clone;
+    type Normal: NormalSystem;
     /// The normal equations at `state`; an error when the state cannot be evaluated.
-    fn normal_equations(&self, state: &Self::State) -> Result<Normal>;
+    fn normal_equations(&self, state: &Self::State) -> Result<Self::Normal>;
     /// The robust cost at `state`; infinite when it cannot be evaluated (behind the camera).
     fn cost(&self, state: &Self::State) -> f64;
     /// The state moved by the increment `delta`.
@@ -99,6 +136,11 @@ impl NormalAccumulator {
             residuals: Vec::with_capacity(160),
             diagonal: Vec::new(),
         }
+    }
+
+    /// Variables per row.
+    pub fn n(&self) -> usize {
+        self.n
     }
 
     /// One landmark's two Jacobian rows `a`, `b` (length `n`) and residuals `ra`, `rb`.
@@ -175,7 +217,7 @@ pub fn minimise<P: LeastSquares>(
 ) -> Result<LmOutcome<P::State>> {
     let mut state = init;
     let mut normal = problem.normal_equations(&state)?;
-    if !normal.cost.is_finite() {
+    if !normal.cost().is_finite() {
         return Err(Error::numerical(
             "Levenberg-Marquardt",
             "the initial estimate has a non-finite cost",
@@ -183,32 +225,25 @@ pub fn minimise<P: LeastSquares>(
     }
     let mut lambda = settings.lambda0;
     let mut iterations = 0;
-    let n = normal.gradient.len();
     while iterations < settings.max_iterations {
-        if normal.gradient.amax() <= 1e-14 * normal.cost.max(1e-300) || normal.cost == 0.0 {
+        let current = normal.cost();
+        if normal.gradient().amax() <= 1e-14 * current.max(1e-300) || current == 0.0 {
             return Ok(LmOutcome {
                 state,
-                cost: normal.cost,
+                cost: current,
                 iterations,
                 converged: true,
             });
         }
-        let scale = normal.hessian.diagonal().amax().max(1e-300);
         let mut accepted = None;
         while lambda <= LAMBDA_MAX {
-            let mut damped = normal.hessian.clone();
-            for i in 0..n {
-                // Marquardt scaling, floored so unobservable directions stay solvable
-                damped[(i, i)] += lambda * normal.hessian[(i, i)].max(1e-9 * scale);
-            }
-            let Some(chol) = damped.cholesky() else {
+            let Some(delta) = normal.damped_step(lambda) else {
                 lambda *= 10.0;
                 continue;
             };
-            let delta = -chol.solve(&normal.gradient);
             let candidate = problem.retract(&state, &delta);
             let cost = problem.cost(&candidate);
-            if cost.is_finite() && cost < normal.cost {
+            if cost.is_finite() && cost < current {
                 accepted = Some((candidate, cost));
                 lambda = (lambda * 0.1).max(1e-12);
                 break;
@@ -219,13 +254,13 @@ pub fn minimise<P: LeastSquares>(
             // no damping lowers the cost: a (local) minimum to working precision
             return Ok(LmOutcome {
                 state,
-                cost: normal.cost,
+                cost: current,
                 iterations,
                 converged: true,
             });
         };
         iterations += 1;
-        let decrease = (normal.cost - cost) / normal.cost.max(1e-300);
+        let decrease = (current - cost) / current.max(1e-300);
         if decrease < settings.tolerance {
             // no linearisation at the final state: nothing would use it
             return Ok(LmOutcome {
@@ -240,7 +275,7 @@ pub fn minimise<P: LeastSquares>(
     }
     Ok(LmOutcome {
         state,
-        cost: normal.cost,
+        cost: normal.cost(),
         iterations,
         converged: false,
     })
@@ -255,6 +290,7 @@ mod tests {
 
     impl LeastSquares for Rosenbrock {
         type State = DVector<f64>;
+        type Normal = Normal;
         fn normal_equations(&self, s: &DVector<f64>) -> Result<Normal> {
             let (x, y) = (s[0], s[1]);
             let r = DVector::from_vec(vec![10.0 * (y - x * x), 1.0 - x]);

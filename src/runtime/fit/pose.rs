@@ -33,6 +33,7 @@ impl PoseProblem<'_> {
 
 impl LeastSquares for PoseProblem<'_> {
     type State = Rigid;
+    type Normal = Normal;
 
     fn normal_equations(&self, pose: &Rigid) -> Result<Normal> {
         // fixed-size accumulation: the 6x6 system stays on the stack
