@@ -221,39 +221,49 @@ fn main() {
         );
     }
 
-    // identity from one frame versus from a sequence of one synthetic person
+    // identity from one frame versus from a sequence, for several synthetic people
     let c = &model.core;
-    let person = random_mix(&mut rng, c.n_identities(), |i| c.identity_row(i));
-    let frames: Vec<Sample> = (0..30)
-        .map(|_| sample(&model, &mut rng, Some(&person), 1.0, 0.0))
-        .collect();
     let cam = PinholeCamera::from(&camera());
-    let mut single = Vec::new();
-    for s in &frames {
-        let fit = huber.fit_frame(&s.noisy, &cam, None, None).expect("fit");
-        let u = huber
-            .solve_identity(&[(&fit, &s.noisy)], &fit.identity)
-            .expect("identity");
-        single.push(mesh_error(&model, &u, &person));
-    }
-    let shapes: Vec<Shape> = frames.iter().map(|s| s.noisy.clone()).collect();
-    let seq = huber.fit_sequence(&shapes, &cam).expect("sequence");
-    let joint = mesh_error(&model, &seq.identity, &person);
-    let mean_face = mesh_error(
-        &model,
-        &c.mean_identity().iter().map(|&v| v as f64).collect::<Vec<_>>(),
-        &person,
-    );
-    let best_single = single.iter().cloned().fold(f64::INFINITY, f64::min);
-    let mean_single = single.iter().sum::<f64>() / single.len() as f64;
+    let mean_u: Vec<f64> = c.mean_identity().iter().map(|&v| v as f64).collect();
     println!();
-    println!("| identity estimate (30 frames, sigma 1 px) | neutral-mesh vertex error (mm, after scale + translation) |");
-    println!("|---|---|");
-    println!("| mean identity (no fitting) | {mean_face:.3} |");
-    println!("| single frame, mean over frames | {mean_single:.3} |");
-    println!("| single frame, best of 30 | {best_single:.3} |");
+    println!("| person (30 frames, sigma 1 px) | mean identity | single frame: mean / best of 30 | joint (Algorithm 1, frames kept) | sequence fit ms |");
+    println!("|---|---|---|---|---|");
+    let mut wins = 0;
+    let people = 6;
+    let mut sums = [0.0; 4];
+    for p in 0..people {
+        let person = random_mix(&mut rng, c.n_identities(), |i| c.identity_row(i));
+        let frames: Vec<Sample> = (0..30)
+            .map(|_| sample(&model, &mut rng, Some(&person), 1.0, 0.0))
+            .collect();
+        let mut single = Vec::new();
+        for s in &frames {
+            let fit = huber.fit_frame(&s.noisy, &cam, None, None).expect("fit");
+            let u = huber
+                .solve_identity(&[(&fit, &s.noisy)], &fit.identity)
+                .expect("identity");
+            single.push(mesh_error(&model, &u, &person));
+        }
+        let shapes: Vec<Shape> = frames.iter().map(|s| s.noisy.clone()).collect();
+        let start = Instant::now();
+        let seq = huber.fit_sequence(&shapes, &cam).expect("sequence");
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let joint = mesh_error(&model, &seq.identity, &person);
+        let mean_face = mesh_error(&model, &mean_u, &person);
+        let best = single.iter().cloned().fold(f64::INFINITY, f64::min);
+        let mean_single = single.iter().sum::<f64>() / single.len() as f64;
+        wins += usize::from(joint < best);
+        for (acc, v) in sums.iter_mut().zip([mean_face, mean_single, best, joint]) {
+            *acc += v / people as f64;
+        }
+        println!(
+            "| {p} | {mean_face:.3} | {mean_single:.3} / {best:.3} | {joint:.3} ({}) | {ms:.0} |",
+            seq.identity_frames.len()
+        );
+    }
     println!(
-        "| joint over {} selected frames (Algorithm 1) | {joint:.3} |",
-        seq.identity_frames.len()
+        "| mean | {:.3} | {:.3} / {:.3} | {:.3} | |",
+        sums[0], sums[1], sums[2], sums[3]
     );
+    println!("\njoint closer than the best single frame for {wins} of {people} people (neutral-mesh vertex error, mm, after scale + translation)");
 }

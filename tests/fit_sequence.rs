@@ -148,6 +148,19 @@ fn frames_that_fit_badly_are_left_out_of_the_identity_solve() {
         shapes[4].set_point(i, [p[0] + 25.0, p[1] - 18.0]);
     }
     let seq = fitter.fit_sequence(&shapes, &cam).unwrap();
-    assert!(!seq.identity_frames.contains(&4), "{:?}", seq.identity_frames);
-    assert!(seq.identity_frames.len() >= 8);
+    let kept = &seq.identity_frames;
+    assert!(!kept.contains(&4), "{kept:?}");
+    // the rule is a threshold on the RMS residual: every kept frame fits at least as well as
+    // every fitted frame left out, and most frames are kept
+    let rms = |i: usize| seq.frames[i].as_ref().map(|r| r.rms_residual());
+    let worst_kept = kept.iter().filter_map(|&i| rms(i)).fold(0.0, f64::max);
+    for i in (0..shapes.len()).filter(|i| !kept.contains(i)) {
+        if let Some(r) = rms(i) {
+            assert!(r > worst_kept, "frame {i} ({r} px) left out, a {worst_kept} px frame kept");
+        }
+    }
+    assert!(kept.len() >= 6, "{kept:?}");
+    // and the identity from the kept frames is better than the mean face
+    let mean = c.mean_identity().iter().map(|&v| v as f64).collect::<Vec<_>>();
+    assert!(mesh_error(&model, &seq.identity, &person) < mesh_error(&model, &mean, &person));
 }

@@ -82,16 +82,16 @@ impl CoefficientBox {
     /// Holds the coefficients that sit on a bound with the descent direction `-g` pointing out of
     /// the box: their rows and columns of `H` become the identity's and their gradient 0, so the
     /// step leaves them where they are. Coefficient `i` is variable `offset + i` of the system;
-    /// returns how many were held.
+    /// returns the variables held.
     pub(crate) fn hold_active(
         &self,
         c: &[f64],
         offset: usize,
         hessian: &mut DMatrix<f64>,
         gradient: &mut DVector<f64>,
-    ) -> usize {
+    ) -> Vec<usize> {
         let n = gradient.len();
-        let mut held = 0;
+        let mut held = Vec::new();
         for (i, (v, (l, u))) in c.iter().zip(self.lower.iter().zip(&self.upper)).enumerate() {
             let q = offset + i;
             let g = gradient[q];
@@ -104,7 +104,7 @@ impl CoefficientBox {
                 }
                 hessian[(q, q)] = 1.0;
                 gradient[q] = 0.0;
-                held += 1;
+                held.push(q);
             }
         }
         held
@@ -449,7 +449,7 @@ mod tests {
         h = &h + h.transpose();
         let mut g = DVector::from_vec(vec![-1.0, -3.0, 2.0, 0.5]);
         let (h0, g0) = (h.clone(), g.clone());
-        assert_eq!(b.hold_active(&c, 0, &mut h, &mut g), 2);
+        assert_eq!(b.hold_active(&c, 0, &mut h, &mut g), vec![0, 3]);
         for q in [0, 3] {
             assert_eq!(g[q], 0.0);
             for r in 0..4 {
@@ -467,7 +467,7 @@ mod tests {
         // with an offset the coefficient block starts after the pose variables
         let mut h6 = DMatrix::identity(10, 10) * 2.0;
         let mut g6 = DVector::from_element(10, -1.0);
-        assert_eq!(b.hold_active(&c, 6, &mut h6, &mut g6), 1);
+        assert_eq!(b.hold_active(&c, 6, &mut h6, &mut g6), vec![6]);
         assert_eq!((g6[5], g6[6]), (-1.0, 0.0));
     }
 

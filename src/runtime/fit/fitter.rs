@@ -9,13 +9,14 @@ use super::dlt::dlt_pose;
 use super::focal::{solve_focal, FocalObservation};
 use super::huber::huber_weight;
 use super::joint::refine_pose_and_coefficients;
+use super::multiframe::{solve_multiframe, IdentityFrame, MultiFrameProblem, MultiFrameState};
 use super::params::{FitParams, FitSpec};
 use super::pose::refine_pose;
 use super::rigid::{exp_so3, Rigid};
 use super::smooth::dct_smooth;
 use crate::face3d::{FaceModel, Pose};
 use crate::{Error, Result, Shape};
-use nalgebra::{Rotation3, Vector2, Vector3};
+use nalgebra::{DVector, Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
 
 /// Joint pose + expression solves at most, each followed by a contour re-association; the loop
@@ -428,44 +429,70 @@ impl LandmarkFitter {
             .collect()
     }
 
-    /// Eq. 4.13 / 4.18: the identity shared by `frames` with their poses and expressions fixed.
+    /// Eq. 4.13 / 4.18: the identity shared by `frames`, solved together with their poses and
+    /// expressions (started from the fits; contour associations kept), see [`super::multiframe`].
     pub fn solve_identity(&self, frames: &[(&FitResult, &Shape)], init: &[f64]) -> Result<Vec<f64>> {
+        Ok(self.solve_identity_jointly(frames, init)?.0)
+    }
+
+    /// [`LandmarkFitter::solve_identity`] that also returns each frame's refined pose and
+    /// expression.
+    pub fn solve_identity_jointly(
+        &self,
+        frames: &[(&FitResult, &Shape)],
+        init: &[f64],
+    ) -> Result<(Vec<f64>, Vec<(Rigid, Vec<f64>)>)> {
         let p = &self.spec.params;
         let mut data = Vec::with_capacity(frames.len());
         for (r, shape) in frames {
-            let targets = self.targets(shape)?;
-            let basis = self
-                .core
-                .identity_basis(&r.expression, &self.locals(&r.landmark_vertices)?);
-            data.push((targets, basis, r.pose, r.camera));
+            data.push((self.targets(shape)?, self.locals(&r.landmark_vertices)?));
         }
-        let zeros = vec![Vector3::zeros(); self.n_landmarks()];
-        let linear: Vec<LinearFrame<'_>> = data
+        let views: Vec<IdentityFrame<'_>> = data
             .iter()
-            .map(|(targets, basis, pose, camera)| LinearFrame {
-                base: &zeros,
-                basis,
-                pose: *pose,
-                camera: *camera,
+            .zip(frames)
+            .map(|((targets, locals), (r, _))| IdentityFrame {
                 targets,
+                locals,
+                camera: r.camera,
             })
             .collect();
-        let n_residuals = self.n_landmarks() * frames.len();
-        let prior = self.prior(
+        let identity_prior = self.prior(
             &self.core.mean_identity,
             &self.core.identity_box,
             p.identity_prior,
-            n_residuals,
+            self.n_landmarks() * frames.len(),
         );
-        let out = solve_coefficients(
-            &linear,
-            &self.core.identity_box,
-            init,
-            p.huber_delta,
-            prior.as_ref(),
-            &self.spec.identity_lm,
-        )?;
-        Ok(out.state)
+        let expression_prior = self.prior(
+            &self.core.neutral_expression,
+            &self.expression_box,
+            p.expression_prior,
+            self.n_landmarks(),
+        );
+        let problem = MultiFrameProblem {
+            core: &self.core,
+            frames: &views,
+            identity_box: &self.core.identity_box,
+            expression_box: &self.expression_box,
+            delta: p.huber_delta,
+            identity_prior: identity_prior.as_ref(),
+            expression_prior: expression_prior.as_ref(),
+        };
+        let init = MultiFrameState {
+            identity: DVector::from_column_slice(init),
+            frames: frames
+                .iter()
+                .map(|(r, _)| (r.pose, DVector::from_column_slice(&r.expression)))
+                .collect(),
+        };
+        let out = solve_multiframe(&problem, init, &self.spec.identity_lm)?;
+        Ok((
+            out.state.identity.as_slice().to_vec(),
+            out.state
+                .frames
+                .into_iter()
+                .map(|(pose, e)| (pose, e.as_slice().to_vec()))
+                .collect(),
+        ))
     }
 
     /// Eq. 4.14 / 4.19: the focal length over the given frames, IRLS-weighted by their residuals.
@@ -516,25 +543,34 @@ impl LandmarkFitter {
             if identity_frames.is_empty() {
                 return Err(Error::numerical("sequence fit", "no frame could be fitted"));
             }
+            // `select_identity_frames` only returns fitted frames
             let chosen: Vec<(&FitResult, &Shape)> = identity_frames
                 .iter()
                 .filter_map(|&i| frames[i].as_ref().map(|r| (r, &landmarks[i])))
                 .collect();
-            u = self.solve_identity(&chosen, &u)?;
+            let (identity, refined) = self.solve_identity_jointly(&chosen, &u)?;
+            u = identity;
+            // the chosen frames carry the jointly refined pose and expression from here on
+            let with_u: Vec<FitResult> = chosen
+                .iter()
+                .zip(refined)
+                .map(|((r, _), (pose, expression))| FitResult {
+                    identity: u.clone(),
+                    pose,
+                    expression,
+                    ..(*r).clone()
+                })
+                .collect();
             if p.solve_focal {
-                let with_u: Vec<FitResult> = chosen
-                    .iter()
-                    .map(|(r, _)| FitResult {
-                        identity: u.clone(),
-                        ..(*r).clone()
-                    })
-                    .collect();
                 let pairs: Vec<(&FitResult, &Shape)> =
                     with_u.iter().zip(&chosen).map(|(r, (_, s))| (r, *s)).collect();
                 let f = self.solve_focal(&pairs, &cam)?;
                 let aspect = cam.fy / cam.fx;
                 cam.fx = f;
                 cam.fy = f * aspect;
+            }
+            for (&i, r) in identity_frames.iter().zip(with_u) {
+                frames[i] = Some(r);
             }
             let person = self.core.person(&u);
             frames = landmarks

@@ -16,6 +16,7 @@ pub mod focal;
 pub mod huber;
 pub mod joint;
 pub mod lm;
+pub mod multiframe;
 pub mod params;
 pub mod pose;
 pub mod rigid;
