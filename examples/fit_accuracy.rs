@@ -8,7 +8,7 @@ mod fit_support;
 
 use facecap::face3d::FaceModel;
 use facecap::runtime::fit::rigid::rotation_angle_between;
-use facecap::runtime::fit::{FitParams, FitResult, LandmarkFitter, PinholeCamera};
+use facecap::runtime::fit::{fit_single_image, FitParams, FitResult, LandmarkFitter, PinholeCamera};
 use facecap::Shape;
 use fit_support::{camera, f32s, random_pose, synthetic_face};
 use nalgebra::Vector3;
@@ -226,23 +226,27 @@ fn main() {
     let cam = PinholeCamera::from(&camera());
     let mean_u: Vec<f64> = c.mean_identity().iter().map(|&v| v as f64).collect();
     println!();
-    println!("| person (30 frames, sigma 1 px) | mean identity | single frame: mean / best of 30 | joint (Algorithm 1, frames kept) | sequence fit ms |");
-    println!("|---|---|---|---|---|");
+    println!("| person (30 frames, sigma 1 px) | mean identity | single image (pose fixed): mean / best of 30 | single frame, joint solver: mean / best of 30 | sequence (Algorithm 1, frames kept) | sequence fit ms |");
+    println!("|---|---|---|---|---|---|");
     let mut wins = 0;
     let people = 6;
-    let mut sums = [0.0; 4];
+    let mut sums = [0.0; 6];
     for p in 0..people {
         let person = random_mix(&mut rng, c.n_identities(), |i| c.identity_row(i));
         let frames: Vec<Sample> = (0..30)
             .map(|_| sample(&model, &mut rng, Some(&person), 1.0, 0.0))
             .collect();
-        let mut single = Vec::new();
+        // two single-frame estimates: the single-image path (identity with that frame's pose and
+        // expression fixed, Eq. 4.13 as printed) and the joint solver run on the one frame
+        let (mut single, mut single_joint) = (Vec::new(), Vec::new());
         for s in &frames {
-            let fit = huber.fit_frame(&s.noisy, &cam, None, None).expect("fit");
+            let fit = fit_single_image(&huber, &s.noisy, &cam).expect("single-image fit");
+            single.push(mesh_error(&model, &fit.identity, &person));
+            let first = huber.fit_frame(&s.noisy, &cam, None, None).expect("fit");
             let u = huber
-                .solve_identity(&[(&fit, &s.noisy)], &fit.identity)
+                .solve_identity(&[(&first, &s.noisy)], &first.identity)
                 .expect("identity");
-            single.push(mesh_error(&model, &u, &person));
+            single_joint.push(mesh_error(&model, &u, &person));
         }
         let shapes: Vec<Shape> = frames.iter().map(|s| s.noisy.clone()).collect();
         let start = Instant::now();
@@ -250,20 +254,34 @@ fn main() {
         let ms = start.elapsed().as_secs_f64() * 1e3;
         let joint = mesh_error(&model, &seq.identity, &person);
         let mean_face = mesh_error(&model, &mean_u, &person);
-        let best = single.iter().cloned().fold(f64::INFINITY, f64::min);
-        let mean_single = single.iter().sum::<f64>() / single.len() as f64;
-        wins += usize::from(joint < best);
-        for (acc, v) in sums.iter_mut().zip([mean_face, mean_single, best, joint]) {
+        let best = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let row = [
+            mean_face,
+            mean(&single),
+            best(&single),
+            mean(&single_joint),
+            best(&single_joint),
+            joint,
+        ];
+        wins += usize::from(joint < row[2].min(row[4]));
+        for (acc, v) in sums.iter_mut().zip(row) {
             *acc += v / people as f64;
         }
         println!(
-            "| {p} | {mean_face:.3} | {mean_single:.3} / {best:.3} | {joint:.3} ({}) | {ms:.0} |",
+            "| {p} | {:.3} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} ({}) | {ms:.0} |",
+            row[0],
+            row[1],
+            row[2],
+            row[3],
+            row[4],
+            row[5],
             seq.identity_frames.len()
         );
     }
     println!(
-        "| mean | {:.3} | {:.3} / {:.3} | {:.3} | |",
-        sums[0], sums[1], sums[2], sums[3]
+        "| mean | {:.3} | {:.3} / {:.3} | {:.3} / {:.3} | {:.3} | |",
+        sums[0], sums[1], sums[2], sums[3], sums[4], sums[5]
     );
-    println!("\njoint closer than the best single frame for {wins} of {people} people (neutral-mesh vertex error, mm, after scale + translation)");
+    println!("\nsequence closer than the best single-frame estimate of either kind for {wins} of {people} people (neutral-mesh vertex error, mm, after scale + translation)");
 }

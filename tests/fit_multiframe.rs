@@ -43,7 +43,9 @@ fn frame(model: &FaceModel, rng: &mut ChaCha8Rng, u: &[f64]) -> Truth {
 }
 
 fn targets(s: &Shape) -> Vec<Vector2<f64>> {
-    s.points().map(|p| Vector2::new(p[0] as f64, p[1] as f64)).collect()
+    s.points()
+        .map(|p| Vector2::new(p[0] as f64, p[1] as f64))
+        .collect()
 }
 
 /// Three frames' data with every landmark on a fixed (inner-landmark-like) candidate vertex.
@@ -76,7 +78,13 @@ fn setup(seed: u64) -> Setup {
         let e: Vec<f64> = fit
             .expression
             .iter()
-            .zip(fitter.expression_box().lower().iter().zip(fitter.expression_box().upper()))
+            .zip(
+                fitter
+                    .expression_box()
+                    .lower()
+                    .iter()
+                    .zip(fitter.expression_box().upper()),
+            )
             .map(|(v, (l, u))| v.clamp(l + 0.1 * (u - l), u - 0.1 * (u - l)))
             .collect();
         frames.push((fit.pose, DVector::from_vec(e)));
@@ -162,7 +170,11 @@ fn gradient_matches_central_differences_of_the_huber_cost() {
         worst = worst.max(err);
         assert!(err < 1e-4, "variable {k}: numerical {num} vs analytic {}", g[k]);
     }
-    assert!(g.amax() > 1.0, "a gradient that is ~0 checks nothing: {}", g.amax());
+    assert!(
+        g.amax() > 1.0,
+        "a gradient that is ~0 checks nothing: {}",
+        g.amax()
+    );
     eprintln!("worst relative gradient error {worst:.2e}");
 }
 
@@ -188,7 +200,11 @@ fn schur_complement_step_equals_the_dense_damped_solve() {
         let block = normal.damped_step(lambda).unwrap();
         let full = dense.damped_step(lambda).unwrap();
         let err = (&block - &full).amax();
-        assert!(err < 1e-7 * (1.0 + full.amax()), "lambda {lambda}: {err} vs {}", full.amax());
+        assert!(
+            err < 1e-7 * (1.0 + full.amax()),
+            "lambda {lambda}: {err} vs {}",
+            full.amax()
+        );
         // and it is the solution of the damped system
         let mut damped = dense.hessian.clone();
         let scale = dense.hessian.diagonal().amax();
@@ -196,7 +212,11 @@ fn schur_complement_step_equals_the_dense_damped_solve() {
             damped[(i, i)] += lambda * dense.hessian[(i, i)].max(1e-9 * scale);
         }
         let res = &damped * &block + dense.gradient();
-        assert!(res.amax() < 1e-7 * dense.gradient().amax(), "residual {}", res.amax());
+        assert!(
+            res.amax() < 1e-7 * dense.gradient().amax(),
+            "residual {}",
+            res.amax()
+        );
     }
 }
 
@@ -269,9 +289,10 @@ fn noise_free_frames_are_reproduced_and_the_identity_recovered_on_the_landmarks(
         .collect();
     let pairs: Vec<_> = fits.iter().zip(&truths).map(|(f, t)| (f, &t.shape)).collect();
     let start_rms = fits.iter().map(|f| f.rms_residual()).fold(0.0, f64::max);
-    let (u, refined) = fitter
+    let joint = fitter
         .solve_identity_jointly(&pairs, &fitter.core().mean_identity)
         .unwrap();
+    let (u, refined) = (joint.identity, joint.frames);
     let core = fitter.core();
     // worst reprojection (px) and worst camera-space landmark error after scale (mm)
     let errors = |u: &[f64], states: &[(Rigid, Vec<f64>)]| {
@@ -301,11 +322,17 @@ fn noise_free_frames_are_reproduced_and_the_identity_recovered_on_the_landmarks(
     let (_, start_mm, _) = errors(&core.mean_identity, &start);
     let (worst_px, worst_mm, scales) = errors(&u, &refined);
     assert!(start_rms > 0.5, "the mean identity already fits: {start_rms} px");
-    assert!(worst_px < 1e-3, "worst reprojection {worst_px} px (start rms {start_rms})");
+    assert!(
+        worst_px < 1e-3,
+        "worst reprojection {worst_px} px (start rms {start_rms})"
+    );
     assert!(
         worst_mm < 0.5 && start_mm > 5.0,
         "worst camera-space landmark error {worst_mm} mm after scale (from {start_mm} mm)"
     );
     // the scale is a per-frame gauge (the point is linear in e_f as well as in u), not an error
-    assert!(scales.iter().all(|s| (0.8..1.25).contains(s)), "scales {scales:?}");
+    assert!(
+        scales.iter().all(|s| (0.8..1.25).contains(s)),
+        "scales {scales:?}"
+    );
 }

@@ -4,7 +4,7 @@ mod fit_support;
 
 use facecap::face3d::FaceModel;
 use facecap::runtime::fit::rigid::rotation_angle_between;
-use facecap::runtime::fit::{FitParams, LandmarkFitter, PinholeCamera};
+use facecap::runtime::fit::{fit_single_image, FitParams, LandmarkFitter, PinholeCamera};
 use facecap::Shape;
 use fit_support::{camera, f32s, mixed_rows, random_pose};
 use nalgebra::{Matrix3, Vector3};
@@ -109,9 +109,12 @@ fn identity_from_many_frames_beats_every_single_frame() {
     let best_single = shapes
         .iter()
         .map(|s| {
+            // either single-frame estimate: the single-image path (pose and expression fixed)
+            // or the joint solver on the one frame
+            let single = fit_single_image(&fitter, s, &cam).unwrap();
             let fit = fitter.fit_frame(s, &cam, None, None).unwrap();
             let u = fitter.solve_identity(&[(&fit, s)], &fit.identity).unwrap();
-            mesh_error(&model, &u, &person)
+            mesh_error(&model, &u, &person).min(mesh_error(&model, &single.identity, &person))
         })
         .fold(f64::INFINITY, f64::min);
     let seq = fitter.fit_sequence(&shapes, &cam).unwrap();
@@ -156,7 +159,10 @@ fn frames_that_fit_badly_are_left_out_of_the_identity_solve() {
     let worst_kept = kept.iter().filter_map(|&i| rms(i)).fold(0.0, f64::max);
     for i in (0..shapes.len()).filter(|i| !kept.contains(i)) {
         if let Some(r) = rms(i) {
-            assert!(r > worst_kept, "frame {i} ({r} px) left out, a {worst_kept} px frame kept");
+            assert!(
+                r > worst_kept,
+                "frame {i} ({r} px) left out, a {worst_kept} px frame kept"
+            );
         }
     }
     assert!(kept.len() >= 6, "{kept:?}");

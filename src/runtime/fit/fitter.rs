@@ -64,6 +64,13 @@ impl FitResult {
     }
 }
 
+/// The identity shared by several frames and each frame's jointly refined pose and expression.
+#[derive(Clone, Debug)]
+pub struct IdentityFit {
+    pub identity: Vec<f64>,
+    pub frames: Vec<(Rigid, Vec<f64>)>,
+}
+
 /// The result of a sequence fit.
 #[derive(Clone, Debug)]
 pub struct SequenceFit {
@@ -432,7 +439,7 @@ impl LandmarkFitter {
     /// Eq. 4.13 / 4.18: the identity shared by `frames`, solved together with their poses and
     /// expressions (started from the fits; contour associations kept), see [`super::multiframe`].
     pub fn solve_identity(&self, frames: &[(&FitResult, &Shape)], init: &[f64]) -> Result<Vec<f64>> {
-        Ok(self.solve_identity_jointly(frames, init)?.0)
+        Ok(self.solve_identity_jointly(frames, init)?.identity)
     }
 
     /// [`LandmarkFitter::solve_identity`] that also returns each frame's refined pose and
@@ -441,7 +448,7 @@ impl LandmarkFitter {
         &self,
         frames: &[(&FitResult, &Shape)],
         init: &[f64],
-    ) -> Result<(Vec<f64>, Vec<(Rigid, Vec<f64>)>)> {
+    ) -> Result<IdentityFit> {
         let p = &self.spec.params;
         let mut data = Vec::with_capacity(frames.len());
         for (r, shape) in frames {
@@ -485,14 +492,60 @@ impl LandmarkFitter {
                 .collect(),
         };
         let out = solve_multiframe(&problem, init, &self.spec.identity_lm)?;
-        Ok((
-            out.state.identity.as_slice().to_vec(),
-            out.state
+        Ok(IdentityFit {
+            identity: out.state.identity.as_slice().to_vec(),
+            frames: out
+                .state
                 .frames
                 .into_iter()
                 .map(|(pose, e)| (pose, e.as_slice().to_vec()))
                 .collect(),
-        ))
+        })
+    }
+
+    /// Eq. 4.13 / 4.18 as printed: the identity shared by `frames` with their poses and
+    /// expressions fixed (one Huber LM over `u` alone).
+    pub fn solve_identity_fixed_pose(
+        &self,
+        frames: &[(&FitResult, &Shape)],
+        init: &[f64],
+    ) -> Result<Vec<f64>> {
+        let p = &self.spec.params;
+        let mut data = Vec::with_capacity(frames.len());
+        for (r, shape) in frames {
+            let targets = self.targets(shape)?;
+            let basis = self
+                .core
+                .identity_basis(&r.expression, &self.locals(&r.landmark_vertices)?);
+            data.push((targets, basis, r.pose, r.camera));
+        }
+        let zeros = vec![Vector3::zeros(); self.n_landmarks()];
+        let linear: Vec<LinearFrame<'_>> = data
+            .iter()
+            .map(|(targets, basis, pose, camera)| LinearFrame {
+                base: &zeros,
+                basis,
+                pose: *pose,
+                camera: *camera,
+                targets,
+            })
+            .collect();
+        let n_residuals = self.n_landmarks() * frames.len();
+        let prior = self.prior(
+            &self.core.mean_identity,
+            &self.core.identity_box,
+            p.identity_prior,
+            n_residuals,
+        );
+        let out = solve_coefficients(
+            &linear,
+            &self.core.identity_box,
+            init,
+            p.huber_delta,
+            prior.as_ref(),
+            &self.spec.identity_lm,
+        )?;
+        Ok(out.state)
     }
 
     /// Eq. 4.14 / 4.19: the focal length over the given frames, IRLS-weighted by their residuals.
@@ -548,7 +601,10 @@ impl LandmarkFitter {
                 .iter()
                 .filter_map(|&i| frames[i].as_ref().map(|r| (r, &landmarks[i])))
                 .collect();
-            let (identity, refined) = self.solve_identity_jointly(&chosen, &u)?;
+            let IdentityFit {
+                identity,
+                frames: refined,
+            } = self.solve_identity_jointly(&chosen, &u)?;
             u = identity;
             // the chosen frames carry the jointly refined pose and expression from here on
             let with_u: Vec<FitResult> = chosen

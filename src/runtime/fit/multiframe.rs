@@ -187,30 +187,28 @@ impl MultiFrameProblem<'_> {
                 });
             }
             if let Some(&l) = f.locals.iter().find(|&&l| l >= self.core.n_local()) {
-                return Err(Error::invalid("landmark vertex", l, "not among the landmark candidates"));
+                return Err(Error::invalid(
+                    "landmark vertex",
+                    l,
+                    "not among the landmark candidates",
+                ));
             }
         }
         Ok(())
     }
 
     fn prior_cost(&self, state: &MultiFrameState) -> f64 {
-        let id = self.identity_prior.map_or(0.0, |p| p.cost(state.identity.as_slice()));
+        let id = self
+            .identity_prior
+            .map_or(0.0, |p| p.cost(state.identity.as_slice()));
         let ex = self.expression_prior.map_or(0.0, |p| {
             state.frames.iter().map(|(_, e)| p.cost(e.as_slice())).sum()
         });
         id + ex
     }
 
-    /// Frame `f`'s pose-and-expression block, its coupling to `u`, its share of `H_uu`, the
-    /// matching gradient parts and its cost (expression prior included, its box held).
-    #[allow(clippy::type_complexity)]
-    fn frame_system(
-        &self,
-        f: &IdentityFrame<'_>,
-        u: &[f64],
-        pose: &Rigid,
-        e: &[f64],
-    ) -> Option<(f64, DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DVector<f64>, DVector<f64>)> {
+    /// Frame `f`'s share of the normal equations (expression prior included, its box held).
+    fn frame_system(&self, f: &IdentityFrame<'_>, u: &[f64], pose: &Rigid, e: &[f64]) -> Option<FrameSystem> {
         let (n_id, k) = (self.core.n_id(), self.core.n_exp());
         // the point is bilinear: d/de = C x2 u (Eq. 4.9), d/du = C x3 e (Eq. 4.13)
         let by_e = self.core.expression_basis(u, f.locals);
@@ -237,15 +235,26 @@ impl MultiFrameProblem<'_> {
         let (mut h, mut g) = acc.finish();
         self.expression_box.hold_active(e, 6, &mut h, &mut g);
         let m = 6 + k;
-        Some((
+        Some(FrameSystem {
             cost,
-            h.view((0, 0), (m, m)).into_owned(),
-            h.view((0, m), (m, n_id)).into_owned(),
-            h.view((m, m), (n_id, n_id)).into_owned(),
-            g.rows(0, m).into_owned(),
-            g.rows(m, n_id).into_owned(),
-        ))
+            h_ff: h.view((0, 0), (m, m)).into_owned(),
+            h_fu: h.view((0, m), (m, n_id)).into_owned(),
+            h_uu: h.view((m, m), (n_id, n_id)).into_owned(),
+            g_f: g.rows(0, m).into_owned(),
+            g_u: g.rows(m, n_id).into_owned(),
+        })
     }
+}
+
+/// One frame's pose-and-expression block, its coupling to `u`, its share of `H_uu`, the matching
+/// gradient parts and its cost.
+struct FrameSystem {
+    cost: f64,
+    h_ff: DMatrix<f64>,
+    h_fu: DMatrix<f64>,
+    h_uu: DMatrix<f64>,
+    g_f: DVector<f64>,
+    g_u: DVector<f64>,
 }
 
 fn to_points(flat: &[f64]) -> Vec<Vector3<f64>> {
@@ -273,14 +282,14 @@ impl LeastSquares for MultiFrameProblem<'_> {
         let mut h_uu = DMatrix::zeros(n_id, n_id);
         let mut gradient = DVector::zeros(n_id + m * self.frames.len());
         let (mut h_ff, mut h_fu) = (Vec::new(), Vec::new());
-        for (i, (c, ff, fu, uu, g_f, g_u)) in systems.into_iter().enumerate() {
-            cost += c;
-            h_uu += uu;
+        for (i, f) in systems.into_iter().enumerate() {
+            cost += f.cost;
+            h_uu += f.h_uu;
             let mut gu = gradient.rows_mut(0, n_id);
-            gu += g_u;
-            gradient.rows_mut(n_id + i * m, m).copy_from(&g_f);
-            h_ff.push(ff);
-            h_fu.push(fu);
+            gu += f.g_u;
+            gradient.rows_mut(n_id + i * m, m).copy_from(&f.g_f);
+            h_ff.push(f.h_ff);
+            h_fu.push(f.h_fu);
         }
         if let Some(p) = self.identity_prior {
             let mut acc = NormalAccumulator::new(n_id);

@@ -12,6 +12,6 @@ pub fn fit_single_image(
     camera: &PinholeCamera,
 ) -> Result<FitResult> {
     let first = fitter.fit_frame(landmarks, camera, None, None)?;
-    let u = fitter.solve_identity(&[(&first, landmarks)], &first.identity)?;
+    let u = fitter.solve_identity_fixed_pose(&[(&first, landmarks)], &first.identity)?;
     fitter.fit_frame(landmarks, camera, Some(&u), Some(&first))
 }
