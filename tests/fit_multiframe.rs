@@ -136,22 +136,32 @@ fn priors(s: &Setup) -> (CoefficientPrior, CoefficientPrior) {
     )
 }
 
+/// The problem over `s`'s frames with both priors and the model's boxes.
+fn with_priors<'a>(
+    s: &'a Setup,
+    frames: &'a [IdentityFrame<'a>],
+    (ip, ep): &'a (CoefficientPrior, CoefficientPrior),
+    delta: f64,
+) -> MultiFrameProblem<'a> {
+    MultiFrameProblem {
+        core: s.fitter.core(),
+        frames,
+        identity_box: &s.fitter.core().identity_box,
+        expression_box: s.fitter.expression_box(),
+        delta,
+        identity_prior: Some(ip),
+        expression_prior: Some(ep),
+    }
+}
+
 #[test]
 fn gradient_matches_central_differences_of_the_huber_cost() {
     let s = setup(4);
     let cam = PinholeCamera::from(&camera());
     let frames = views(&s, cam);
-    let (ip, ep) = priors(&s);
-    let problem = MultiFrameProblem {
-        core: s.fitter.core(),
-        frames: &frames,
-        identity_box: &s.fitter.core().identity_box,
-        expression_box: s.fitter.expression_box(),
-        // small enough that the perturbed state puts some landmarks in the linear part
-        delta: 0.5,
-        identity_prior: Some(&ip),
-        expression_prior: Some(&ep),
-    };
+    let priors = priors(&s);
+    // small enough that most landmarks are in the linear part of the loss
+    let problem = with_priors(&s, &frames, &priors, 0.5);
     let normal = problem.normal_equations(&s.state).unwrap();
     assert!((normal.cost() - problem.cost(&s.state)).abs() < 1e-9 * normal.cost());
     let g = normal.gradient();
@@ -183,16 +193,8 @@ fn schur_complement_step_equals_the_dense_damped_solve() {
     let s = setup(6);
     let cam = PinholeCamera::from(&camera());
     let frames = views(&s, cam);
-    let (ip, ep) = priors(&s);
-    let problem = MultiFrameProblem {
-        core: s.fitter.core(),
-        frames: &frames,
-        identity_box: &s.fitter.core().identity_box,
-        expression_box: s.fitter.expression_box(),
-        delta: 3.0,
-        identity_prior: Some(&ip),
-        expression_prior: Some(&ep),
-    };
+    let priors = priors(&s);
+    let problem = with_priors(&s, &frames, &priors, 3.0);
     let normal = problem.normal_equations(&s.state).unwrap();
     let dense = normal.to_dense();
     assert_eq!(dense.hessian, dense.hessian.transpose());
