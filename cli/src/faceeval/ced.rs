@@ -14,7 +14,8 @@ pub struct CedArgs {
     /// A method's predictions: NAME=DIR, .pts files named like the dataset's images (repeatable).
     #[arg(long = "pred", value_name = "NAME=DIR")]
     pub preds: Vec<String>,
-    /// A landmark model to run on the dataset's face boxes: FILE or NAME=FILE (repeatable).
+    /// A landmark model (SDM, GSDM or SCDM, told apart by the file's kind) to run on the dataset's
+    /// face boxes: FILE or NAME=FILE (repeatable).
     #[arg(long = "model", value_name = "[NAME=]FILE")]
     pub models: Vec<String>,
     /// Normalising distance: inter-pupil, inter-ocular or bbox.

@@ -11,7 +11,7 @@ use facecap::eval::{
     evaluate, load_prediction_folder, table, EvalSpec, Evaluation, MethodPredictions, Table,
 };
 use facecap::io::{BBoxSource, Dataset, DatasetOptions, SplitFilter};
-use facecap::runtime::detector::LandmarkDetector;
+use facecap::runtime::any::AnyDetector;
 use facecap::Shape;
 use rayon::prelude::*;
 use std::io::Write;
@@ -88,8 +88,8 @@ fn run_model(
     extra: &mut Vec<(String, Table)>,
     facts: &mut Vec<ModelFacts>,
 ) -> Result<MethodPredictions> {
-    let detector = LandmarkDetector::load(path)
-        .with_context(|| format!("loading model `{name}` from {}", path.display()))?;
+    let detector =
+        AnyDetector::load(path).with_context(|| format!("loading model `{name}` from {}", path.display()))?;
     facts.push(model_facts(name, path, &detector, dataset)?);
     let bar = facecap::progress::bar(dataset.len() as u64, &format!("running {name}"));
     let start = std::time::Instant::now();
@@ -99,9 +99,9 @@ fn run_model(
         .par_iter()
         .map(|s| {
             let image = facecap::io::load_gray(&s.image_path)?;
-            let out = match detector.detect_with_history(&image, &s.bbox) {
-                Ok(det) => {
-                    let n = det.shape().len();
+            let out = match detector.detect_stages(&image, &s.bbox) {
+                Ok(shapes) => {
+                    let n = shapes.last().map_or(0, Shape::len);
                     if n != dataset.n_points() {
                         bail!(
                             "model `{name}` predicts {n} points but dataset {} has {}",
@@ -109,7 +109,7 @@ fn run_model(
                             dataset.n_points()
                         );
                     }
-                    (Some(det.shapes), None)
+                    (Some(shapes), None)
                 }
                 Err(e) => (None, Some(format!("{}: {e}", s.key))),
             };
@@ -323,17 +323,11 @@ pub struct ModelFacts {
 /// Faces timed for the single-thread speed figure.
 const TIMED_FACES: usize = 100;
 
-fn model_facts(
-    name: &str,
-    path: &Path,
-    detector: &LandmarkDetector,
-    dataset: &Dataset,
-) -> Result<ModelFacts> {
+fn model_facts(name: &str, path: &Path, detector: &AnyDetector, dataset: &Dataset) -> Result<ModelFacts> {
     let bytes = std::fs::metadata(path)
         .with_context(|| format!("reading the size of {}", path.display()))?
         .len();
-    let model = detector.model();
-    let training_seconds = model.info.get("seconds").and_then(|v| v.as_f64());
+    let training_seconds = detector.info().get("seconds").and_then(|v| v.as_f64());
     // Decode first, then time detection alone on one thread: what a per-face budget means.
     let faces: Vec<_> = dataset
         .samples
@@ -359,7 +353,7 @@ fn model_facts(
     };
     Ok(ModelFacts {
         name: name.to_string(),
-        kind: model.kind.clone(),
+        kind: detector.kind().to_string(),
         bytes,
         training_seconds,
         median_ms_per_face: median,

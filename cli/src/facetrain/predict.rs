@@ -3,13 +3,14 @@
 
 use anyhow::{Context, Result};
 use facecap::io::{Dataset, DatasetOptions};
-use facecap::runtime::detector::LandmarkDetector;
+use facecap::runtime::any::AnyDetector;
 use rayon::prelude::*;
 use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
 pub struct PredictArgs {
+    /// A landmark model file: SDM, GSDM or SCDM (told apart by the file's kind).
     #[arg(long)]
     pub model: PathBuf,
     #[command(flatten)]
@@ -19,8 +20,8 @@ pub struct PredictArgs {
 }
 
 pub fn run(args: &PredictArgs) -> Result<()> {
-    let det = LandmarkDetector::load(&args.model)
-        .with_context(|| format!("loading model {}", args.model.display()))?;
+    let det =
+        AnyDetector::load(&args.model).with_context(|| format!("loading model {}", args.model.display()))?;
     let (ds, idx) = args.data.open(DatasetOptions::new())?;
     facecap::io::create_dir_all(&args.out)?;
     write_faces_csv(args, &ds, &idx)?;
