@@ -3,6 +3,7 @@
 use super::{output, CameraArgs, ModelArgs};
 use anyhow::{Context, Result};
 use clap::Args;
+use facecap::runtime::fit::fit_single_image;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -14,6 +15,12 @@ pub struct ImageArgs {
     pub camera: CameraArgs,
     #[command(flatten)]
     pub model: ModelArgs,
+    /// Also fit the identity to this one face (pose and expression, the identity with them fixed,
+    /// both again; Eq. 3.18-3.19). Off by default: one view constrains few identity directions,
+    /// and on synthetic faces the one-image identity was on average further from the truth than
+    /// the mean face (docs/fitting.md), though the landmarks fit closer.
+    #[arg(long)]
+    pub fit_identity: bool,
     /// Output folder (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -29,9 +36,12 @@ pub fn run(args: &ImageArgs) -> Result<()> {
         "facefit image: {params:?}; camera {camera:?}; synth seed {}",
         args.model.synth_seed
     );
-    let fit = fitter
-        .fit_frame(&shape, &camera, None, None)
-        .with_context(|| format!("fitting {}", args.pts.display()))?;
+    let fit = if args.fit_identity {
+        fit_single_image(&fitter, &shape, &camera)
+    } else {
+        fitter.fit_frame(&shape, &camera, None, None)
+    }
+    .with_context(|| format!("fitting {}", args.pts.display()))?;
     facecap::io::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let stem = args
         .pts
