@@ -117,11 +117,8 @@ fn facefit_image_writes_the_fit_and_can_fit_the_identity() {
         b["mean_residual_px"].as_f64().unwrap(),
     );
     // the rendered camera has a shifted principal point and distortion that the fit's nominal
-    // camera lacks, so the residual is not 0; an own identity must not fit worse
-    assert!(
-        ra < 10.0 && rb <= ra + 1e-6,
-        "mean identity {ra} px, own identity {rb} px"
-    );
+    // camera lacks, so the residual is not 0; its own identity fits closer
+    assert!(ra < 3.0 && rb < ra, "mean identity {ra} px, own identity {rb} px");
 
     let bad = run(
         facefit,
