@@ -184,6 +184,30 @@ fn bench_fit(c: &mut Criterion) {
         })
     });
     group.finish();
+
+    // the identity over the 16 frames (Eq. 4.13 / 4.18) from mean-identity fits: the joint solve
+    // with every frame's pose and expression against the fixed-pose step, in the same run
+    let fits: Vec<_> = frames
+        .iter()
+        .map(|s| fitter.fit_frame(s, &cam, None, None).expect("fit"))
+        .collect();
+    let pairs: Vec<_> = fits.iter().zip(&frames).collect();
+    let mean_u = fitter.core().mean_identity.clone();
+    let mut group = c.benchmark_group("fit_identity");
+    group.sample_size(20);
+    group.bench_function(BenchmarkId::new("joint", pairs.len()), |b| {
+        b.iter(|| black_box(fitter.solve_identity_jointly(&pairs, &mean_u).expect("identity")))
+    });
+    group.bench_function(BenchmarkId::new("fixed-pose", pairs.len()), |b| {
+        b.iter(|| {
+            black_box(
+                fitter
+                    .solve_identity_fixed_pose(&pairs, &mean_u)
+                    .expect("identity"),
+            )
+        })
+    });
+    group.finish();
 }
 
 criterion_group!(benches, bench_fit);
