@@ -179,6 +179,7 @@ fn main() {
     let huber = LandmarkFitter::new(model.clone(), &FitParams::new()).expect("fitter");
     let plain =
         LandmarkFitter::new(model.clone(), &FitParams::new().huber_delta(f64::INFINITY)).expect("fitter");
+    let snap = LandmarkFitter::new(model.clone(), &FitParams::new().contour_snap(true)).expect("fitter");
 
     let mut rows = Vec::new();
     for sigma in [0.5, 1.0] {
@@ -197,6 +198,12 @@ fn main() {
             &samples,
             false,
         ));
+        rows.push(run(
+            &format!("sigma {sigma} px, identity known, Huber, contour snap"),
+            &snap,
+            &samples,
+            true,
+        ));
     }
     let samples: Vec<Sample> = (0..n).map(|_| sample(&model, &mut rng, None, 1.0, 0.1)).collect();
     rows.push(run(
@@ -208,6 +215,12 @@ fn main() {
     rows.push(run(
         "sigma 1 px + 10 % outliers (10-30 px), least squares",
         &plain,
+        &samples,
+        true,
+    ));
+    rows.push(run(
+        "sigma 1 px + 10 % outliers (10-30 px), Huber, contour snap",
+        &snap,
         &samples,
         true,
     ));
@@ -284,4 +297,33 @@ fn main() {
         sums[0], sums[1], sums[2], sums[3], sums[4], sums[5]
     );
     println!("\nsequence closer than the best single-frame estimate of either kind for {wins} of {people} people (neutral-mesh vertex error, mm, after scale + translation)");
+    // the tail of the residuals: how often the contour settles on the wrong part of the hull
+    let tail: Vec<Sample> = (0..400)
+        .map(|_| sample(&model, &mut rng, None, 1.0, 0.0))
+        .collect();
+    println!();
+    println!("| contour association (400 frames, sigma 1 px, identity known) | RMS residual median / p99 / max (px) | frames above 4 px |");
+    println!("|---|---|---|");
+    for (name, fitter) in [
+        ("hull sampling (Fig. 4.1)", &huber),
+        ("hull sampling + contour snap", &snap),
+    ] {
+        let mut rms: Vec<f64> = tail
+            .iter()
+            .map(|s| {
+                fitter
+                    .fit_frame(&s.noisy, &cam, Some(&s.u), None)
+                    .expect("fit")
+                    .rms_residual()
+            })
+            .collect();
+        rms.sort_by(f64::total_cmp);
+        let above = rms.iter().filter(|&&r| r > 4.0).count();
+        println!(
+            "| {name} | {:.2} / {:.2} / {:.2} | {above} |",
+            rms[rms.len() / 2],
+            rms[rms.len() * 99 / 100],
+            rms[rms.len() - 1]
+        );
+    }
 }

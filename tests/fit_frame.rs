@@ -160,3 +160,50 @@ fn bad_landmarks_are_errors_not_panics() {
     assert!(fitter.fit_frame(&short, &pc, Some(&[0.0; 3]), None).is_err());
     assert!(LandmarkFitter::new(model(), &FitParams::new().huber_delta(-1.0)).is_err());
 }
+
+#[test]
+fn contour_snap_fits_large_poses_closer_on_the_coarse_grid() {
+    // noisy frames at yaw 45-65 deg on the coarse test grid (contour candidates ~5 px apart),
+    // identity known: snapping each contour landmark to the silhouette point nearest its target
+    // must lower the contour residual and, on average, the rotation error
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    let model = model();
+    let c = &model.core;
+    let cam = camera();
+    let pc = PinholeCamera::from(&cam);
+    let plain = LandmarkFitter::new(model.clone(), &FitParams::new()).unwrap();
+    let snap = LandmarkFitter::new(model.clone(), &FitParams::new().contour_snap(true)).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(31);
+    let noise = Normal::new(0.0f32, 1.0).unwrap();
+    let (mut rot, mut contour) = ([0.0; 2], [0.0; 2]);
+    let n = 24;
+    for k in 0..n {
+        let u = mixed_rows(&[c.identity_row(k % 24), c.identity_row((k + 7) % 24)]);
+        let e = mixed_rows(&[c.expression_row(k % 16), c.expression_row((k + 3) % 16)]);
+        let side = if k % 2 == 0 { 1.0 } else { -1.0 };
+        let pose = Pose::from_euler(
+            side * rng.gen_range(45.0..65.0),
+            rng.gen_range(-20.0..20.0),
+            rng.gen_range(-15.0..15.0),
+            Vector3::new(0.0, 0.0, 800.0),
+        );
+        let mut s = landmarks(&model, &u, &e, &pose, &cam);
+        for v in s.as_flat_mut() {
+            *v += noise.sample(&mut rng);
+        }
+        for (i, fitter) in [&plain, &snap].into_iter().enumerate() {
+            let fit = fitter.fit_frame(&s, &pc, Some(&u), None).unwrap();
+            rot[i] += rotation_angle_between(&fit.pose.rotation, &rotation(&pose)).to_degrees() / n as f64;
+            contour[i] += fit.residuals[..17].iter().sum::<f64>() / 17.0 / n as f64;
+        }
+    }
+    assert!(
+        contour[1] < contour[0] && rot[1] < rot[0],
+        "contour residual {:.3} -> {:.3} px, rotation {:.3} -> {:.3} deg",
+        contour[0],
+        contour[1],
+        rot[0],
+        rot[1]
+    );
+}

@@ -213,6 +213,49 @@ impl LandmarkFitter {
         })
     }
 
+    /// [`associate_person`](Self::associate_person), then each contour landmark moved to the
+    /// silhouette point nearest its target within about one landmark spacing of its arc-length
+    /// position.
+    fn associate_to_targets(
+        &self,
+        pose: &Rigid,
+        person: &PersonBlendshapes,
+        e: &[f64],
+        camera: &PinholeCamera,
+        targets: &[Vector2<f64>],
+    ) -> Vec<usize> {
+        let mut out = self.associate_person(pose, person, e, camera);
+        let lm = &self.model.landmarks;
+        let n = lm.contour_landmarks.len();
+        if n < 2 || e.len() != person.basis.ncols() {
+            return out;
+        }
+        let all = person.points(e);
+        let project = |v: usize| -> Option<Vector2<f64>> {
+            let l = self.core.local(v)?;
+            camera.project(&pose.apply(&Vector3::new(all[3 * l], all[3 * l + 1], all[3 * l + 2])))
+        };
+        const DENSE: usize = 8;
+        let dense = crate::face3d::sample_contour(
+            &lm.contour_rows,
+            |v| project(v).map_or([f32::NAN; 2], |p| [p.x as f32, p.y as f32]),
+            DENSE * (n - 1) + 1,
+        );
+        let dense_px: Vec<Option<Vector2<f64>>> = dense.iter().map(|&v| project(v)).collect();
+        for (k, &l) in lm.contour_landmarks.iter().enumerate() {
+            let centre = DENSE * k;
+            let lo = centre.saturating_sub(DENSE);
+            let hi = (centre + DENSE).min(dense.len() - 1);
+            let best = (lo..=hi)
+                .filter_map(|i| dense_px[i].map(|p| (i, (p - targets[l]).norm_squared())))
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((i, _)) = best {
+                out[l] = dense[i];
+            }
+        }
+        out
+    }
+
     fn prior(
         &self,
         mean: &[f64],
@@ -386,7 +429,11 @@ impl LandmarkFitter {
                 if !p.contour_reassociation {
                     break;
                 }
-                let next = self.associate_person(&pose, person, &e, camera);
+                let next = if p.contour_snap {
+                    self.associate_to_targets(&pose, person, &e, camera, &targets)
+                } else {
+                    self.associate_person(&pose, person, &e, camera)
+                };
                 if next == vertices {
                     break;
                 }

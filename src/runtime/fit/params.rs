@@ -33,6 +33,11 @@ pub struct FitParams {
     pub joint_refinement: bool,
     /// Re-associate contour landmarks to the silhouette at every outer iteration.
     pub contour_reassociation: bool,
+    /// Between the joint rounds, move each contour landmark from its arc-length position on the
+    /// silhouette (Fig. 4.1) to the silhouette point nearest its target, within one landmark
+    /// spacing. Off by default: it helps large poses and coarse meshes, but lets outlier
+    /// contour landmarks pull the silhouette (docs/fitting.md).
+    pub contour_snap: bool,
     /// Identity / focal-length rounds of a sequence fit (Algorithm 1).
     pub identity_rounds: usize,
     /// Frames whose RMS residual exceeds median + this x 1.4826 MAD are left out of the
@@ -63,6 +68,7 @@ impl Default for FitParams {
             n_alternations: 1,
             joint_refinement: true,
             contour_reassociation: true,
+            contour_snap: false,
             identity_rounds: 3,
             outlier_mad_factor: 3.0,
             max_identity_frames: 40,
@@ -124,6 +130,12 @@ impl FitParams {
     /// Contour re-association on or off.
     pub fn contour_reassociation(mut self, v: bool) -> Self {
         self.contour_reassociation = v;
+        self
+    }
+
+    /// Contour landmarks snapped to the silhouette point nearest their target between joint rounds.
+    pub fn contour_snap(mut self, v: bool) -> Self {
+        self.contour_snap = v;
         self
     }
 
