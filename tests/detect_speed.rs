@@ -3,6 +3,9 @@
 //! the f32 one, and a small trained cascade saved in f16 predicts what the plain per-stage
 //! update (`CascadeStage::update` on the expanded weights) predicts.
 
+mod drawn_faces;
+
+use drawn_faces::{draw_random, Drawn};
 use facecap::features::{HogParams, PreparedImage};
 use facecap::model::cascade::{
     initial_shape, read_model, transform_box, write_model, CascadeModel, FaceCrop, HalfProjection,
@@ -174,54 +177,6 @@ fn a_full_precision_basis_keeps_the_f32_path() {
 
 // --- End to end on a small trained cascade (the drawn faces of tests/train_cascade.rs). ---
 
-const SIDE: u32 = 128;
-
-fn face_points(yaw: f32) -> Vec<[f32; 2]> {
-    let s = 0.18 * yaw;
-    vec![
-        [-0.5 + 0.1 * yaw.max(0.0), 0.0],
-        [0.5 + 0.1 * yaw.min(0.0), 0.0],
-        [0.0 + 0.5 * s, 0.55],
-        [0.0, -0.55],
-        [-0.22 + s, -0.15],
-        [0.22 + s, -0.15],
-        [0.0 + 1.6 * s, 0.1],
-        [-0.18 + s, 0.3],
-        [0.18 + s, 0.3],
-    ]
-}
-
-struct Drawn {
-    image: GrayImage,
-    truth: Shape,
-    bbox: BBox,
-}
-
-fn draw(rng: &mut ChaCha8Rng) -> Drawn {
-    let yaw = if rng.gen::<bool>() { 1.0 } else { -1.0 } * rng.gen_range(0.4..1.0f32);
-    let size = rng.gen_range(50.0..60.0f32);
-    let t = Similarity2::from_parts(
-        size,
-        rng.gen_range(-0.1..0.1f32),
-        64.0 + rng.gen_range(-4.0..4.0f32),
-        64.0 + rng.gen_range(-4.0..4.0f32),
-    );
-    let pts: Vec<[f32; 2]> = face_points(yaw).iter().map(|p| t.apply(*p)).collect();
-    let truth = Shape::from_points(&pts);
-    let mut image = GrayImage::new(SIDE, SIDE);
-    for (x, y, px) in image.enumerate_pixels_mut() {
-        let mut v = 200.0 + rng.gen_range(-10.0..10.0f32);
-        for p in &pts {
-            let d2 = (x as f32 - p[0]).powi(2) + (y as f32 - p[1]).powi(2);
-            v -= 150.0 * (-d2 / 12.5).exp();
-        }
-        px.0 = [v.clamp(0.0, 255.0) as u8];
-    }
-    let b = truth.bbox();
-    let bbox = BBox::new(b.x - 2.0, b.y - 2.0, b.width + 4.0, b.height + 4.0);
-    Drawn { image, truth, bbox }
-}
-
 fn spec(kind: PartitionKind) -> PipelineSpec {
     PipelineSpec {
         scheme: LandmarkScheme::generic(9),
@@ -259,7 +214,7 @@ fn train(kind: PartitionKind, seed: u64) -> CascadeModel {
     let s = spec(kind);
     let faces: Vec<CropFace> = (0..50)
         .map(|i| {
-            let f = draw(&mut rng);
+            let f = draw_random(&mut rng);
             let (data, t) = s.crop.sample(&f.image, &f.bbox);
             CropFace {
                 image: PreparedImage::from_gray(s.crop.side(), s.crop.side(), data).unwrap(),
@@ -325,7 +280,7 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
         let mut rng = ChaCha8Rng::seed_from_u64(50 + k as u64);
         let mut moved = 0.0f32;
         for _ in 0..8 {
-            let f = draw(&mut rng);
+            let f = draw_random(&mut rng);
             for det in [&loaded, &fresh] {
                 let want = reference_detect(det, &f);
                 let got = det.detect_with_history(&f.image, &f.bbox).unwrap();
@@ -353,7 +308,7 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
     );
     let mut rng = ChaCha8Rng::seed_from_u64(61);
     for _ in 0..4 {
-        let f = draw(&mut rng);
+        let f = draw_random(&mut rng);
         assert_eq!(
             a.detect_with_history(&f.image, &f.bbox).unwrap(),
             b.detect_with_history(&f.image, &f.bbox).unwrap()

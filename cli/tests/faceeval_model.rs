@@ -2,22 +2,10 @@
 //! evaluator must score exactly like scoring its written predictions (the `.pts` round trip is
 //! exact). Trains a one-stage SDM on 40 real LFPW faces with the facetrain binary (~2 s).
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn run(bin: &str, args: &[&str], cwd: &Path) -> Output {
-    let out = Command::new(bin)
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("binary runs");
-    assert!(
-        out.status.success(),
-        "{bin} {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use common::{errors_by_method, run_ok as run};
+use std::path::Path;
 
 #[test]
 fn model_scores_match_its_written_predictions() {
@@ -87,17 +75,9 @@ fn model_scores_match_its_written_predictions() {
         ],
         r,
     );
-    let csv = std::fs::read_to_string(r.join("o/per_image.csv")).unwrap();
-    let mut by_method: std::collections::BTreeMap<String, Vec<(String, f64)>> = Default::default();
-    for line in csv.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        by_method
-            .entry(f[1].to_string())
-            .or_default()
-            .push((f[0].to_string(), f[2].parse().unwrap()));
-    }
+    let by_method = errors_by_method(&r.join("o"));
     assert!(n_test >= 8);
-    assert_eq!(by_method["run"].len(), n_test, "{csv}");
+    assert_eq!(by_method["run"].len(), n_test, "{by_method:?}");
     assert_eq!(
         by_method["run"], by_method["files"],
         "model run and its .pts files must score identically"

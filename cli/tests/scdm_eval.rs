@@ -3,22 +3,10 @@
 //! scoring its written `.pts` files. Renders 48 small synthetic faces and trains a one-stage SCDM
 //! (a few seconds).
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn run(bin: &str, args: &[&str], cwd: &Path) -> Output {
-    let out = Command::new(bin)
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("binary runs");
-    assert!(
-        out.status.success(),
-        "{bin} {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
+use common::{errors_by_method, run_ok as run};
+use std::path::Path;
 
 #[test]
 fn scdm_model_runs_in_predict_and_in_the_evaluator_alike() {
@@ -88,17 +76,9 @@ fn scdm_model_runs_in_predict_and_in_the_evaluator_alike() {
         ],
         r,
     );
-    let csv = std::fs::read_to_string(r.join("o/per_image.csv")).unwrap();
-    let mut by_method: std::collections::BTreeMap<String, Vec<(String, f64)>> = Default::default();
-    for line in csv.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        by_method
-            .entry(f[1].to_string())
-            .or_default()
-            .push((f[0].to_string(), f[2].parse().unwrap()));
-    }
+    let by_method = errors_by_method(&r.join("o"));
     let n_test = by_method["files"].len();
-    assert!(n_test >= 5, "{csv}");
+    assert!(n_test >= 5, "{by_method:?}");
     assert_eq!(
         by_method["run"], by_method["files"],
         "model run and its .pts files must score identically"

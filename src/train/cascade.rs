@@ -211,6 +211,43 @@ pub(crate) fn unit_hash(image: usize, seed: u64, salt: u64) -> f64 {
     (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
+/// Which rows fit a stage's feature basis: about `samples` of them, chosen by a seeded hash.
+pub(crate) struct BasisSubset {
+    pub samples: usize,
+    pub seed: u64,
+    pub salt: u64,
+}
+
+/// A stage's PCA basis of the feature residual `Φ̄* - Φ` with `components` rows, fitted on the
+/// subset of the `n` training rows; `extract(i, row)` writes row `i`'s features.
+pub(crate) fn residual_basis(
+    n: usize,
+    subset: BasisSubset,
+    components: usize,
+    phi_star: &[f32],
+    extract: impl Fn(usize, &mut [f32]) -> Result<()> + Sync,
+) -> Result<Projection> {
+    let d = phi_star.len();
+    let share = subset.samples as f64 / n as f64;
+    let chosen: Vec<usize> = (0..n)
+        .filter(|&i| share >= 1.0 || unit_hash(i, subset.seed, subset.salt) < share)
+        .collect();
+    let mut rows = vec![0.0f32; chosen.len() * d];
+    rows.par_chunks_mut(d)
+        .zip(chosen.par_iter())
+        .try_for_each(|(row, &i)| -> Result<()> {
+            extract(i, row)?;
+            row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
+            Ok(())
+        })?;
+    let pca = Pca::fit(&rows, chosen.len(), d, components)?;
+    Ok(Projection {
+        d_in: d,
+        rows: pca.k(),
+        basis: pca.components.iter().map(|&v| v as f32).collect(),
+    })
+}
+
 const BLOCK: usize = 256;
 
 impl CascadeTrainer {
@@ -350,25 +387,17 @@ impl CascadeTrainer {
         stage: usize,
     ) -> Result<Projection> {
         let p = &self.spec.params;
-        let d = features.dim();
-        let share = p.pca_samples as f64 / samples.len() as f64;
-        let chosen: Vec<usize> = (0..samples.len())
-            .filter(|&i| share >= 1.0 || unit_hash(i, p.seed, 0xA11CE + stage as u64) < share)
-            .collect();
-        let mut rows = vec![0.0f32; chosen.len() * d];
-        rows.par_chunks_mut(d)
-            .zip(chosen.par_iter())
-            .try_for_each(|(row, &i)| -> Result<()> {
-                features.extract(samples[i].image, &shapes[i], row)?;
-                row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
-                Ok(())
-            })?;
-        let pca = Pca::fit(&rows, chosen.len(), d, p.feature_components)?;
-        Ok(Projection {
-            d_in: d,
-            rows: pca.k(),
-            basis: pca.components.iter().map(|&v| v as f32).collect(),
-        })
+        residual_basis(
+            samples.len(),
+            BasisSubset {
+                samples: p.pca_samples,
+                seed: p.seed,
+                salt: 0xA11CE + stage as u64,
+            },
+            p.feature_components,
+            phi_star,
+            |i, row| features.extract(samples[i].image, &shapes[i], row).map(|_| ()),
+        )
     }
 
     fn fit_stage(

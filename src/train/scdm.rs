@@ -17,9 +17,10 @@ use crate::model::scdm::{
 use crate::runtime::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
 use crate::scheme::LandmarkScheme;
 use crate::shape::{Shape, Similarity2};
-use crate::train::cascade::{check_sampling, normalised_error, unit_hash, ErrorStats};
+use crate::train::cascade::{
+    check_sampling, normalised_error, residual_basis, unit_hash, BasisSubset, ErrorStats,
+};
 use crate::train::data::CropFace;
-use crate::train::pca::Pca;
 use crate::train::pipeline::normalising_distance;
 use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
 use crate::{Error, Result};
@@ -537,30 +538,17 @@ fn feature_basis(
     p: &ScdmParams,
     stage: usize,
 ) -> Result<Projection> {
-    let d = hog.dim();
-    let share = p.pca_samples as f64 / owner.len() as f64;
-    let chosen: Vec<usize> = (0..owner.len())
-        .filter(|&r| share >= 1.0 || unit_hash(r, p.seed, 0xBA515 + stage as u64) < share)
-        .collect();
-    let mut rows = vec![0.0f32; chosen.len() * d];
-    rows.par_chunks_mut(d)
-        .zip(chosen.par_iter())
-        .try_for_each(|(row, &r)| -> Result<()> {
-            hog.extract(&faces[owner[r]].image, &shapes[r], row)?;
-            row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
-            Ok(())
-        })?;
-    let k = p
-        .feature_components
-        .min(chosen.len().saturating_sub(1))
-        .min(d)
-        .max(1);
-    let pca = Pca::fit(&rows, chosen.len(), d, k)?;
-    Ok(Projection {
-        d_in: d,
-        rows: pca.k(),
-        basis: pca.components.iter().map(|&v| v as f32).collect(),
-    })
+    residual_basis(
+        owner.len(),
+        BasisSubset {
+            samples: p.pca_samples,
+            seed: p.seed,
+            salt: 0xBA515 + stage as u64,
+        },
+        p.feature_components,
+        phi_star,
+        |r, row| hog.extract(&faces[owner[r]].image, &shapes[r], row).map(|_| ()),
+    )
 }
 
 /// `z = B (Φ̄* - Φ)` for every sample, and the image -> mean-shape similarity of each.

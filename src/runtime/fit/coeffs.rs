@@ -399,11 +399,12 @@ pub fn solve_coefficients(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    fn random_model(n: usize, k: usize, seed: u64) -> (Vec<Vector3<f64>>, DMatrix<f64>) {
+    /// `n` random model points and a random `3n x k` basis (shared with the joint tests).
+    pub(crate) fn random_model(n: usize, k: usize, seed: u64) -> (Vec<Vector3<f64>>, DMatrix<f64>) {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let base = (0..n)
             .map(|_| {

@@ -14,7 +14,7 @@ use super::params::{FitParams, FitSpec};
 use super::pose::refine_pose;
 use super::rigid::{exp_so3, Rigid};
 use super::smooth::dct_smooth;
-use crate::face3d::{FaceModel, Pose};
+use crate::face3d::{sample_contour, FaceModel, Pose};
 use crate::{Error, Result, Shape};
 use nalgebra::{DVector, Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
@@ -200,22 +200,44 @@ impl LandmarkFitter {
         e: &[f64],
         camera: &PinholeCamera,
     ) -> Vec<usize> {
+        let px = self.candidate_pixels(pose, person, e, camera);
+        self.model.landmarks.vertices_for(|v| self.pixel_of(&px, v))
+    }
+
+    /// The pixel of every landmark candidate (local vertex order) for the current parameters;
+    /// NaN where a vertex cannot be projected, all NaN for a caller's mismatched expression.
+    fn candidate_pixels(
+        &self,
+        pose: &Rigid,
+        person: &PersonBlendshapes,
+        e: &[f64],
+        camera: &PinholeCamera,
+    ) -> Vec<[f32; 2]> {
         if e.len() != person.basis.ncols() {
-            // a caller's mismatched expression: no candidate can be placed
-            return self.model.landmarks.vertices_for(|_| [f32::NAN; 2]);
+            return vec![[f32::NAN; 2]; self.core.n_local()];
         }
-        let all = person.points(e);
-        self.model.landmarks.vertices_for(|v| match self.core.local(v) {
-            Some(l) if 3 * l + 2 < all.len() => camera
-                .project(&pose.apply(&Vector3::new(all[3 * l], all[3 * l + 1], all[3 * l + 2])))
-                .map_or([f32::NAN; 2], |p| [p.x as f32, p.y as f32]),
-            _ => [f32::NAN; 2],
-        })
+        person
+            .points(e)
+            .as_slice()
+            .chunks_exact(3)
+            .map(|p| {
+                camera
+                    .project(&pose.apply(&Vector3::new(p[0], p[1], p[2])))
+                    .map_or([f32::NAN; 2], |q| [q.x as f32, q.y as f32])
+            })
+            .collect()
+    }
+
+    fn pixel_of(&self, px: &[[f32; 2]], v: usize) -> [f32; 2] {
+        self.core
+            .local(v)
+            .and_then(|l| px.get(l).copied())
+            .unwrap_or([f32::NAN; 2])
     }
 
     /// [`associate_person`](Self::associate_person), then each contour landmark moved to the
     /// silhouette point nearest its target within about one landmark spacing of its arc-length
-    /// position.
+    /// position (on an 8x denser hull sampling).
     fn associate_to_targets(
         &self,
         pose: &Rigid,
@@ -224,33 +246,30 @@ impl LandmarkFitter {
         camera: &PinholeCamera,
         targets: &[Vector2<f64>],
     ) -> Vec<usize> {
-        let mut out = self.associate_person(pose, person, e, camera);
+        const DENSE: usize = 8;
+        let px = self.candidate_pixels(pose, person, e, camera);
         let lm = &self.model.landmarks;
+        let mut out = lm.vertices_for(|v| self.pixel_of(&px, v));
         let n = lm.contour_landmarks.len();
-        if n < 2 || e.len() != person.basis.ncols() {
+        if n < 2 {
             return out;
         }
-        let all = person.points(e);
-        let project = |v: usize| -> Option<Vector2<f64>> {
-            let l = self.core.local(v)?;
-            camera.project(&pose.apply(&Vector3::new(all[3 * l], all[3 * l + 1], all[3 * l + 2])))
-        };
-        const DENSE: usize = 8;
-        let dense = crate::face3d::sample_contour(
-            &lm.contour_rows,
-            |v| project(v).map_or([f32::NAN; 2], |p| [p.x as f32, p.y as f32]),
-            DENSE * (n - 1) + 1,
-        );
-        let dense_px: Vec<Option<Vector2<f64>>> = dense.iter().map(|&v| project(v)).collect();
+        let dense = sample_contour(&lm.contour_rows, |v| self.pixel_of(&px, v), DENSE * (n - 1) + 1);
         for (k, &l) in lm.contour_landmarks.iter().enumerate() {
-            let centre = DENSE * k;
-            let lo = centre.saturating_sub(DENSE);
-            let hi = (centre + DENSE).min(dense.len() - 1);
-            let best = (lo..=hi)
-                .filter_map(|i| dense_px[i].map(|p| (i, (p - targets[l]).norm_squared())))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((i, _)) = best {
-                out[l] = dense[i];
+            let (lo, hi) = (
+                (DENSE * k).saturating_sub(DENSE),
+                (DENSE * k + DENSE).min(dense.len().saturating_sub(1)),
+            );
+            let t = [targets[l].x as f32, targets[l].y as f32];
+            let best = dense
+                .get(lo..=hi)
+                .unwrap_or(&[])
+                .iter()
+                .map(|&v| (v, self.pixel_of(&px, v)))
+                .filter(|(_, p)| p[0].is_finite() && p[1].is_finite())
+                .min_by(|a, b| dist2(a.1, t).total_cmp(&dist2(b.1, t)));
+            if let Some((v, _)) = best {
+                out[l] = v;
             }
         }
         out
@@ -821,4 +840,8 @@ fn median(v: &mut [f64]) -> f64 {
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
+}
+
+fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }

@@ -112,6 +112,7 @@ pub fn refine_pose_and_coefficients(
 mod tests {
     use super::*;
     use crate::runtime::fit::camera::PinholeCamera;
+    use crate::runtime::fit::coeffs::tests::random_model;
     use crate::runtime::fit::huber::huber_weight;
     use crate::runtime::fit::pose::PoseProblem;
     use nalgebra::{DMatrix, Vector2};
@@ -119,18 +120,8 @@ mod tests {
 
     #[test]
     fn joint_jacobian_matches_central_differences() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
         let n = 7;
-        let base: Vec<Vector3<f64>> = (0..n)
-            .map(|_| {
-                Vector3::new(
-                    rng.gen_range(-70.0..70.0),
-                    rng.gen_range(-90.0..90.0),
-                    rng.gen_range(-40.0..40.0),
-                )
-            })
-            .collect();
-        let basis = DMatrix::from_fn(3 * n, 3, |_, _| rng.gen_range(-10.0..10.0));
+        let (base, basis) = random_model(n, 3, 21);
         let targets = vec![Vector2::new(120.0, 130.0); n];
         let camera = PinholeCamera {
             k1: -0.15,
@@ -174,18 +165,9 @@ mod tests {
 
     #[test]
     fn accumulated_normal_equations_equal_the_explicit_weighted_jacobian_products() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(33);
         let (n, k) = (9, 4);
-        let base: Vec<Vector3<f64>> = (0..n)
-            .map(|_| {
-                Vector3::new(
-                    rng.gen_range(-70.0..70.0),
-                    rng.gen_range(-90.0..90.0),
-                    rng.gen_range(-40.0..40.0),
-                )
-            })
-            .collect();
-        let basis = DMatrix::from_fn(3 * n, k, |_, _| rng.gen_range(-10.0..10.0));
+        let (base, basis) = random_model(n, k, 33);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(34);
         let camera = PinholeCamera {
             k1: -0.12,
             k2: 0.02,
