@@ -8,7 +8,7 @@
 mod fit_support;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use facecap::runtime::fit::{dlt_pose, refine_pose, FitParams, LandmarkFitter, LmSettings, PinholeCamera};
+use facecap::fit::{dlt_pose, refine_pose, FitParams, LandmarkFitter, LmSettings, PinholeCamera};
 use facecap::Shape;
 use fit_support::{camera, f32s, mixed_rows, random_pose, synthetic_face};
 use nalgebra::{Vector2, Vector3};

@@ -7,8 +7,8 @@
 mod fit_support;
 
 use facecap::face3d::FaceModel;
-use facecap::runtime::fit::rigid::rotation_angle_between;
-use facecap::runtime::fit::{fit_single_image, FitParams, FitResult, LandmarkFitter, PinholeCamera};
+use facecap::fit::rigid::rotation_angle_between;
+use facecap::fit::{fit_single_image, FitParams, FitResult, LandmarkFitter, PinholeCamera};
 use facecap::Shape;
 use fit_support::{camera, f32s, random_pose, synthetic_face};
 use nalgebra::Vector3;

@@ -3,12 +3,14 @@
 //! Data flows one way through the modules:
 //! dataset (`io`) -> features (`features`) -> trainer (`train`) -> model file (`model`)
 //! -> runtime (`runtime`) -> predictions -> evaluator (`eval`) -> report.
-//! `shape`, `scheme`, `face3d` and `error` are the shared vocabulary below all of them.
+//! `shape`, `scheme`, `face3d` and `error` are the shared vocabulary below all of them; `fit`
+//! (the 3D bilinear-model fitter) sits beside `face3d` and serves both training and the runtime.
 
 pub mod error;
 pub mod eval;
 pub mod face3d;
 pub mod features;
+pub mod fit;
 pub mod io;
 pub mod model;
 pub mod progress;

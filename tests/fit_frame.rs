@@ -3,8 +3,8 @@
 mod fit_support;
 
 use facecap::face3d::{Camera, FaceModel, Pose};
-use facecap::runtime::fit::rigid::rotation_angle_between;
-use facecap::runtime::fit::{FitParams, LandmarkFitter, PinholeCamera};
+use facecap::fit::rigid::rotation_angle_between;
+use facecap::fit::{FitParams, LandmarkFitter, PinholeCamera};
 use facecap::Shape;
 use fit_support::{camera, f32s, mixed_rows, synthetic_face};
 use nalgebra::{Matrix3, Vector3};
@@ -112,10 +112,9 @@ fn contour_reassociation_follows_the_silhouette_of_a_profile_face() {
             .unwrap()
             .landmark_vertices
     );
-    let rot = |r: &facecap::runtime::fit::FitResult| {
-        rotation_angle_between(&r.pose.rotation, &rotation(&pose)).to_degrees()
-    };
-    let contour_err = |r: &facecap::runtime::fit::FitResult| r.residuals[..17].iter().sum::<f64>() / 17.0;
+    let rot =
+        |r: &facecap::fit::FitResult| rotation_angle_between(&r.pose.rotation, &rotation(&pose)).to_degrees();
+    let contour_err = |r: &facecap::fit::FitResult| r.residuals[..17].iter().sum::<f64>() / 17.0;
     assert!(
         with.mean_residual() < 0.05,
         "re-associated fit residual {}",

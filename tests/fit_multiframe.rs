@@ -5,11 +5,9 @@
 mod fit_support;
 
 use facecap::face3d::FaceModel;
-use facecap::runtime::fit::lm::{LeastSquares, NormalSystem};
-use facecap::runtime::fit::multiframe::{IdentityFrame, MultiFrameProblem, MultiFrameState};
-use facecap::runtime::fit::{
-    CoefficientBox, CoefficientPrior, FitParams, LandmarkFitter, PinholeCamera, Rigid,
-};
+use facecap::fit::lm::{LeastSquares, NormalSystem};
+use facecap::fit::multiframe::{IdentityFrame, MultiFrameProblem, MultiFrameState};
+use facecap::fit::{CoefficientBox, CoefficientPrior, FitParams, LandmarkFitter, PinholeCamera, Rigid};
 use facecap::Shape;
 use fit_support::{camera, f32s, mixed_rows, random_pose};
 use nalgebra::{DVector, Vector2};

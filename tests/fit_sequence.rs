@@ -3,8 +3,8 @@
 mod fit_support;
 
 use facecap::face3d::FaceModel;
-use facecap::runtime::fit::rigid::rotation_angle_between;
-use facecap::runtime::fit::{fit_single_image, FitParams, LandmarkFitter, PinholeCamera};
+use facecap::fit::rigid::rotation_angle_between;
+use facecap::fit::{fit_single_image, FitParams, LandmarkFitter, PinholeCamera};
 use facecap::Shape;
 use fit_support::{camera, f32s, mixed_rows, random_pose};
 use nalgebra::{Matrix3, Vector3};

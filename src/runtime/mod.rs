@@ -1,6 +1,5 @@
-//! Inference: landmark detection with a fitted cascade (and 3D fitting, in `fit`).
+//! Inference: fitted landmark models applied to images (the 3D fitter they share with training is `crate::fit`).
 
 pub mod any;
 pub mod detector;
-pub mod fit;
 pub mod scdm;

@@ -10,11 +10,11 @@
 
 use crate::face3d::Pose;
 use crate::features::{HogParams, ShapeIndexedHog};
+use crate::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
 use crate::model::cascade::{FaceCrop, LinearMap, Projection};
 use crate::model::scdm::{
     rotation_vector, yaw_domain, Block, FaceParams, ScdmGeometry, ScdmModel, ScdmStage,
 };
-use crate::runtime::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
 use crate::scheme::LandmarkScheme;
 use crate::shape::{Shape, Similarity2};
 use crate::train::cascade::{

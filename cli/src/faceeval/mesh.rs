@@ -5,7 +5,7 @@
 //!
 //! SCDM's mesh comes from its own parameters. A 2D detector's landmarks are turned into a mesh
 //! as the thesis does: the bilinear model is fitted to them (pose and expression, then the
-//! identity on that face, then both again; `runtime::fit::fit_single_image`) under the same
+//! identity on that face, then both again; `fit::fit_single_image`) under the same
 //! nominal camera SCDM assumes (focal in face-box sides, principal point at the box centre).
 //! `ground truth + fit` fits the true landmarks the same way: the floor of that 2D -> 3D path.
 
@@ -17,9 +17,9 @@ use facecap::eval::plot::{CedCurve, CedPlot};
 use facecap::eval::table::{Cell, Table};
 use facecap::eval::Ced;
 use facecap::face3d::FaceModel;
+use facecap::fit::{fit_single_image, FitParams, LandmarkFitter, PinholeCamera};
 use facecap::io::{write_atomic_bytes, DatasetOptions, Sample};
 use facecap::runtime::detector::LandmarkDetector;
-use facecap::runtime::fit::{fit_single_image, FitParams, LandmarkFitter, PinholeCamera};
 use facecap::runtime::scdm::ScdmDetector;
 use facecap::train::scdm::SyntheticTruth;
 use facecap::Shape;

@@ -3,7 +3,7 @@
 use super::{output, CameraArgs, ModelArgs};
 use anyhow::{Context, Result};
 use clap::Args;
-use facecap::runtime::fit::fit_single_image;
+use facecap::fit::fit_single_image;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]

@@ -7,7 +7,7 @@ pub mod sequence;
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
 use facecap::face3d::{Camera, FaceModel};
-use facecap::runtime::fit::{FitParams, LandmarkFitter, PinholeCamera};
+use facecap::fit::{FitParams, LandmarkFitter, PinholeCamera};
 use std::path::PathBuf;
 
 #[derive(Subcommand)]

@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use facecap::face3d::{write_obj, write_ply};
-use facecap::runtime::fit::{FitResult, LandmarkFitter};
+use facecap::fit::{FitResult, LandmarkFitter};
 use serde::Serialize;
 use std::path::Path;
 

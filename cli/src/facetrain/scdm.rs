@@ -5,9 +5,9 @@
 
 use anyhow::{bail, Context, Result};
 use facecap::face3d::{FaceModel, LandmarkModel};
+use facecap::fit::{FitParams, LandmarkFitter};
 use facecap::io::Dataset;
 use facecap::model::scdm::{FaceParams, ScdmGeometry};
-use facecap::runtime::fit::{FitParams, LandmarkFitter};
 use facecap::train::config::{ResolvedScdm, ScdmConfig, ScdmTargets};
 use facecap::train::data::crop_faces;
 use facecap::train::scdm::{targets_by_fitting, targets_from_truth, ScdmTrainer};

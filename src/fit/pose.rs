@@ -105,7 +105,7 @@ pub fn refine_pose(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::runtime::fit::rigid::rotation_angle_between;
+    use crate::fit::rigid::rotation_angle_between;
     use rand::{Rng, SeedableRng};
 
     fn cloud(n: usize, seed: u64) -> Vec<Vector3<f64>> {

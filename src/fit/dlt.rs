@@ -148,7 +148,7 @@ fn normalise_3d(pts: &[Vector3<f64>]) -> Option<(Matrix4<f64>, Vec<Vector3<f64>>
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::runtime::fit::rigid::rotation_angle_between;
+    use crate::fit::rigid::rotation_angle_between;
     use rand::{Rng, SeedableRng};
 
     fn cloud(n: usize, seed: u64) -> Vec<Vector3<f64>> {

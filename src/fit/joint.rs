@@ -111,10 +111,10 @@ pub fn refine_pose_and_coefficients(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::runtime::fit::camera::PinholeCamera;
-    use crate::runtime::fit::coeffs::tests::random_model;
-    use crate::runtime::fit::huber::huber_weight;
-    use crate::runtime::fit::pose::PoseProblem;
+    use crate::fit::camera::PinholeCamera;
+    use crate::fit::coeffs::tests::random_model;
+    use crate::fit::huber::huber_weight;
+    use crate::fit::pose::PoseProblem;
     use nalgebra::{DMatrix, Vector2};
     use rand::{Rng, SeedableRng};
 
