@@ -170,3 +170,67 @@ fn frames_that_fit_badly_are_left_out_of_the_identity_solve() {
     let mean = c.mean_identity().iter().map(|&v| v as f64).collect::<Vec<_>>();
     assert!(mesh_error(&model, &seq.identity, &person) < mesh_error(&model, &mean, &person));
 }
+
+/// Noise-free-ish (0.5 px) landmarks of `u` seen by `cam` at distance `z`: yaw up to 40 degrees.
+fn frames_at(
+    model: &FaceModel,
+    seed: u64,
+    u: &[f64],
+    cam: &facecap::face3d::Camera,
+    z: f32,
+    n: usize,
+) -> Vec<Shape> {
+    let c = &model.core;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, 0.5).unwrap();
+    (0..n)
+        .map(|_| {
+            let rows: Vec<Vec<f32>> = (0..2)
+                .map(|_| c.expression_row(rng.gen_range(0..c.n_expressions())))
+                .collect();
+            let e = mixed_rows(&rows);
+            let pose = facecap::face3d::Pose::from_euler(
+                rng.gen_range(-40.0..40.0),
+                rng.gen_range(-15.0..15.0),
+                rng.gen_range(-10.0..10.0),
+                Vector3::new(rng.gen_range(-30.0..30.0), rng.gen_range(-20.0..20.0), z),
+            );
+            let mut s = model.landmarks_2d(&f32s(u), &f32s(&e), &pose, cam);
+            for i in 0..s.len() {
+                let p = s.point(i);
+                s.set_point(
+                    i,
+                    [
+                        p[0] + noise.sample(&mut rng) as f32,
+                        p[1] + noise.sample(&mut rng) as f32,
+                    ],
+                );
+            }
+            s
+        })
+        .collect()
+}
+
+#[test]
+fn sequence_recovers_a_known_focal_length_from_either_side() {
+    let model = model();
+    let c = &model.core;
+    let person = mixed_rows(&[c.identity_row(3), c.identity_row(8), c.identity_row(21)]);
+    // a 640 px wide frame with a 60 degree field of view, the face about 170 px wide
+    let truth = facecap::face3d::Camera::pinhole(facecap::face3d::Camera::focal_for_fov(640, 60.0), 640, 360);
+    let shapes = frames_at(&model, 21, &person, &truth, 500.0, 24);
+    let fitter = LandmarkFitter::new(model.clone(), &FitParams::new().solve_focal(true)).unwrap();
+    for start in [0.6, 1.6] {
+        let cam = PinholeCamera::centred(truth.fx as f64 * start, 640, 360);
+        let seq = fitter.fit_sequence(&shapes, &cam).unwrap();
+        let share = (seq.camera.fx - truth.fx as f64).abs() / truth.fx as f64;
+        eprintln!("start {start}: focal {:.1} against {:.1}", seq.camera.fx, truth.fx);
+        assert!(
+            share < 0.10,
+            "start {start}: focal {} against the true {} ({:.1} %)",
+            seq.camera.fx,
+            truth.fx,
+            100.0 * share
+        );
+    }
+}

@@ -69,6 +69,40 @@ impl FitResult {
 pub struct IdentityFit {
     pub identity: Vec<f64>,
     pub frames: Vec<(Rigid, Vec<f64>)>,
+    /// The robust multi-frame cost at the solution (Huber reprojection plus priors).
+    pub cost: f64,
+}
+
+/// The focal length chosen by [`LandmarkFitter::solve_focal_profile`], with the identity fit
+/// at that focal length and every focal length tried with its cost.
+#[derive(Clone, Debug)]
+pub struct FocalProfile {
+    pub focal: f64,
+    pub fit: IdentityFit,
+    /// (focal length, joint cost), in the order tried.
+    pub samples: Vec<(f64, f64)>,
+}
+
+/// Focal lengths tried: a log-spaced grid over `[lower, upper]` x the starting focal length,
+/// then golden-section steps around the best grid point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FocalSearch {
+    pub lower: f64,
+    pub upper: f64,
+    pub grid: usize,
+    pub refinements: usize,
+}
+
+impl Default for FocalSearch {
+    fn default() -> Self {
+        // a 45 degree start covers fields of view from about 16 to 100 degrees
+        FocalSearch {
+            lower: 0.4,
+            upper: 3.0,
+            grid: 9,
+            refinements: 8,
+        }
+    }
 }
 
 /// The result of a sequence fit.
@@ -502,6 +536,29 @@ impl LandmarkFitter {
             .collect()
     }
 
+    /// The landmarks of a fitted face at `pose` / `expression` under `camera` (the landmark
+    /// vertices re-associated there, so the contour follows the silhouette): what a tracker
+    /// reports after smoothing the fitted parameters.
+    pub fn project_landmarks(
+        &self,
+        person: &PersonBlendshapes,
+        pose: &Rigid,
+        expression: &[f64],
+        camera: &PinholeCamera,
+    ) -> Result<Shape> {
+        let vertices = self.associate_person(pose, person, expression, camera);
+        let points = landmark_points(person, expression, &self.locals(&vertices)?);
+        let mut flat = Vec::with_capacity(2 * points.len());
+        for p in &points {
+            let px = camera
+                .project(&pose.apply(p))
+                .ok_or_else(|| Error::numerical("landmark projection", "a landmark lies behind the camera"))?;
+            flat.push(px.x as f32);
+            flat.push(px.y as f32);
+        }
+        Shape::from_flat(flat).ok_or_else(|| Error::numerical("landmark projection", "odd coordinate count"))
+    }
+
     /// Eq. 4.13 / 4.18: the identity shared by `frames`, solved together with their poses and
     /// expressions (started from the fits; contour associations kept), see [`super::multiframe`].
     pub fn solve_identity(&self, frames: &[(&FitResult, &Shape)], init: &[f64]) -> Result<Vec<f64>> {
@@ -559,6 +616,7 @@ impl LandmarkFitter {
         };
         let out = solve_multiframe(&problem, init, &self.spec.identity_lm)?;
         Ok(IdentityFit {
+            cost: out.cost,
             identity: out.state.identity.as_slice().to_vec(),
             frames: out
                 .state
@@ -642,6 +700,111 @@ impl LandmarkFitter {
         solve_focal(&obs, camera)
     }
 
+    /// The focal length as a profile-likelihood search: at each focal length tried, the
+    /// identity, poses and expressions of `frames` are re-solved jointly (Eq. 4.18 with the
+    /// camera of Eq. 4.15), and the focal length with the lowest joint robust cost wins. The
+    /// closed form of Eq. 4.19 with the poses held cannot move the focal length, because the
+    /// depth of each pose absorbs it; re-solving the poses lets the perspective foreshortening
+    /// of the face decide.
+    pub fn solve_focal_profile(
+        &self,
+        frames: &[(&FitResult, &Shape)],
+        identity: &[f64],
+        camera: &PinholeCamera,
+        search: &FocalSearch,
+    ) -> Result<FocalProfile> {
+        if frames.is_empty() {
+            return Err(Error::numerical("focal length", "no frames to estimate it from"));
+        }
+        if !(search.lower > 0.0 && search.upper > search.lower && search.grid >= 3) {
+            return Err(Error::invalid(
+                "focal search",
+                format!("{search:?}"),
+                "needs 0 < lower < upper and a grid of at least 3",
+            ));
+        }
+        let f0 = camera.fx;
+        let aspect = camera.fy / camera.fx;
+        let eval = |f: f64| -> Result<IdentityFit> {
+            let k = f / f0;
+            let cam = PinholeCamera {
+                fx: f,
+                fy: f * aspect,
+                ..*camera
+            };
+            // the translation scaled with the focal length keeps every face's projected centre
+            // and size, so each re-solve starts next to its optimum
+            let moved: Vec<FitResult> = frames
+                .iter()
+                .map(|(r, _)| FitResult {
+                    pose: Rigid {
+                        rotation: r.pose.rotation,
+                        translation: r.pose.translation * k,
+                    },
+                    camera: cam,
+                    ..(*r).clone()
+                })
+                .collect();
+            let pairs: Vec<(&FitResult, &Shape)> =
+                moved.iter().zip(frames).map(|(r, (_, s))| (r, *s)).collect();
+            self.solve_identity_jointly(&pairs, identity)
+        };
+        let (lo, hi) = ((f0 * search.lower).ln(), (f0 * search.upper).ln());
+        let grid: Vec<f64> = (0..search.grid)
+            .map(|i| lo + (hi - lo) * i as f64 / (search.grid - 1) as f64)
+            .collect();
+        let fits: Vec<Result<IdentityFit>> = grid.par_iter().map(|&g| eval(g.exp())).collect();
+        let mut samples = Vec::new();
+        let mut best: Option<(f64, IdentityFit)> = None;
+        let mut grid_cost = Vec::with_capacity(grid.len());
+        for (&g, fit) in grid.iter().zip(fits) {
+            let c = fit.as_ref().map_or(f64::INFINITY, |r| r.cost);
+            samples.push((g.exp(), c));
+            grid_cost.push(c);
+            if let Ok(fit) = fit {
+                if best.as_ref().is_none_or(|(_, b)| fit.cost < b.cost) {
+                    best = Some((g, fit));
+                }
+            }
+        }
+        let Some((mut best_g, mut best_fit)) = best else {
+            return Err(Error::numerical(
+                "focal length",
+                "no focal length could be fitted",
+            ));
+        };
+        // golden-section search on log focal between the best grid point's neighbours
+        let k = grid.iter().position(|&g| g == best_g).unwrap_or(0);
+        let (mut a, mut b) = (grid[k.saturating_sub(1)], grid[(k + 1).min(grid.len() - 1)]);
+        let phi = 0.5 * (5f64.sqrt() - 1.0);
+        for _ in 0..search.refinements {
+            let (x1, x2) = (b - phi * (b - a), a + phi * (b - a));
+            let (r1, r2) = rayon::join(|| eval(x1.exp()), || eval(x2.exp()));
+            let c1 = r1.as_ref().map_or(f64::INFINITY, |r| r.cost);
+            let c2 = r2.as_ref().map_or(f64::INFINITY, |r| r.cost);
+            samples.push((x1.exp(), c1));
+            samples.push((x2.exp(), c2));
+            for (x, r) in [(x1, r1), (x2, r2)] {
+                if let Ok(r) = r {
+                    if r.cost < best_fit.cost {
+                        best_g = x;
+                        best_fit = r;
+                    }
+                }
+            }
+            if c1 <= c2 {
+                b = x2;
+            } else {
+                a = x1;
+            }
+        }
+        Ok(FocalProfile {
+            focal: best_g.exp(),
+            fit: best_fit,
+            samples,
+        })
+    }
+
     /// Algorithm 1 over a whole sequence: per-frame pose and expression with the current
     /// identity, then identity (and focal length) from the well-fitting distinctive frames, repeated.
     pub fn fit_sequence(&self, landmarks: &[Shape], camera: &PinholeCamera) -> Result<SequenceFit> {
@@ -670,7 +833,16 @@ impl LandmarkFitter {
             let IdentityFit {
                 identity,
                 frames: refined,
-            } = self.solve_identity_jointly(&chosen, &u)?;
+                ..
+            } = if p.solve_focal {
+                let profile = self.solve_focal_profile(&chosen, &u, &cam, &FocalSearch::default())?;
+                let aspect = cam.fy / cam.fx;
+                cam.fx = profile.focal;
+                cam.fy = profile.focal * aspect;
+                profile.fit
+            } else {
+                self.solve_identity_jointly(&chosen, &u)?
+            };
             u = identity;
             // the chosen frames carry the jointly refined pose and expression from here on
             let with_u: Vec<FitResult> = chosen
@@ -680,17 +852,10 @@ impl LandmarkFitter {
                     identity: u.clone(),
                     pose,
                     expression,
+                    camera: cam,
                     ..(*r).clone()
                 })
                 .collect();
-            if p.solve_focal {
-                let pairs: Vec<(&FitResult, &Shape)> =
-                    with_u.iter().zip(&chosen).map(|(r, (_, s))| (r, *s)).collect();
-                let f = self.solve_focal(&pairs, &cam)?;
-                let aspect = cam.fy / cam.fx;
-                cam.fx = f;
-                cam.fy = f * aspect;
-            }
             for (&i, r) in identity_frames.iter().zip(with_u) {
                 frames[i] = Some(r);
             }

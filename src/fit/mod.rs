@@ -27,7 +27,7 @@ pub use camera::PinholeCamera;
 pub use coeffs::{CoefficientBox, CoefficientPrior, LinearFrame};
 pub use core::LandmarkCore;
 pub use dlt::dlt_pose;
-pub use fitter::{FitResult, IdentityFit, LandmarkFitter, SequenceFit};
+pub use fitter::{FitResult, FocalProfile, FocalSearch, IdentityFit, LandmarkFitter, SequenceFit};
 pub use lm::LmSettings;
 pub use params::{FitParams, FitSpec};
 pub use pose::refine_pose;

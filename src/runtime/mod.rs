@@ -3,3 +3,4 @@
 pub mod any;
 pub mod detector;
 pub mod scdm;
+pub mod track;

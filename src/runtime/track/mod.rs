@@ -1,0 +1,16 @@
+//! Video tracking (thesis Algorithm 1, Sec. 4.2.2 and 5.2.1): a face detector starts and
+//! re-starts the track, the landmark model follows the face from frame to frame, the bilinear
+//! face is fitted warm-started from the previous frame, blurry and failed frames are flagged
+//! and kept out of the online estimate of the person's identity and the camera's focal
+//! length, and pose and expression are smoothed over a short window.
+
+pub mod adapt;
+pub mod params;
+pub mod output;
+pub mod quality;
+pub mod smooth;
+pub mod tracker;
+
+pub use adapt::{AdaptEvent, UserAdaptation};
+pub use params::{AdaptParams, LandmarkOutput, SmoothingMode, TrackMode, TrackParams, TrackSpec};
+pub use tracker::{box_from_shape, mean_in_box, FaceFinder, FrameStatus, GivenBoxes, StepTimes, TrackedFrame, Tracker};
