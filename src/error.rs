@@ -38,6 +38,9 @@ pub enum Error {
         expected: usize,
         got: usize,
     },
+    /// A video or frame folder that cannot be opened or decoded (frame numbers are 0-based).
+    #[error("{path}: video: {msg}")]
+    Video { path: PathBuf, msg: String },
     /// A numerical routine that could not produce an answer (singular system, no convergence).
     #[error("numerical failure in {context}: {msg}")]
     Numerical { context: String, msg: String },

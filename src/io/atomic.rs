@@ -49,6 +49,67 @@ pub fn write_atomic_bytes(path: impl AsRef<Path>, bytes: &[u8]) -> Result<()> {
     write_atomic(path, |w| w.write_all(bytes))
 }
 
+/// A file written piece by piece (a video, say) under a temporary name in the same folder as
+/// its final path; [`AtomicFile::commit`] flushes, syncs and renames it, and dropping it
+/// uncommitted removes the temporary, so the final name only ever holds a complete file.
+pub struct AtomicFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<BufWriter<File>>,
+}
+
+impl AtomicFile {
+    /// Starts writing `path` (its parent folder must exist).
+    pub fn create(path: impl AsRef<Path>) -> Result<AtomicFile> {
+        let path = path.as_ref().to_path_buf();
+        let tmp = temp_name(&path);
+        let file = File::create(&tmp).map_err(|e| Error::io(&path, e))?;
+        Ok(AtomicFile {
+            path,
+            tmp,
+            writer: Some(BufWriter::new(file)),
+        })
+    }
+
+    /// The final path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Flushes, syncs and renames the temporary over the final path.
+    pub fn commit(mut self) -> Result<()> {
+        let path = self.path.clone();
+        let result = (|| -> std::io::Result<()> {
+            let w = self.writer.take().expect("writer present until commit");
+            let file = w.into_inner().map_err(|e| e.into_error())?;
+            file.sync_all()?;
+            std::fs::rename(&self.tmp, &self.path)
+        })();
+        result.map_err(|e| Error::io(path, e))
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.writer
+            .as_mut()
+            .expect("writer present until commit")
+            .write(buf)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.writer.as_mut().expect("writer present until commit").flush()
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.writer.take().is_some() || self.tmp.exists() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
 /// Creates `dir` and its parents, with an error naming the folder.
 pub fn create_dir_all(dir: impl AsRef<Path>) -> Result<()> {
     let dir = dir.as_ref();
@@ -82,6 +143,22 @@ mod tests {
         .unwrap_err();
         assert!(err.to_string().contains("a.txt"), "{err}");
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn atomic_file_appears_only_on_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("v.y4m");
+        let mut f = AtomicFile::create(&p).unwrap();
+        f.write_all(b"part one ").unwrap();
+        assert!(!p.exists());
+        f.write_all(b"part two").unwrap();
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"part one part two");
+        let mut g = AtomicFile::create(dir.path().join("w.y4m")).unwrap();
+        g.write_all(b"abandoned").unwrap();
+        drop(g);
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 

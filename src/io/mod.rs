@@ -8,8 +8,9 @@ mod decimal;
 pub mod image;
 pub mod manifest;
 pub mod pts;
+pub mod video;
 
-pub use atomic::{create_dir_all, write_atomic, write_atomic_bytes};
+pub use atomic::{create_dir_all, write_atomic, write_atomic_bytes, AtomicFile};
 pub use bbox_rule::DerivedBoxRule;
 pub use dataset::{BBoxSource, Dataset, DatasetOptions, Sample, Skipped, SplitFilter};
 pub use image::{image_dimensions, load_gray, load_rgb};
