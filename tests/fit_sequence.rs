@@ -224,7 +224,10 @@ fn sequence_recovers_a_known_focal_length_from_either_side() {
         let cam = PinholeCamera::centred(truth.fx as f64 * start, 640, 360);
         let seq = fitter.fit_sequence(&shapes, &cam).unwrap();
         let share = (seq.camera.fx - truth.fx as f64).abs() / truth.fx as f64;
-        eprintln!("start {start}: focal {:.1} against {:.1}", seq.camera.fx, truth.fx);
+        eprintln!(
+            "start {start}: focal {:.1} against {:.1}",
+            seq.camera.fx, truth.fx
+        );
         assert!(
             share < 0.10,
             "start {start}: focal {} against the true {} ({:.1} %)",

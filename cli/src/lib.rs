@@ -3,5 +3,6 @@
 pub mod faceeval;
 pub mod facefit;
 pub mod facesynth;
+pub mod facetrack;
 pub mod facetrain;
 pub mod selection;

@@ -24,8 +24,10 @@ pub mod metrics;
 pub mod plot;
 pub mod predictions;
 pub mod report;
+pub mod series_plot;
 pub mod stats;
 pub mod table;
+pub mod track;
 
 pub use benchmark::{evaluate, EvalOptions, EvalSpec, Evaluation, MethodEval, MethodPredictions, Subset};
 pub use ced::Ced;

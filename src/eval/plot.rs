@@ -13,7 +13,7 @@ const SIZE: (u32, u32) = (900, 640);
 const THRESHOLD_COLOUR: RGBColor = RGBColor(60, 60, 60);
 
 /// Registers the plotting font once per process.
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *ONCE.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT).is_ok()

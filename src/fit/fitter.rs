@@ -550,9 +550,9 @@ impl LandmarkFitter {
         let points = landmark_points(person, expression, &self.locals(&vertices)?);
         let mut flat = Vec::with_capacity(2 * points.len());
         for p in &points {
-            let px = camera
-                .project(&pose.apply(p))
-                .ok_or_else(|| Error::numerical("landmark projection", "a landmark lies behind the camera"))?;
+            let px = camera.project(&pose.apply(p)).ok_or_else(|| {
+                Error::numerical("landmark projection", "a landmark lies behind the camera")
+            })?;
             flat.push(px.x as f32);
             flat.push(px.y as f32);
         }

@@ -1,7 +1,7 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, exit_with, mesh, partition, report};
+use facecap_cli::faceeval::{ced, exit_with, mesh, partition, report, track};
 
 #[derive(Parser)]
 #[command(
@@ -24,6 +24,9 @@ enum Command {
     Partition(partition::PartitionArgs),
     /// Landmark and 3D mesh error of SCDM and of 2D detectors followed by the model fit (thesis Table 3.3).
     Mesh(mesh::MeshArgs),
+    /// Score tracked videos (facetrack output): per-frame NME, jitter, expression smoothness,
+    /// mesh and identity error, recovery after the face returns.
+    Track(track::TrackArgs),
 }
 
 fn main() {
@@ -33,6 +36,7 @@ fn main() {
         Command::Report(args) => report::run(&args),
         Command::Partition(args) => partition::run(&args),
         Command::Mesh(args) => mesh::run(&args),
+        Command::Track(args) => track::run(&args),
     };
     exit_with(result);
 }

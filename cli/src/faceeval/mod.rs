@@ -4,6 +4,7 @@ pub mod ced;
 pub mod mesh;
 pub mod partition;
 pub mod report;
+pub mod track;
 
 use anyhow::{bail, Context, Result};
 use facecap::eval::report::{file_part, write_report, ReportContext};

@@ -116,7 +116,13 @@ impl UserAdaptation {
 
     /// Offers a good (fitted, not blurry, not failed) frame; returns whether the identity or
     /// camera changed, in which case the caller rebuilds the person's blendshapes.
-    pub fn offer(&mut self, fitter: &LandmarkFitter, frame: usize, fit: &FitResult, shape: &Shape) -> Result<bool> {
+    pub fn offer(
+        &mut self,
+        fitter: &LandmarkFitter,
+        frame: usize,
+        fit: &FitResult,
+        shape: &Shape,
+    ) -> Result<bool> {
         if !self.params.enabled || self.frozen {
             return Ok(false);
         }

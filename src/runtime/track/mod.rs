@@ -5,12 +5,17 @@
 //! length, and pose and expression are smoothed over a short window.
 
 pub mod adapt;
-pub mod params;
 pub mod output;
+pub mod params;
 pub mod quality;
 pub mod smooth;
 pub mod tracker;
+pub mod video;
 
 pub use adapt::{AdaptEvent, UserAdaptation};
+pub use output::{read_track, FrameRecord, OutputOptions, TrackWriter};
 pub use params::{AdaptParams, LandmarkOutput, SmoothingMode, TrackMode, TrackParams, TrackSpec};
-pub use tracker::{box_from_shape, mean_in_box, FaceFinder, FrameStatus, GivenBoxes, StepTimes, TrackedFrame, Tracker};
+pub use tracker::{
+    box_from_shape, mean_in_box, FaceFinder, FrameStatus, GivenBoxes, StepTimes, TrackedFrame, Tracker,
+};
+pub use video::{track_video, TrackSummary};

@@ -177,6 +177,11 @@ impl TrackWriter {
         &self.dir
     }
 
+    /// Whether frames in colour are needed (overlays).
+    pub fn wants_images(&self) -> bool {
+        self.options.overlay_every > 0
+    }
+
     pub fn records(&self) -> &[FrameRecord] {
         &self.records
     }
@@ -211,17 +216,28 @@ impl TrackWriter {
         };
         if let (Some(m), true) = (&mesh, every(self.options.mesh_every)) {
             let model = fitter.model();
-            write_obj(self.dir.join("mesh").join(format!("{name}.obj")), m, &model.triangles, Some(&model.uv))?;
-            write_ply(self.dir.join("mesh").join(format!("{name}.ply")), m, &model.triangles, None)?;
+            write_obj(
+                self.dir.join("mesh").join(format!("{name}.obj")),
+                m,
+                &model.triangles,
+                Some(&model.uv),
+            )?;
+            write_ply(
+                self.dir.join("mesh").join(format!("{name}.ply")),
+                m,
+                &model.triangles,
+                None,
+            )?;
         }
         if let (Some(img), true) = (image, every(self.options.overlay_every)) {
             let over = overlay(img, frame, mesh.as_deref(), fitter);
             let path = self.dir.join("overlay").join(format!("{name}.png"));
             let mut buf = std::io::Cursor::new(Vec::new());
-            over.write_to(&mut buf, image::ImageFormat::Png).map_err(|e| Error::Image {
-                path: path.clone(),
-                msg: e.to_string(),
-            })?;
+            over.write_to(&mut buf, image::ImageFormat::Png)
+                .map_err(|e| Error::Image {
+                    path: path.clone(),
+                    msg: e.to_string(),
+                })?;
             write_atomic_bytes(&path, &buf.into_inner())?;
         }
         self.push_record(FrameRecord::from_frame(frame, name))
@@ -233,7 +249,11 @@ impl TrackWriter {
     }
 
     /// Renames `track.jsonl` into place and writes `summary.json`.
-    pub fn finish(mut self, adaptation: &[AdaptEvent], summary: serde_json::Value) -> Result<Vec<FrameRecord>> {
+    pub fn finish(
+        mut self,
+        adaptation: &[AdaptEvent],
+        summary: serde_json::Value,
+    ) -> Result<Vec<FrameRecord>> {
         self.jsonl.flush().map_err(|e| Error::io(&self.partial, e))?;
         let file = self
             .jsonl
@@ -254,7 +274,12 @@ impl TrackWriter {
 }
 
 /// The full mesh of the person at `pose`, in camera space.
-pub fn camera_mesh(fitter: &LandmarkFitter, identity: &[f64], expression: &[f64], pose: &crate::fit::Rigid) -> Vec<[f32; 3]> {
+pub fn camera_mesh(
+    fitter: &LandmarkFitter,
+    identity: &[f64],
+    expression: &[f64],
+    pose: &crate::fit::Rigid,
+) -> Vec<[f32; 3]> {
     let u: Vec<f32> = identity.iter().map(|&v| v as f32).collect();
     let e: Vec<f32> = expression.iter().map(|&v| v as f32).collect();
     fitter
@@ -270,7 +295,12 @@ pub fn camera_mesh(fitter: &LandmarkFitter, identity: &[f64], expression: &[f64]
 }
 
 /// The frame with the fitted mesh's front-facing edges, the head's axes and the landmarks.
-pub fn overlay(image: &RgbImage, frame: &TrackedFrame, mesh: Option<&[[f32; 3]]>, fitter: &LandmarkFitter) -> RgbImage {
+pub fn overlay(
+    image: &RgbImage,
+    frame: &TrackedFrame,
+    mesh: Option<&[[f32; 3]]>,
+    fitter: &LandmarkFitter,
+) -> RgbImage {
     use imageproc::drawing::{draw_cross_mut, draw_hollow_rect_mut, draw_line_segment_mut};
     let mut out = image.clone();
     let cam = &frame.camera;
@@ -279,7 +309,8 @@ pub fn overlay(image: &RgbImage, frame: &TrackedFrame, mesh: Option<&[[f32; 3]]>
             .map(|q| (q.x as f32, q.y as f32))
     };
     if let Some(mesh) = mesh {
-        let colour = Rgb([70, 160, 255]);
+        // the wireframe is drawn into a mask and blended, so the face stays visible under it
+        let mut wire = image::GrayImage::new(out.width(), out.height());
         for t in &fitter.model().triangles {
             let [a, b, c] = t.map(|i| mesh[i as usize]);
             // front faces only: the normal points toward the camera at the origin
@@ -290,14 +321,26 @@ pub fn overlay(image: &RgbImage, frame: &TrackedFrame, mesh: Option<&[[f32; 3]]>
             let (Some(pa), Some(pb), Some(pc)) = (project(a), project(b), project(c)) else {
                 continue;
             };
-            draw_line_segment_mut(&mut out, pa, pb, colour);
-            draw_line_segment_mut(&mut out, pb, pc, colour);
+            draw_line_segment_mut(&mut wire, pa, pb, image::Luma([255]));
+            draw_line_segment_mut(&mut wire, pb, pc, image::Luma([255]));
+        }
+        let colour = [70.0f32, 160.0, 255.0];
+        for (px, w) in out.pixels_mut().zip(wire.pixels()) {
+            if w[0] > 0 {
+                for k in 0..3 {
+                    px[k] = (0.65 * px[k] as f32 + 0.35 * colour[k]).round() as u8;
+                }
+            }
         }
     }
     if let Some(pose) = &frame.pose {
         // head axes from the model's centroid, 60 model units (mm) long: x red, y green, z blue
         let origin = pose.translation;
-        for (k, colour) in [(0, Rgb([230, 40, 40])), (1, Rgb([40, 200, 40])), (2, Rgb([40, 80, 230]))] {
+        for (k, colour) in [
+            (0, Rgb([230, 40, 40])),
+            (1, Rgb([40, 200, 40])),
+            (2, Rgb([40, 80, 230])),
+        ] {
             let tip = origin + pose.rotation.column(k) * 60.0;
             let to = |v: nalgebra::Vector3<f64>| project([v.x as f32, v.y as f32, v.z as f32]);
             if let (Some(a), Some(b)) = (to(origin), to(tip)) {
@@ -322,7 +365,12 @@ pub fn overlay(image: &RgbImage, frame: &TrackedFrame, mesh: Option<&[[f32; 3]]>
     }
     if let Some(s) = &frame.landmarks {
         for p in s.points() {
-            draw_cross_mut(&mut out, Rgb([255, 255, 255]), p[0].round() as i32, p[1].round() as i32);
+            draw_cross_mut(
+                &mut out,
+                Rgb([255, 255, 255]),
+                p[0].round() as i32,
+                p[1].round() as i32,
+            );
         }
     }
     out
@@ -333,10 +381,13 @@ fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
 }
 
 fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
 }
 
 fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
-

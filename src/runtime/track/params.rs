@@ -42,7 +42,9 @@ pub enum LandmarkOutput {
 pub struct AdaptParams {
     /// Re-estimate identity (and focal length) during the video at all.
     pub enabled: bool,
-    /// Solve for the focal length too (a profile search over the selected frames).
+    /// Solve for the focal length too (a profile search over the selected frames). Off by
+    /// default: from ground-truth landmarks of a synthetic video it comes within 2.5 % of the
+    /// truth, but the landmark model's errors (about 7 % NME) bias it by +40-75 % there.
     pub solve_focal: bool,
     /// A good frame joins the base when the base reconstructs its parameters (rotation,
     /// expression, aligned landmarks) with a relative error above this (Sec. 4.1.2).
@@ -62,7 +64,7 @@ impl Default for AdaptParams {
     fn default() -> Self {
         AdaptParams {
             enabled: true,
-            solve_focal: true,
+            solve_focal: false,
             novelty: 0.05,
             new_frames: 8,
             max_frames: 32,
@@ -143,7 +145,9 @@ impl TrackParams {
     /// Reads `[track]` options from TOML text; `origin` names the file in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<TrackParams> {
         toml::from_str(text).map_err(|e| {
-            let line = e.span().map_or(0, |r| text[..r.start.min(text.len())].matches('\n').count() + 1);
+            let line = e
+                .span()
+                .map_or(0, |r| text[..r.start.min(text.len())].matches('\n').count() + 1);
             Error::parse(origin, line, e.message().to_string())
         })
     }
@@ -151,7 +155,11 @@ impl TrackParams {
     pub fn check(&self) -> Result<TrackSpec> {
         if let Some(f) = self.initial_focal {
             if !(f.is_finite() && f > 0.0) {
-                return Err(Error::invalid("initial_focal", f, "must be a positive number of pixels"));
+                return Err(Error::invalid(
+                    "initial_focal",
+                    f,
+                    "must be a positive number of pixels",
+                ));
             }
         }
         check_share("blur_ratio", self.blur_ratio, false)?;
@@ -182,7 +190,11 @@ impl TrackParams {
         }
         let a = &self.adapt;
         if !(a.novelty.is_finite() && a.novelty >= 0.0) {
-            return Err(Error::invalid("adapt.novelty", a.novelty, "must be finite and >= 0"));
+            return Err(Error::invalid(
+                "adapt.novelty",
+                a.novelty,
+                "must be finite and >= 0",
+            ));
         }
         if a.new_frames == 0 {
             return Err(Error::invalid("adapt.new_frames", 0, "must be at least 1"));
@@ -225,7 +237,11 @@ mod tests {
         assert!(err.to_string().contains("t.toml"), "{err}");
         let err = TrackParams::from_toml("blur_ration = 0.3", "t.toml").unwrap_err();
         assert!(err.to_string().contains("blur_ration"), "{err}");
-        let p = TrackParams::from_toml("smoothing = \"two-sided\"\n[adapt]\nsolve_focal = false", "t.toml").unwrap();
+        let p = TrackParams::from_toml(
+            "smoothing = \"two-sided\"\n[adapt]\nsolve_focal = false",
+            "t.toml",
+        )
+        .unwrap();
         assert_eq!(p.smoothing, SmoothingMode::TwoSided);
         assert!(!p.adapt.solve_focal);
     }

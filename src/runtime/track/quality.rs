@@ -86,7 +86,11 @@ mod tests {
 
     fn checker(size: u32, cell: u32) -> GrayImage {
         GrayImage::from_fn(size, size, |x, y| {
-            image::Luma([if ((x / cell) + (y / cell)) % 2 == 0 { 40 } else { 200 }])
+            image::Luma([if ((x / cell) + (y / cell)) % 2 == 0 {
+                40
+            } else {
+                200
+            }])
         })
     }
 
@@ -102,7 +106,10 @@ mod tests {
         // the region is clipped to the image and a region off the image measures nothing
         let r = BBox::new(-50.0, -50.0, 120.0, 120.0);
         assert!(laplacian_std(&sharp, Some(&r)) > 0.0);
-        assert_eq!(laplacian_std(&sharp, Some(&BBox::new(500.0, 500.0, 10.0, 10.0))), 0.0);
+        assert_eq!(
+            laplacian_std(&sharp, Some(&BBox::new(500.0, 500.0, 10.0, 10.0))),
+            0.0
+        );
     }
 
     #[test]

@@ -82,7 +82,9 @@ mod tests {
                 Rigid::from_euler(0.0, yaw, 0.0, Vector3::new(0.0, 0.0, 500.0))
             })
             .collect();
-        let exps: Vec<Vec<f64>> = (0..10).map(|i| vec![0.4 + if i % 2 == 0 { 0.1 } else { -0.1 }]).collect();
+        let exps: Vec<Vec<f64>> = (0..10)
+            .map(|i| vec![0.4 + if i % 2 == 0 { 0.1 } else { -0.1 }])
+            .collect();
         let frames: Vec<(&Rigid, &[f64])> = poses.iter().zip(&exps).map(|(p, e)| (p, e.as_slice())).collect();
         let (p, e) = smooth_at(&frames, 5, 5.0, &[0.0], &[1.0]).unwrap();
         let yaw = p.euler()[1].to_degrees();

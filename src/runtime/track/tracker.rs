@@ -101,7 +101,10 @@ pub fn mean_in_box(detector: &AnyDetector) -> Shape {
         AnyDetector::Scdm(d) => {
             let m = d.model();
             let g = &m.geometry;
-            let crop_shape = g.shape(&m.mean, &g.positions(&g.person(&m.mean.identity), &m.mean.expression));
+            let crop_shape = g.shape(
+                &m.mean,
+                &g.positions(&g.person(&m.mean.identity), &m.mean.expression),
+            );
             // crop pixels back to the frame of a unit box centred at the origin
             let unit = BBox::new(-0.5, -0.5, 1.0, 1.0);
             crop_shape.transformed(&m.crop.image_to_crop(&unit).inverse())
@@ -191,7 +194,11 @@ impl Tracker {
         height: u32,
     ) -> Result<Tracker> {
         if width == 0 || height == 0 {
-            return Err(Error::invalid("frame size", format!("{width}x{height}"), "must be positive"));
+            return Err(Error::invalid(
+                "frame size",
+                format!("{width}x{height}"),
+                "must be positive",
+            ));
         }
         let mean = mean_in_box(&detector);
         if mean.len() != fitter.n_landmarks() {
@@ -259,6 +266,11 @@ impl Tracker {
         self.adapt.is_frozen()
     }
 
+    /// The index the next pushed frame gets.
+    pub fn next_index(&self) -> usize {
+        self.next_index
+    }
+
     /// Counts a frame that could not be read, so frame indices stay those of the video; the
     /// track is kept (the next frame is compared with the last good one).
     pub fn skip_frame(&mut self) -> usize {
@@ -267,20 +279,33 @@ impl Tracker {
         i
     }
 
-    fn attempt(&self, image: &GrayImage, bbox: BBox, warm: Option<&FitResult>, t: &mut StepTimes) -> Option<Attempt> {
+    fn attempt(
+        &self,
+        image: &GrayImage,
+        bbox: BBox,
+        warm: Option<&FitResult>,
+        t: &mut StepTimes,
+    ) -> Option<Attempt> {
         let t0 = Instant::now();
         let shape = self.detector.detect(image, &bbox).ok()?;
         t.landmarks_ms += millis(t0);
         let t1 = Instant::now();
         let fit = self
             .fitter
-            .fit_frame_person(&shape, self.adapt.camera(), self.adapt.identity(), &self.person, warm)
+            .fit_frame_person(
+                &shape,
+                self.adapt.camera(),
+                self.adapt.identity(),
+                &self.person,
+                warm,
+            )
             .ok();
         t.fit_ms += millis(t1);
         let fit = fit?;
         let score = failure_score(&fit, &shape);
         let p = &self.spec.params;
-        let ok = score <= p.failure_threshold && inside_share(&shape, self.size.0, self.size.1) >= p.min_inside_share;
+        let ok = score <= p.failure_threshold
+            && inside_share(&shape, self.size.0, self.size.1) >= p.min_inside_share;
         Some(Attempt {
             bbox,
             shape,
@@ -315,7 +340,10 @@ impl Tracker {
         let mut times = StepTimes::default();
 
         let t0 = Instant::now();
-        let region = self.last_good.as_ref().and_then(|(_, s, _)| box_from_shape(&self.mean_in_box, s));
+        let region = self
+            .last_good
+            .as_ref()
+            .and_then(|(_, s, _)| box_from_shape(&self.mean_in_box, s));
         let blur = laplacian_std(image, region.as_ref());
         let blurry = median(&self.blur_history).is_some_and(|m| blur < p.blur_ratio * m);
         times.blur_ms = millis(t0);
@@ -323,7 +351,11 @@ impl Tracker {
         let tracking = p.mode == TrackMode::Track;
         let mut status = FrameStatus::Lost;
         let mut best: Option<Attempt> = None;
-        let recent = self.last_good.as_ref().filter(|(i, _, _)| index - i == 1).cloned();
+        let recent = self
+            .last_good
+            .as_ref()
+            .filter(|(i, _, _)| index - i == 1)
+            .cloned();
         if let (true, Some((_, shape, fit))) = (tracking, recent.as_ref()) {
             if let Some(bbox) = box_from_shape(&self.mean_in_box, shape) {
                 let a = self.attempt(image, bbox, Some(fit), &mut times);
@@ -408,7 +440,8 @@ impl Tracker {
                 out.push(frame);
             }
             (_, Some(a)) => {
-                self.ever_found = true;
+                // the baseline has no track to lose: every frame is a detection
+                self.ever_found = tracking;
                 if !blurry {
                     self.blur_history.push_back(blur);
                     if self.blur_history.len() > p.blur_history {
@@ -487,16 +520,22 @@ impl Tracker {
                 let f = frame.fit.as_ref().expect("a fitted frame");
                 (f.pose, f.expression.clone())
             } else {
-                smooth_at(&slice, position - start, p.smoothing_strength, b.lower(), b.upper())?
+                smooth_at(
+                    &slice,
+                    position - start,
+                    p.smoothing_strength,
+                    b.lower(),
+                    b.upper(),
+                )?
             };
             frame.landmarks = match p.landmarks {
                 LandmarkOutput::Detector => frame.detected.clone(),
-                LandmarkOutput::Fit => Some(self.fitter.project_landmarks(
-                    &self.person,
-                    &pose,
-                    &expression,
-                    &frame.camera,
-                )?),
+                LandmarkOutput::Fit => {
+                    Some(
+                        self.fitter
+                            .project_landmarks(&self.person, &pose, &expression, &frame.camera)?,
+                    )
+                }
             };
             frame.pose = Some(pose);
             frame.expression = Some(expression);
