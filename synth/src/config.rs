@@ -2,6 +2,10 @@
 //! unknown keys rejected, and every value checked (naming its key) before any work starts.
 
 use crate::scene::SceneRanges;
+use crate::video::events::{EventsSpec, HandSpec, LeaveSpec, LightingSpec, MotionBlurSpec, Schedule};
+use crate::video::talking::TalkingSpec;
+use crate::video::VideoSpec;
+use std::path::PathBuf;
 use facecap::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -173,7 +177,14 @@ pub struct VideoSection {
     pub frames: usize,
     pub fps: f32,
     pub seed: u64,
+    /// Frame size in pixels; each defaults to the square `dataset.size`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub width: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub height: Option<u32>,
     pub yaw_amplitude: f32,
+    /// Stretch the yaw trajectory so the video reaches exactly -/+ `yaw_amplitude`.
+    pub yaw_full_range: bool,
     pub pitch_amplitude: f32,
     pub roll_amplitude: f32,
     /// Largest weight of each animated expression row.
@@ -184,7 +195,14 @@ pub struct VideoSection {
     pub cycles_per_100_frames: [f32; 2],
     pub glasses: bool,
     pub fringe: bool,
+    /// Hair over the crown, sides and back, standing off the scalp by up to this many mm.
+    pub hair_volume: f32,
     pub depth: DepthFormat,
+    pub talking: TalkingSection,
+    pub hand: HandSection,
+    pub leave: LeaveSection,
+    pub motion_blur: MotionBlurSection,
+    pub lighting: LightingSection,
 }
 
 impl Default for VideoSection {
@@ -193,7 +211,10 @@ impl Default for VideoSection {
             frames: 120,
             fps: 30.0,
             seed: 1,
+            width: None,
+            height: None,
             yaw_amplitude: 35.0,
+            yaw_full_range: false,
             pitch_amplitude: 12.0,
             roll_amplitude: 8.0,
             expression_amplitude: 0.9,
@@ -201,10 +222,127 @@ impl Default for VideoSection {
             cycles_per_100_frames: [0.3, 1.5],
             glasses: true,
             fringe: true,
+            hair_volume: 0.0,
             depth: DepthFormat::Png16,
+            talking: TalkingSection::default(),
+            hand: HandSection::default(),
+            leave: LeaveSection::default(),
+            motion_blur: MotionBlurSection::default(),
+            lighting: LightingSection::default(),
         }
     }
 }
+
+/// `[video.talking]`: the speech-like mouth track.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TalkingSection {
+    pub enabled: bool,
+    pub seed: u64,
+    pub syllable_hz: [f32; 2],
+    pub phrase_s: [f32; 2],
+    pub pause_s: [f32; 2],
+    pub jaw_open: f32,
+    pub vowel: f32,
+    pub smile: f32,
+    pub brow: f32,
+    pub slow_cycles_per_100_frames: [f32; 2],
+}
+
+impl Default for TalkingSection {
+    fn default() -> Self {
+        TalkingSection {
+            enabled: false,
+            seed: 1,
+            syllable_hz: [3.0, 6.0],
+            phrase_s: [1.2, 3.0],
+            pause_s: [0.4, 1.2],
+            jaw_open: 0.8,
+            vowel: 0.5,
+            smile: 0.5,
+            brow: 0.4,
+            slow_cycles_per_100_frames: [0.2, 1.0],
+        }
+    }
+}
+
+/// The schedule keys every event section shares.
+macro_rules! event_section {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $field:ident : $ty:ty = $default:expr),* $(,)? } duration = $dur:expr) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+        #[serde(default, deny_unknown_fields)]
+        pub struct $name {
+            /// Explicit events as half-open frame ranges `[start, end)`.
+            pub frames: Vec<[usize; 2]>,
+            /// This many more events at random places, drawn from `seed`.
+            pub count: usize,
+            /// Length range of the random events, frames.
+            pub duration: [usize; 2],
+            pub seed: u64,
+            $($(#[$fdoc])* pub $field: $ty,)*
+        }
+
+        impl Default for $name {
+            fn default() -> Self {
+                $name {
+                    frames: Vec::new(),
+                    count: 0,
+                    duration: $dur,
+                    seed: 1,
+                    $($field: $default,)*
+                }
+            }
+        }
+
+        impl $name {
+            fn schedule(&self) -> Schedule {
+                Schedule {
+                    frames: self.frames.clone(),
+                    count: self.count,
+                    duration: self.duration,
+                    seed: self.seed,
+                }
+            }
+        }
+    };
+}
+
+event_section!(
+    /// `[video.hand]`: a 3D hand passing in front of the face.
+    HandSection {
+        /// Gap between the palm's back and the face's nearest point, mm.
+        distance: [f32; 2] = [25.0, 60.0],
+        /// Palm width, mm.
+        size: [f32; 2] = [75.0, 90.0],
+        /// Landmarks (0-based iBUG) the hand passes over; one per event.
+        targets: Vec<usize> = vec![30, 48, 54, 36, 45, 8],
+    } duration = [25, 35]
+);
+
+event_section!(
+    /// `[video.leave]`: the head slides out of the frame and back.
+    LeaveSection {
+        /// Frames taken to slide out, and again to come back.
+        travel_frames: usize = 10,
+    } duration = [40, 60]
+);
+
+event_section!(
+    /// `[video.motion_blur]`: directional blur along the head's motion.
+    MotionBlurSection {
+        /// Blur length range, pixels.
+        length_px: [f32; 2] = [6.0, 16.0],
+    } duration = [1, 3]
+);
+
+event_section!(
+    /// `[video.lighting]`: the light turns to a new direction and intensity and back.
+    LightingSection {
+        /// Diffuse intensity of the new light relative to the base light.
+        intensity: [f32; 2] = [0.5, 1.5],
+    } duration = [30, 60]
+);
 
 /// A whole `facesynth` config file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -374,6 +512,56 @@ impl SynthConfig {
         within("video.roll_amplitude", v.roll_amplitude, 0.0, 90.0)?;
         within("video.expression_amplitude", v.expression_amplitude, 0.0, 2.0)?;
         range("video.cycles_per_100_frames", v.cycles_per_100_frames, 0.0, 50.0)?;
+        for (key, side) in [("video.width", v.width), ("video.height", v.height)] {
+            if let Some(n) = side {
+                if !(32..=4096).contains(&n) {
+                    return Err(bad(key, format!("{n} must be within [32, 4096] pixels")));
+                }
+            }
+        }
+        within("video.hair_volume", v.hair_volume, 0.0, 80.0)?;
+        let t = &v.talking;
+        range("video.talking.syllable_hz", t.syllable_hz, 0.5, 15.0)?;
+        range("video.talking.phrase_s", t.phrase_s, 0.1, 60.0)?;
+        range("video.talking.pause_s", t.pause_s, 0.0, 60.0)?;
+        within("video.talking.jaw_open", t.jaw_open, 0.0, 2.0)?;
+        within("video.talking.vowel", t.vowel, 0.0, 2.0)?;
+        within("video.talking.smile", t.smile, 0.0, 2.0)?;
+        within("video.talking.brow", t.brow, 0.0, 2.0)?;
+        range(
+            "video.talking.slow_cycles_per_100_frames",
+            t.slow_cycles_per_100_frames,
+            0.0,
+            50.0,
+        )?;
+        range("video.hand.distance", v.hand.distance, 0.0, 500.0)?;
+        range("video.hand.size", v.hand.size, 20.0, 300.0)?;
+        if v.hand.targets.is_empty() || v.hand.targets.iter().any(|&i| i >= 68) {
+            return Err(bad(
+                "video.hand.targets",
+                format!("{:?} must be a non-empty list of landmark indices below 68", v.hand.targets),
+            ));
+        }
+        range("video.motion_blur.length_px", v.motion_blur.length_px, 0.0, 200.0)?;
+        range("video.lighting.intensity", v.lighting.intensity, 0.0, 5.0)?;
+        if v.leave.travel_frames == 0 {
+            return Err(bad("video.leave.travel_frames", "must be at least 1".into()));
+        }
+        for (key, s) in [
+            ("video.hand", v.hand.schedule()),
+            ("video.leave", v.leave.schedule()),
+            ("video.motion_blur", v.motion_blur.schedule()),
+            ("video.lighting", v.lighting.schedule()),
+        ] {
+            s.ranges(v.frames).map_err(|msg| {
+                let field = if msg.starts_with("duration") || msg.starts_with("cannot place") {
+                    "count"
+                } else {
+                    "frames"
+                };
+                bad(&format!("{key}.{field}"), msg)
+            })?;
+        }
         Ok(SceneRanges {
             width: d.size,
             height: d.size,
@@ -400,6 +588,68 @@ impl SynthConfig {
             jpeg_probability: g.jpeg_probability,
             jpeg_quality: g.jpeg_quality,
             visibility_tolerance: f.visibility_tolerance,
+        })
+    }
+}
+
+impl SynthConfig {
+    /// Checks every value and resolves the `[video]` job writing to `out`: the scene ranges
+    /// at the video's frame size (`video.width` x `video.height`, default the square
+    /// `dataset.size`), the talking track and the events.
+    pub fn video_spec(&self, path: &Path, out: PathBuf) -> Result<VideoSpec> {
+        let mut ranges = self.check(path)?;
+        let v = &self.video;
+        ranges.width = v.width.unwrap_or(self.dataset.size);
+        ranges.height = v.height.unwrap_or(self.dataset.size);
+        let t = &v.talking;
+        Ok(VideoSpec {
+            out,
+            frames: v.frames,
+            fps: v.fps,
+            seed: v.seed,
+            ranges,
+            yaw_amplitude: v.yaw_amplitude,
+            yaw_full_range: v.yaw_full_range,
+            pitch_amplitude: v.pitch_amplitude,
+            roll_amplitude: v.roll_amplitude,
+            expression_amplitude: v.expression_amplitude,
+            expressions: v.expressions,
+            cycles_per_100_frames: v.cycles_per_100_frames,
+            glasses: v.glasses,
+            fringe: v.fringe,
+            hair_volume: v.hair_volume,
+            depth: v.depth,
+            talking: t.enabled.then(|| TalkingSpec {
+                seed: t.seed,
+                syllable_hz: t.syllable_hz,
+                phrase_s: t.phrase_s,
+                pause_s: t.pause_s,
+                jaw_open: t.jaw_open,
+                vowel: t.vowel,
+                smile: t.smile,
+                brow: t.brow,
+                slow_cycles_per_100_frames: t.slow_cycles_per_100_frames,
+            }),
+            events: EventsSpec {
+                hand: HandSpec {
+                    schedule: v.hand.schedule(),
+                    distance: v.hand.distance,
+                    size: v.hand.size,
+                    targets: v.hand.targets.clone(),
+                },
+                leave: LeaveSpec {
+                    schedule: v.leave.schedule(),
+                    travel_frames: v.leave.travel_frames,
+                },
+                motion_blur: MotionBlurSpec {
+                    schedule: v.motion_blur.schedule(),
+                    length_px: v.motion_blur.length_px,
+                },
+                lighting: LightingSpec {
+                    schedule: v.lighting.schedule(),
+                    intensity: v.lighting.intensity,
+                },
+            },
         })
     }
 }
@@ -446,5 +696,39 @@ mod tests {
         let c = SynthConfig::parse("[dataset]\nsize = 128\n[pose]\nyaw = [-10, 20]\n", p).unwrap_or_default();
         let r = c.check(p).unwrap_or_default();
         assert_eq!((r.width, r.yaw_deg), (128, [-10.0, 20.0]));
+    }
+
+    #[test]
+    fn video_keys_are_checked_by_name() {
+        let p = Path::new("x.toml");
+        let e = SynthConfig::parse("[video.hand]\nframes = [[1, 5]]\nwidth = 3\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("video.hand.width"));
+        let e = SynthConfig::parse("[video.talking]\nrate = 3\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("video.talking.rate"));
+        let check = |text: &str| {
+            let c = SynthConfig::parse(text, p).unwrap_or_default();
+            c.video_spec(p, PathBuf::from("out")).err().map(key_of)
+        };
+        assert_eq!(
+            check("[video]\nframes = 100\n[video.hand]\nframes = [[90, 120]]\n").as_deref(),
+            Some("video.hand.frames")
+        );
+        assert_eq!(
+            check("[video]\nframes = 100\n[video.leave]\nframes = [[10, 40], [30, 60]]\n").as_deref(),
+            Some("video.leave.frames")
+        );
+        assert_eq!(
+            check("[video]\nframes = 50\n[video.motion_blur]\ncount = 40\nduration = [2, 3]\n").as_deref(),
+            Some("video.motion_blur.count")
+        );
+        assert_eq!(check("[video]\nwidth = 8\n").as_deref(), Some("video.width"));
+        assert_eq!(check("[video.talking]\nsyllable_hz = [6, 3]\n").as_deref(), Some("video.talking.syllable_hz"));
+        assert_eq!(check("[video.hand]\ntargets = [70]\n").as_deref(), Some("video.hand.targets"));
+        let ok = SynthConfig::parse("[dataset]\nsize = 200\n[video]\nwidth = 640\nheight = 360\n", p).unwrap_or_default();
+        let spec = ok.video_spec(p, PathBuf::from("out"));
+        assert_eq!(spec.map(|s| (s.ranges.width, s.ranges.height)).ok(), Some((640, 360)));
+        let square = SynthConfig::parse("[dataset]\nsize = 200\n", p).unwrap_or_default();
+        let spec = square.video_spec(p, PathBuf::from("out"));
+        assert_eq!(spec.map(|s| (s.ranges.width, s.ranges.height)).ok(), Some((200, 200)));
     }
 }

@@ -145,22 +145,47 @@ pub fn write_render(spec: &DatasetSpec, index: usize, r: Render) -> Result<Manif
 }
 
 /// The manifest as CSV text (columns of `facecap::io::manifest`).
-pub fn manifest_csv(rows: &[ManifestRow]) -> String {
-    let mut s = String::from("image,pts,split,subsets,x,y,w,h\n");
+pub fn manifest_csv(rows: &[ManifestRow]) -> Result<String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let err = |e: csv::Error| Error::Dataset {
+        path: PathBuf::from("manifest.csv"),
+        msg: format!("cannot encode CSV: {e}"),
+    };
+    w.write_record(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
+        .map_err(err)?;
     for r in rows {
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
-            r.image,
-            r.pts,
-            r.split,
+        w.write_record([
+            r.image.clone(),
+            r.pts.clone(),
+            r.split.clone(),
             r.subsets.join(";"),
-            r.bbox.x,
-            r.bbox.y,
-            r.bbox.width,
-            r.bbox.height
-        ));
+            r.bbox.x.to_string(),
+            r.bbox.y.to_string(),
+            r.bbox.width.to_string(),
+            r.bbox.height.to_string(),
+        ])
+        .map_err(err)?;
     }
-    s
+    let bytes = w.into_inner().map_err(|e| Error::Dataset {
+        path: PathBuf::from("manifest.csv"),
+        msg: format!("cannot encode CSV: {e}"),
+    })?;
+    String::from_utf8(bytes).map_err(|e| Error::Dataset {
+        path: PathBuf::from("manifest.csv"),
+        msg: format!("manifest is not UTF-8: {e}"),
+    })
+}
+
+/// Writes `rows` as `manifest.csv` at `path`, atomically.
+pub fn write_manifest(path: &Path, rows: &[ManifestRow]) -> Result<()> {
+    let text = manifest_csv(rows).map_err(|e| match e {
+        Error::Dataset { msg, .. } => Error::Dataset {
+            path: path.to_path_buf(),
+            msg,
+        },
+        other => other,
+    })?;
+    write_atomic_bytes(path, text.as_bytes())
 }
 
 /// Counts of what was written.
@@ -200,7 +225,7 @@ pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSumm
         .flatten()
         .collect();
     bar.finish_and_clear();
-    write_atomic_bytes(spec.out.join("manifest.csv"), manifest_csv(&rows).as_bytes())?;
+    write_manifest(&spec.out.join("manifest.csv"), &rows)?;
     let has = |r: &ManifestRow, t: &str| r.subsets.iter().any(|s| s == t);
     Ok(DatasetSummary {
         train: spec.train,

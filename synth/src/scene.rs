@@ -39,6 +39,11 @@ pub trait FaceSource: Sync {
     }
     fn triangles(&self) -> &[[u32; 3]];
     fn materials(&self) -> &[Material];
+    /// The expression row of a named blendshape (`jaw_open`, `smile`, `lip_funnel`, ...), if
+    /// the model has one; talking videos drive these.
+    fn named_expression_row(&self, _name: &str) -> Option<usize> {
+        None
+    }
     /// Landmark -> vertex for the current projection (contour landmarks follow the silhouette).
     fn landmark_vertices(&self, project: &dyn Fn(usize) -> [f32; 2]) -> Vec<usize>;
 }
@@ -55,11 +60,13 @@ pub struct SceneRanges {
     pub fov_deg: [f32; 2],
     pub k1: [f32; 2],
     pub k2: [f32; 2],
-    /// Principal point offset from the image centre, as a fraction of the width.
+    /// Principal point offset from the image centre, as a fraction of the width (x) and the
+    /// height (y).
     pub principal_jitter: f32,
-    /// Landmark box size (the larger side, frontal) as a fraction of the image width.
+    /// Landmark box size (the larger side, frontal) as a fraction of the image height (the
+    /// shorter side of a landscape frame, so a face fits whatever the aspect).
     pub face_fraction: [f32; 2],
-    /// Face centre offset from the image centre, as a fraction of the width.
+    /// Face centre offset from the image centre, as a fraction of the width (x) and height (y).
     pub centre_jitter: f32,
     /// Number of data identities mixed into one `u`.
     pub identity_mix: usize,
@@ -120,6 +127,16 @@ pub struct Degradation {
     pub blur_sigma: f32,
     pub noise_sigma: f32,
     pub jpeg_quality: Option<u8>,
+    /// Directional blur along the motion (videos only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motion_blur: Option<MotionBlur>,
+}
+
+/// A linear motion blur of `length_px` pixels at `angle_deg` (0 = +x, 90 = +y, image axes).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MotionBlur {
+    pub length_px: f32,
+    pub angle_deg: f32,
 }
 
 /// Accessories outside the morphable model, drawn into the image and the depth map only.
@@ -127,6 +144,13 @@ pub struct Degradation {
 pub struct Accessories {
     pub glasses: bool,
     pub fringe: bool,
+    /// Thickness (mm) of hair over the crown, sides and back; 0 = none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub hair_volume: f32,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 /// Every parameter of one shot. With the face source, `render` reproduces the shot exactly.
@@ -356,7 +380,7 @@ fn sample_rest(
     let focal = 0.5 * w as f32 / (0.5 * fov.to_radians()).tan();
     let mut camera = Camera::pinhole(focal, w, h);
     camera.cx += ranges.principal_jitter * w as f32 * rng.gen_range(-1.0f32..1.0);
-    camera.cy += ranges.principal_jitter * w as f32 * rng.gen_range(-1.0f32..1.0);
+    camera.cy += ranges.principal_jitter * h as f32 * rng.gen_range(-1.0f32..1.0);
     camera.k1 = uniform(&mut rng, ranges.k1);
     camera.k2 = uniform(&mut rng, ranges.k2);
     let rotation = rows(&rotation_from_euler(yaw, pitch, roll));
@@ -369,10 +393,10 @@ fn sample_rest(
     let centre = [0, 1, 2].map(|k| lm3.iter().map(|p| p[k]).sum::<f32>() / n_lm);
     let face_width = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-3);
     let fraction = uniform(&mut rng, ranges.face_fraction);
-    let z = focal * face_width / (fraction * w as f32);
+    let z = focal * face_width / (fraction * h as f32);
     let target = [
         0.5 * (w as f32 - 1.0) + ranges.centre_jitter * w as f32 * rng.gen_range(-1.0f32..1.0),
-        0.5 * (h as f32 - 1.0) + ranges.centre_jitter * w as f32 * rng.gen_range(-1.0f32..1.0),
+        0.5 * (h as f32 - 1.0) + ranges.centre_jitter * h as f32 * rng.gen_range(-1.0f32..1.0),
     ];
     let rc = to_camera(&rotation, &[0.0; 3], centre);
     let translation = [
@@ -395,6 +419,7 @@ fn sample_rest(
             .then(|| {
                 rng.gen_range(ranges.jpeg_quality[0]..=ranges.jpeg_quality[1].max(ranges.jpeg_quality[0]))
             }),
+        motion_blur: None,
     };
     let mut params = SceneParams {
         seed,
@@ -588,6 +613,9 @@ pub fn render_mesh(
 
     let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0xD1B5_4A32_D192_ED03);
     degrade::gaussian_blur(&mut canvas, params.degradation.blur_sigma);
+    if let Some(m) = params.degradation.motion_blur {
+        degrade::motion_blur(&mut canvas, m.length_px, m.angle_deg.to_radians());
+    }
     degrade::sensor_noise(&mut canvas, params.degradation.noise_sigma, &mut rng);
     let mut image = canvas.to_rgb8();
     if let Some(q) = params.degradation.jpeg_quality {

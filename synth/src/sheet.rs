@@ -52,9 +52,15 @@ pub fn contact_sheet(tiles: &[Tile], cols: usize, cell: u32) -> RgbImage {
         let side = tile.image.width().max(tile.image.height()).max(1);
         let radius = (side as f32 / cell as f32 * 1.2).round().max(1.0) as i64;
         let marked = annotate(tile, radius);
-        let scaled = imageops::resize(&marked, cell, cell, imageops::FilterType::Triangle);
-        let x = gap + (k % cols) as u32 * (cell + gap);
-        let y = gap + (k / cols) as u32 * (cell + gap);
+        // Keep the aspect: the longer side fills the cell, the shorter one is centred.
+        let (iw, ih) = (tile.image.width().max(1), tile.image.height().max(1));
+        let (sw, sh) = (
+            (cell * iw / side).max(1),
+            (cell * ih / side).max(1),
+        );
+        let scaled = imageops::resize(&marked, sw, sh, imageops::FilterType::Triangle);
+        let x = gap + (k % cols) as u32 * (cell + gap) + (cell - sw) / 2;
+        let y = gap + (k / cols) as u32 * (cell + gap) + (cell - sh) / 2;
         imageops::overlay(&mut sheet, &scaled, x as i64, y as i64);
     }
     sheet
@@ -77,5 +83,19 @@ mod tests {
         assert_eq!(*img.get_pixel(10, 0), Rgb([0, 0, 0]));
         let sheet = contact_sheet(&[tile], 3, 40);
         assert_eq!(sheet.dimensions(), (3 * 42 + 2, 42 + 2));
+    }
+
+    #[test]
+    fn wide_tiles_keep_their_aspect() {
+        let tile = Tile {
+            image: RgbImage::from_pixel(64, 32, Rgb([200, 200, 200])),
+            landmarks: Shape::from_points(&[]),
+            visible: vec![],
+        };
+        let sheet = contact_sheet(&[tile], 1, 40);
+        // 40 x 20 of grey, centred: rows 2..12 and 32..42 stay the sheet's background.
+        assert_eq!(*sheet.get_pixel(20, 5), Rgb([20, 20, 20]));
+        assert_eq!(*sheet.get_pixel(20, 22), Rgb([200, 200, 200]));
+        assert_eq!(*sheet.get_pixel(20, 38), Rgb([20, 20, 20]));
     }
 }

@@ -2,12 +2,12 @@
 
 use anyhow::Context;
 use facecap_synth::config::SynthConfig;
-use facecap_synth::video::{generate, VideoSpec};
+use facecap_synth::video::generate;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// TOML config (see configs/synth-video.toml).
+    /// TOML config (see configs/synth-video.toml, configs/track-video-*.toml).
     #[arg(long)]
     pub config: PathBuf,
     /// Output folder for the frames.
@@ -19,9 +19,15 @@ pub struct Args {
     /// Overrides `video.seed`.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Overrides `dataset.size` (square frames, pixels).
+    /// Overrides `dataset.size` (square frames, pixels, unless `video.width`/`height` are set).
     #[arg(long)]
     pub size: Option<u32>,
+    /// Overrides `video.width` (pixels).
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Overrides `video.height` (pixels).
+    #[arg(long)]
+    pub height: Option<u32>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -39,37 +45,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(s) = args.size {
         cfg.dataset.size = s;
     }
-    let ranges = cfg.check(&args.config).context("checking the config")?;
+    if args.width.is_some() {
+        cfg.video.width = args.width;
+    }
+    if args.height.is_some() {
+        cfg.video.height = args.height;
+    }
+    let spec = cfg
+        .video_spec(&args.config, args.out.clone())
+        .context("checking the config")?;
     let face = super::face::build(&cfg.dataset).context("building the face model")?;
     facecap::io::atomic::create_dir_all(&args.out)?;
     let resolved = toml::to_string(&cfg).context("encoding the resolved config")?;
     facecap::io::atomic::write_atomic_bytes(args.out.join("facesynth.toml"), resolved.as_bytes())?;
     let v = &cfg.video;
     eprintln!(
-        "facesynth video: {} frames at {} px, seed {}, glasses {}, fringe {} -> {}",
+        "facesynth video: {} frames at {}x{} px, seed {}, glasses {}, fringe {}, hair volume {} mm, talking {} -> {}",
         v.frames,
-        cfg.dataset.size,
+        spec.ranges.width,
+        spec.ranges.height,
         v.seed,
         v.glasses,
         v.fringe,
+        v.hair_volume,
+        v.talking.enabled,
         args.out.display()
     );
-    let spec = VideoSpec {
-        out: args.out.clone(),
-        frames: v.frames,
-        fps: v.fps,
-        seed: v.seed,
-        ranges,
-        yaw_amplitude: v.yaw_amplitude,
-        pitch_amplitude: v.pitch_amplitude,
-        roll_amplitude: v.roll_amplitude,
-        expression_amplitude: v.expression_amplitude,
-        expressions: v.expressions,
-        cycles_per_100_frames: v.cycles_per_100_frames,
-        glasses: v.glasses,
-        fringe: v.fringe,
-        depth: v.depth,
-    };
     let n = generate(face.as_ref(), &spec).context("rendering the video")?;
     eprintln!("wrote {n} frames");
     Ok(())

@@ -1,6 +1,8 @@
 //! Accessories outside the morphable model, built in model space around a face mesh: glasses
 //! frames (two tori, a bridge and temples) and a hair fringe (a displaced sheet over the
-//! forehead). They are drawn and enter the depth map, but the model cannot explain them.
+//! forehead) and a hair volume (a shell over the crown, sides and back, standing off the scalp so
+//! it widens the head's silhouette). They are drawn and enter the depth map, but the model
+//! cannot explain them.
 
 use super::{noise, primitives, Material, RenderMesh};
 
@@ -112,6 +114,67 @@ pub fn fringe(verts: &[[f32; 3]], lm: &[usize], seed: u32) -> RenderMesh {
     )
 }
 
+fn smoothstep(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// Hair over the crown, the sides above the ears and the back of the head: the scalp's own
+/// triangles, each vertex pushed out along its normal by up to `thickness` (mm, with strand-like
+/// noise from `seed`). The hairline runs from above the forehead (iBUG brows 17-26 minus 0.75
+/// eye distances) down to the nape at the back.
+pub fn hair_volume(
+    verts: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    lm: &[usize],
+    thickness: f32,
+    seed: u32,
+) -> RenderMesh {
+    let (_, _, d) = eyes(verts, lm);
+    let brow_y = mean(verts, &lm[17..27]);
+    let eye_z = 0.5 * (verts[lm[36]][2] + verts[lm[45]][2]);
+    let back_z = verts.iter().map(|v| v[2]).fold(f32::NEG_INFINITY, f32::max);
+    let (front_line, back_line) = (brow_y[1] - 0.75 * d, brow_y[1] + 0.9 * d);
+    let weight: Vec<f32> = verts
+        .iter()
+        .map(|v| {
+            let t = smoothstep((v[2] - eye_z) / (back_z - eye_z).max(1e-3));
+            let line = front_line + t * (back_line - front_line);
+            smoothstep((line - v[1]) / (0.25 * d))
+        })
+        .collect();
+    let scalp = RenderMesh {
+        positions: verts.to_vec(),
+        triangles: triangles.to_vec(),
+        materials: vec![Material::Hair; verts.len()],
+        texcoords: verts.to_vec(),
+    };
+    let normals = scalp.vertex_normals();
+    let mut index = vec![u32::MAX; verts.len()];
+    let mut m = RenderMesh::default();
+    for t in triangles {
+        if t.iter().any(|&i| weight[i as usize] < 0.02) {
+            continue;
+        }
+        let mut tri = [0u32; 3];
+        for (k, &i) in t.iter().enumerate() {
+            let i = i as usize;
+            if index[i] == u32::MAX {
+                index[i] = m.positions.len() as u32;
+                let v = verts[i];
+                let strands = noise::value2(seed ^ 0x6861_6972, 0.08 * v[0], 0.02 * v[1] + 0.05 * v[2]);
+                let lift = 1.0 + thickness * weight[i] * (0.7 + 0.3 * strands);
+                m.positions.push([0, 1, 2].map(|k| v[k] + lift * normals[i][k]));
+                m.texcoords.push(v);
+                m.materials.push(Material::Hair);
+            }
+            tri[k] = index[i];
+        }
+        m.triangles.push(tri);
+    }
+    m
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,6 +200,25 @@ mod tests {
             if z.is_finite() && p[1] > -75.0 {
                 assert!(p[2] < z && p[2] > z - 25.0, "fringe point {p:?} vs surface {z}");
             }
+        }
+    }
+
+    #[test]
+    fn hair_volume_stands_off_the_crown_and_leaves_the_face_bare() {
+        let head = TestHead::default();
+        let v = head.mesh(&[0.0; 3], &[0.0; 2]);
+        let lm = head.landmark_vertices(&|i| [v[i][0], v[i][1]]);
+        let hair = hair_volume(&v, head.triangles(), &lm, 20.0, 5);
+        assert!(!hair.triangles.is_empty());
+        // The crown's hair is about `thickness` above the highest scalp point.
+        let top = v.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
+        let hair_top = hair.positions.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
+        assert!(top - hair_top > 12.0 && top - hair_top < 22.0, "{top} vs {hair_top}");
+        // Nothing hangs over the eyes, nose or mouth.
+        let brow_y = lm[17..27].iter().map(|&i| v[i][1]).fold(f32::INFINITY, f32::min);
+        let eye_z = v[lm[36]][2];
+        for p in &hair.positions {
+            assert!(p[1] < brow_y || p[2] > eye_z + 10.0, "hair point {p:?} over the face");
         }
     }
 }

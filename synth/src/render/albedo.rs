@@ -19,6 +19,8 @@ pub enum Material {
     Teeth,
     Hair,
     Glasses,
+    /// A hand in front of the face (the person's skin, not part of the face model).
+    Hand,
 }
 
 impl Material {
@@ -29,13 +31,13 @@ impl Material {
 
     /// Whether pixels of this material count as "face" for landmark checks.
     pub fn is_face(self) -> bool {
-        !matches!(self, Material::Hair | Material::Glasses)
+        !matches!(self, Material::Hair | Material::Glasses | Material::Hand)
     }
 
     /// Blinn-Phong specular weight: wet and shiny parts shine more than skin.
     pub fn specularity(self) -> f32 {
         match self {
-            Material::Skin => 0.25,
+            Material::Skin | Material::Hand => 0.25,
             Material::Lips => 0.4,
             Material::Sclera | Material::Iris | Material::Pupil => 0.9,
             Material::Glasses => 0.8,
@@ -146,6 +148,7 @@ impl Appearance {
             Material::Teeth => [0.85, 0.82, 0.72],
             Material::Hair => fine(0.4, self.hair),
             Material::Glasses => self.glasses,
+            Material::Hand => coarse(self.skin_noise, scale(self.skin, 0.97)),
         }
     }
 

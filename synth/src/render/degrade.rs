@@ -45,6 +45,50 @@ pub fn gaussian_blur(canvas: &mut Canvas, sigma: f32) {
     }
 }
 
+/// Linear motion blur: each pixel becomes the mean of the image along a segment of `length`
+/// pixels centred on it at `angle` (radians, 0 = +x), sampled bilinearly about one pixel apart
+/// with the borders clamped, as a camera or head moving during the exposure smears it.
+pub fn motion_blur(canvas: &mut Canvas, length: f32, angle: f32) {
+    if !(length > 1.0) {
+        return;
+    }
+    let n = length.ceil() as usize + 1;
+    let (s, c) = angle.sin_cos();
+    let offsets: Vec<[f32; 2]> = (0..n)
+        .map(|k| {
+            let t = length * (k as f32 / (n - 1) as f32 - 0.5);
+            [t * c, t * s]
+        })
+        .collect();
+    let (w, h) = (canvas.width, canvas.height);
+    let src = canvas.data.clone();
+    let at = |x: f32, y: f32| -> [f32; 3] {
+        let x = x.clamp(0.0, (w - 1) as f32);
+        let y = y.clamp(0.0, (h - 1) as f32);
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let p = |xx: usize, yy: usize| src[yy * w + xx];
+        let (a, b, cc, d) = (p(x0, y0), p(x1, y0), p(x0, y1), p(x1, y1));
+        [0, 1, 2].map(|k| {
+            (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (cc[k] * (1.0 - fx) + d[k] * fx) * fy
+        })
+    };
+    use rayon::prelude::*;
+    canvas.data.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        for (x, out) in row.iter_mut().enumerate() {
+            let mut acc = [0.0f32; 3];
+            for o in &offsets {
+                let v = at(x as f32 + o[0], y as f32 + o[1]);
+                for k in 0..3 {
+                    acc[k] += v[k];
+                }
+            }
+            *out = acc.map(|v| v / n as f32);
+        }
+    });
+}
+
 /// Additive Gaussian sensor noise of standard deviation `sigma` (linear units) per channel.
 pub fn sensor_noise<R: Rng>(canvas: &mut Canvas, sigma: f32, rng: &mut R) {
     let Ok(normal) = Normal::new(0.0f32, sigma) else {
@@ -107,5 +151,27 @@ mod tests {
             .sum::<f64>()
             / (32.0 * 24.0);
         assert!(err < 12.0, "mean abs error {err}");
+    }
+
+    #[test]
+    fn motion_blur_smears_along_its_direction_only() {
+        // One bright pixel in the middle: a horizontal blur of 8 px spreads it over a row
+        // segment, keeps its total, and leaves the rows above and below dark.
+        let mut c = Canvas::new(31, 11, [0.0; 3]);
+        c.data[5 * 31 + 15] = [1.0; 3];
+        motion_blur(&mut c, 8.0, 0.0);
+        let total: f32 = c.data.iter().map(|p| p[0]).sum();
+        assert!((total - 1.0).abs() < 1e-4, "{total}");
+        for y in [4usize, 6] {
+            assert!(c.data[y * 31..(y + 1) * 31].iter().all(|p| p[0] == 0.0));
+        }
+        let lit = c.data[5 * 31..6 * 31].iter().filter(|p| p[0] > 0.0).count();
+        assert!((8..=10).contains(&lit), "{lit} pixels lit");
+        // Vertical: the same spread along the column.
+        let mut v = Canvas::new(11, 31, [0.0; 3]);
+        v.data[15 * 11 + 5] = [1.0; 3];
+        motion_blur(&mut v, 8.0, std::f32::consts::FRAC_PI_2);
+        let lit = (0..31).filter(|&y| v.data[y * 11 + 5][0] > 0.0).count();
+        assert!((8..=10).contains(&lit), "{lit} pixels lit");
     }
 }

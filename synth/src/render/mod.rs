@@ -9,6 +9,7 @@ pub mod accessories;
 pub mod albedo;
 pub mod background;
 pub mod degrade;
+pub mod hand;
 pub mod lighting;
 pub mod noise;
 pub mod occluder;
@@ -81,7 +82,7 @@ pub fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-pub(crate) fn normalize(v: [f32; 3]) -> [f32; 3] {
+pub fn normalize(v: [f32; 3]) -> [f32; 3] {
     let l = dot(v, v).sqrt();
     if l > 0.0 {
         [v[0] / l, v[1] / l, v[2] / l]

@@ -61,6 +61,11 @@ impl FaceSource for MorphableFace {
         self.model.core.expression_row(j)
     }
 
+    fn named_expression_row(&self, name: &str) -> Option<usize> {
+        // Data expression 0 is neutral, then the named shapes in `EXPRESSIONS` order.
+        crate::morphable::expression_index(name).map(|k| k + 1)
+    }
+
     fn mesh(&self, u: &[f32], e: &[f32]) -> Vec<[f32; 3]> {
         self.meshes(&[(u, e)]).remove(0)
     }

@@ -197,6 +197,15 @@ impl FaceSource for TestHead {
         EXPRESSION_ROWS[j].to_vec()
     }
 
+    fn named_expression_row(&self, name: &str) -> Option<usize> {
+        // Row 1 drops the jaw, row 2 raises the brows.
+        match name {
+            "jaw_open" => Some(1),
+            "brow_raise" => Some(2),
+            _ => None,
+        }
+    }
+
     fn mesh(&self, u: &[f32], e: &[f32]) -> Vec<[f32; 3]> {
         let s = [0, 1, 2].map(|k| 1.0 + 0.08 * u.get(k).copied().unwrap_or(0.0));
         let (jaw, brow) = (
