@@ -2,4 +2,5 @@
 
 pub mod any;
 pub mod detector;
+pub mod face_detect;
 pub mod scdm;
