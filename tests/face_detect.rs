@@ -2,13 +2,21 @@
 //! recovers a known mapping exactly, it round-trips through its file and bad files are refused.
 
 use facecap::runtime::face_detect::{iou, BoxMapping, FaceDetector, FaceDetectorParams};
-use facecap::BBox;
+use facecap::{BBox, Shape};
 use facecap_synth::scene::morphable_face::MorphableFace;
 use facecap_synth::scene::{shoot_batch, SceneRanges};
 use image::GrayImage;
 
 /// Frontal faces (|yaw| <= 15 degrees), unoccluded, with their tight landmark boxes.
 fn frontal_faces(seeds: std::ops::Range<u64>) -> Vec<(GrayImage, BBox)> {
+    frontal_shapes(seeds)
+        .into_iter()
+        .map(|(g, s)| (g, s.bbox()))
+        .collect()
+}
+
+/// Frontal faces with their landmarks.
+fn frontal_shapes(seeds: std::ops::Range<u64>) -> Vec<(GrayImage, Shape)> {
     let face = MorphableFace::new(12, 8, 7).expect("face model");
     let ranges = SceneRanges {
         width: 256,
@@ -25,7 +33,7 @@ fn frontal_faces(seeds: std::ops::Range<u64>) -> Vec<(GrayImage, BBox)> {
         .map(|r| {
             let r = r.expect("render");
             let gray = image::DynamicImage::ImageRgb8(r.image).to_luma8();
-            (gray, r.landmarks.bbox())
+            (gray, r.landmarks)
         })
         .collect()
 }
@@ -169,4 +177,57 @@ fn mapping_file_round_trips_and_bad_files_are_refused_naming_file_and_key() {
         .unwrap_err()
         .to_string()
         .contains("missing.json"));
+}
+
+#[test]
+fn extra_roll_searches_find_rolled_faces_the_upright_search_misses() {
+    use imageproc::geometric_transformations::{warp, Border, Interpolation, Projection};
+    let upright = FaceDetector::new(&FaceDetectorParams::default()).unwrap();
+    let with_rolls =
+        FaceDetector::new(&FaceDetectorParams::new().extra_rolls_deg(vec![-35.0, 35.0])).unwrap();
+    let (mut n_upright, mut n_rolled, mut n_right_angle) = (0, 0, 0);
+    let faces = frontal_shapes(7000..7020);
+    for (img, shape) in &faces {
+        // Roll the face by 35 degrees clockwise about the image centre, landmarks with it.
+        let p = Projection::translate(128.0, 128.0)
+            * Projection::rotate(35f32.to_radians())
+            * Projection::translate(-128.0, -128.0);
+        let rolled = warp(
+            img,
+            p,
+            Interpolation::Bilinear,
+            Border::Constant(image::Luma([0])),
+        );
+        let pts: Vec<[f32; 2]> = shape
+            .points()
+            .map(|[x, y]| {
+                let (u, v) = p * (x, y);
+                [u, v]
+            })
+            .collect();
+        let lm = Shape::from_points(&pts).bbox();
+        let inside = |b: &BBox| {
+            let [x, y] = b.centre();
+            x >= lm.x && x <= lm.x + lm.width && y >= lm.y && y <= lm.y + lm.height
+        };
+        if upright.detect(&rolled).iter().any(|c| inside(&c.bbox)) {
+            n_upright += 1;
+        }
+        if let Some(c) = with_rolls.detect(&rolled).into_iter().find(|c| inside(&c.bbox)) {
+            n_rolled += 1;
+            if c.search_roll_deg == -35.0 {
+                n_right_angle += 1;
+            }
+        }
+    }
+    println!("35-degree rolled faces: upright search {n_upright}/20, with roll searches {n_rolled}/20 ({n_right_angle} by the -35 search)");
+    // Measured: upright 5 of 20, with the roll searches 17 of 20, all 17 by the -35 search.
+    assert!(
+        n_rolled >= n_upright + 5,
+        "roll searches found {n_rolled}, upright {n_upright}"
+    );
+    assert!(
+        n_right_angle * 2 > n_rolled,
+        "{n_right_angle} of {n_rolled} by the undoing angle"
+    );
 }

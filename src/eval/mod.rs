@@ -20,6 +20,7 @@
 
 pub mod benchmark;
 pub mod ced;
+pub mod face_detect;
 pub mod metrics;
 pub mod plot;
 pub mod predictions;

@@ -25,6 +25,9 @@ pub struct FaceDetectorParams {
     pub pyramid_scale: f32,
     /// Sliding-window step in pixels, both directions.
     pub window_step: u32,
+    /// In-plane angles (degrees, clockwise) searched besides upright, for rolled heads: the
+    /// image is rotated about its centre by each and searched again (one more search each).
+    pub extra_rolls_deg: Vec<f32>,
 }
 
 impl Default for FaceDetectorParams {
@@ -35,6 +38,7 @@ impl Default for FaceDetectorParams {
             score_threshold: 2.0,
             pyramid_scale: 0.8,
             window_step: 4,
+            extra_rolls_deg: Vec::new(),
         }
     }
 }
@@ -71,6 +75,12 @@ impl FaceDetectorParams {
     /// Sliding-window step, pixels.
     pub fn window_step(mut self, px: u32) -> Self {
         self.window_step = px;
+        self
+    }
+
+    /// In-plane angles searched besides upright, degrees.
+    pub fn extra_rolls_deg(mut self, angles: Vec<f32>) -> Self {
+        self.extra_rolls_deg = angles;
         self
     }
 
@@ -113,16 +123,33 @@ impl FaceDetectorParams {
                 "must be in 1..=64",
             ));
         }
+        if let Some(a) = self
+            .extra_rolls_deg
+            .iter()
+            .find(|a| !(a.is_finite() && a.abs() <= 90.0 && **a != 0.0))
+        {
+            return Err(Error::invalid(
+                "face_detector.extra_rolls_deg",
+                a,
+                "angles must be non-zero, within +-90 degrees",
+            ));
+        }
         Ok(self.clone())
     }
 }
 
-/// One detected face: its box (0-based pixels, as the cascade's window) and score.
+/// One detected face: its box (0-based pixels, as the cascade's window), score, and the
+/// in-plane angle of the search that found it (0 upright; with `extra_rolls_deg`, the face's
+/// roll is about minus this).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FaceCandidate {
     pub bbox: BBox,
     pub score: f64,
+    pub search_roll_deg: f32,
 }
+
+/// Overlap above which the weaker of two detections is the same face.
+const SAME_FACE_IOU: f64 = 0.3;
 
 /// The SeetaFace frontal detector with fixed settings.
 #[derive(Clone)]
@@ -185,6 +212,53 @@ impl FaceDetector {
         if w < self.params.min_face_size || h < self.params.min_face_size {
             return Vec::new();
         }
+        let mut faces = self.search(image, 0.0);
+        if !self.params.extra_rolls_deg.is_empty() {
+            use imageproc::geometric_transformations::{warp, Interpolation, Projection};
+            let (cx, cy) = (0.5 * w as f32, 0.5 * h as f32);
+            let fill = image::Luma([
+                (image.as_raw().iter().map(|&v| v as u64).sum::<u64>() / (w as u64 * h as u64)) as u8
+            ]);
+            for &a in &self.params.extra_rolls_deg {
+                // Maps original positions to where the rotated image shows them.
+                let p = Projection::translate(cx, cy)
+                    * Projection::rotate(a.to_radians())
+                    * Projection::translate(-cx, -cy);
+                let turned = warp(
+                    image,
+                    p,
+                    Interpolation::Bilinear,
+                    imageproc::geometric_transformations::Border::Constant(fill),
+                );
+                let back = p.invert();
+                for mut f in self.search(&turned, a) {
+                    let [x, y] = f.bbox.centre();
+                    let (ox, oy) = back * (x, y);
+                    f.bbox = BBox::new(
+                        ox - 0.5 * f.bbox.width,
+                        oy - 0.5 * f.bbox.height,
+                        f.bbox.width,
+                        f.bbox.height,
+                    );
+                    faces.push(f);
+                }
+            }
+            faces.sort_by(|a, b| b.score.total_cmp(&a.score));
+            // Greedy non-maximum suppression across the searches.
+            let mut kept: Vec<FaceCandidate> = Vec::with_capacity(faces.len());
+            for f in faces {
+                if kept.iter().all(|k| iou(&k.bbox, &f.bbox) <= SAME_FACE_IOU) {
+                    kept.push(f);
+                }
+            }
+            return kept;
+        }
+        faces
+    }
+
+    /// One upright search of `image`, tagged with the angle it was rotated by.
+    fn search(&self, image: &GrayImage, roll_deg: f32) -> Vec<FaceCandidate> {
+        let (w, h) = image.dimensions();
         // rustface's detector holds scratch buffers behind a non-Send trait object, so one is
         // made per call from the shared model (a copy of about 1 MB, small beside the search).
         let mut det = rustface::create_detector_with_model(self.model.clone());
@@ -204,6 +278,7 @@ impl FaceDetector {
                 FaceCandidate {
                     bbox: BBox::new(r.x() as f32, r.y() as f32, r.width() as f32, r.height() as f32),
                     score: f.score(),
+                    search_roll_deg: roll_deg,
                 }
             })
             .collect();

@@ -1,7 +1,7 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, exit_with, mesh, partition, report};
+use facecap_cli::faceeval::{ced, detect, exit_with, mesh, partition, report};
 
 #[derive(Parser)]
 #[command(
@@ -24,6 +24,8 @@ enum Command {
     Partition(partition::PartitionArgs),
     /// Landmark and 3D mesh error of SCDM and of 2D detectors followed by the model fit (thesis Table 3.3).
     Mesh(mesh::MeshArgs),
+    /// Face detector: detection rate, box error per yaw bin, speed, box mapping and its NME cost.
+    Detect(detect::DetectArgs),
 }
 
 fn main() {
@@ -33,6 +35,7 @@ fn main() {
         Command::Report(args) => report::run(&args),
         Command::Partition(args) => partition::run(&args),
         Command::Mesh(args) => mesh::run(&args),
+        Command::Detect(args) => detect::run(&args),
     };
     exit_with(result);
 }
