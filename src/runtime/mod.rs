@@ -2,5 +2,6 @@
 
 pub mod any;
 pub mod detector;
+pub mod face_detect;
 pub mod scdm;
 pub mod track;

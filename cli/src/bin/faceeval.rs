@@ -1,7 +1,7 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, exit_with, mesh, partition, report, track};
+use facecap_cli::faceeval::{ced, detect, exit_with, mesh, partition, report, track};
 
 #[derive(Parser)]
 #[command(
@@ -27,6 +27,8 @@ enum Command {
     /// Score tracked videos (facetrack output): per-frame NME, jitter, expression smoothness,
     /// mesh and identity error, recovery after the face returns.
     Track(track::TrackArgs),
+    /// Face detector: detection rate, box error per yaw bin, speed, box mapping and its NME cost.
+    Detect(detect::DetectArgs),
 }
 
 fn main() {
@@ -37,6 +39,7 @@ fn main() {
         Command::Partition(args) => partition::run(&args),
         Command::Mesh(args) => mesh::run(&args),
         Command::Track(args) => track::run(&args),
+        Command::Detect(args) => detect::run(&args),
     };
     exit_with(result);
 }
