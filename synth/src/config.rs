@@ -5,10 +5,10 @@ use crate::scene::SceneRanges;
 use crate::video::events::{EventsSpec, HandSpec, LeaveSpec, LightingSpec, MotionBlurSpec, Schedule};
 use crate::video::talking::TalkingSpec;
 use crate::video::VideoSpec;
-use std::path::PathBuf;
 use facecap::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+use std::path::PathBuf;
 
 /// Which face the shots are rendered from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -539,7 +539,10 @@ impl SynthConfig {
         if v.hand.targets.is_empty() || v.hand.targets.iter().any(|&i| i >= 68) {
             return Err(bad(
                 "video.hand.targets",
-                format!("{:?} must be a non-empty list of landmark indices below 68", v.hand.targets),
+                format!(
+                    "{:?} must be a non-empty list of landmark indices below 68",
+                    v.hand.targets
+                ),
             ));
         }
         range("video.motion_blur.length_px", v.motion_blur.length_px, 0.0, 200.0)?;
@@ -722,13 +725,26 @@ mod tests {
             Some("video.motion_blur.count")
         );
         assert_eq!(check("[video]\nwidth = 8\n").as_deref(), Some("video.width"));
-        assert_eq!(check("[video.talking]\nsyllable_hz = [6, 3]\n").as_deref(), Some("video.talking.syllable_hz"));
-        assert_eq!(check("[video.hand]\ntargets = [70]\n").as_deref(), Some("video.hand.targets"));
-        let ok = SynthConfig::parse("[dataset]\nsize = 200\n[video]\nwidth = 640\nheight = 360\n", p).unwrap_or_default();
+        assert_eq!(
+            check("[video.talking]\nsyllable_hz = [6, 3]\n").as_deref(),
+            Some("video.talking.syllable_hz")
+        );
+        assert_eq!(
+            check("[video.hand]\ntargets = [70]\n").as_deref(),
+            Some("video.hand.targets")
+        );
+        let ok = SynthConfig::parse("[dataset]\nsize = 200\n[video]\nwidth = 640\nheight = 360\n", p)
+            .unwrap_or_default();
         let spec = ok.video_spec(p, PathBuf::from("out"));
-        assert_eq!(spec.map(|s| (s.ranges.width, s.ranges.height)).ok(), Some((640, 360)));
+        assert_eq!(
+            spec.map(|s| (s.ranges.width, s.ranges.height)).ok(),
+            Some((640, 360))
+        );
         let square = SynthConfig::parse("[dataset]\nsize = 200\n", p).unwrap_or_default();
         let spec = square.video_spec(p, PathBuf::from("out"));
-        assert_eq!(spec.map(|s| (s.ranges.width, s.ranges.height)).ok(), Some((200, 200)));
+        assert_eq!(
+            spec.map(|s| (s.ranges.width, s.ranges.height)).ok(),
+            Some((200, 200))
+        );
     }
 }

@@ -54,10 +54,7 @@ pub fn contact_sheet(tiles: &[Tile], cols: usize, cell: u32) -> RgbImage {
         let marked = annotate(tile, radius);
         // Keep the aspect: the longer side fills the cell, the shorter one is centred.
         let (iw, ih) = (tile.image.width().max(1), tile.image.height().max(1));
-        let (sw, sh) = (
-            (cell * iw / side).max(1),
-            (cell * ih / side).max(1),
-        );
+        let (sw, sh) = ((cell * iw / side).max(1), (cell * ih / side).max(1));
         let scaled = imageops::resize(&marked, sw, sh, imageops::FilterType::Triangle);
         let x = gap + (k % cols) as u32 * (cell + gap) + (cell - sw) / 2;
         let y = gap + (k / cols) as u32 * (cell + gap) + (cell - sh) / 2;

@@ -77,11 +77,21 @@ fn the_video_folder_opens_as_a_dataset_and_as_a_prediction_folder() {
     assert_eq!(ds.len(), 5);
     assert_eq!(ds.n_points(), 68);
     let keys: Vec<&str> = ds.samples.iter().map(|x| x.key.as_str()).collect();
-    assert_eq!(keys, ["frame_00000", "frame_00001", "frame_00002", "frame_00003", "frame_00004"]);
+    assert_eq!(
+        keys,
+        [
+            "frame_00000",
+            "frame_00001",
+            "frame_00002",
+            "frame_00003",
+            "frame_00004"
+        ]
+    );
     assert!(ds.samples.iter().all(|x| x.split.as_deref() == Some("test")));
     assert_eq!(ds.subset("full").len(), 5);
     // `faceeval ced --pred tracked=DIR` on a folder of frame-named .pts: the truth scores 0.
-    let (preds, load) = facecap::eval::predictions::load_prediction_folder("truth", dir.path(), &ds).expect("preds");
+    let (preds, load) =
+        facecap::eval::predictions::load_prediction_folder("truth", dir.path(), &ds).expect("preds");
     assert!(load.unmatched.is_empty());
     for (p, sample) in preds.preds.iter().zip(&ds.samples) {
         let p = p.as_ref().expect("a prediction per frame");

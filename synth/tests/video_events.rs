@@ -108,8 +108,14 @@ fn events_hand_masks_and_leaving_follow_their_frame_ranges() {
                 }
             }
             if (8..12).contains(&f) {
-                assert!(over_face > 300, "frame {f}: the hand covers {over_face} face pixels");
-                assert!(fr.occluded_landmarks.contains(&30), "frame {f}: nose tip not covered");
+                assert!(
+                    over_face > 300,
+                    "frame {f}: the hand covers {over_face} face pixels"
+                );
+                assert!(
+                    fr.occluded_landmarks.contains(&30),
+                    "frame {f}: nose tip not covered"
+                );
             }
         } else {
             assert_eq!(hand_px, 0, "frame {f}");
@@ -176,10 +182,16 @@ fn portrait_frames_with_hair_volume_put_the_face_where_the_landmarks_are() {
     let fr = v.render_frame(1).expect("frame");
     assert_eq!((fr.render.width(), fr.render.height()), (600, 800));
     let nose = fr.render.landmarks.points().nth(30).expect("68 points");
-    assert_eq!(fr.labels[nose[1].round() as usize * 600 + nose[0].round() as usize], labels::FACE);
+    assert_eq!(
+        fr.labels[nose[1].round() as usize * 600 + nose[0].round() as usize],
+        labels::FACE
+    );
     // The landmark box is centred in the portrait frame and about 45-50 % of its height.
     let b = fr.render.landmarks.bbox();
-    assert!((b.centre()[0] - 300.0).abs() < 60.0 && (b.centre()[1] - 400.0).abs() < 80.0, "{b:?}");
+    assert!(
+        (b.centre()[0] - 300.0).abs() < 60.0 && (b.centre()[1] - 400.0).abs() < 80.0,
+        "{b:?}"
+    );
     assert!(b.height > 0.3 * 800.0 && b.height < 0.6 * 800.0, "{b:?}");
     // The hair stands out of the bare head's silhouette and is in the depth map there.
     let mut bare = spec.clone();
@@ -205,8 +217,12 @@ fn the_old_video_config_renders_frame_0_byte_for_byte_as_before() {
     video::generate(face(), &spec).expect("video");
     // Rendered by the code before frame sizes, events and talking existed (commit 47848d1).
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
-    let old = image::open(fixtures.join("synth-video-frame0.png")).expect("fixture").into_rgb8();
-    let new = image::open(dir.path().join("frame_00000.png")).expect("frame").into_rgb8();
+    let old = image::open(fixtures.join("synth-video-frame0.png"))
+        .expect("fixture")
+        .into_rgb8();
+    let new = image::open(dir.path().join("frame_00000.png"))
+        .expect("frame")
+        .into_rgb8();
     assert_eq!(old.dimensions(), new.dimensions());
     assert!(old.as_raw() == new.as_raw(), "frame 0 changed");
     let old_pts = std::fs::read_to_string(fixtures.join("synth-video-frame0.pts")).expect("fixture");

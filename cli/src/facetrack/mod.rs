@@ -5,8 +5,10 @@ use facecap::fit::{FitParams, LandmarkFitter};
 use facecap::io::dataset::{Dataset, DatasetOptions};
 use facecap::io::video::open_video;
 use facecap::runtime::any::AnyDetector;
+use facecap::runtime::face_detect::{BoxMapping, FaceDetector, FaceDetectorParams};
 use facecap::runtime::track::{
-    track_video, FaceFinder, GivenBoxes, OutputOptions, SmoothingMode, TrackMode, TrackParams, Tracker,
+    track_video, DetectorFinder, FaceFinder, GivenBoxes, OutputOptions, SmoothingMode, TrackMode,
+    TrackParams, Tracker,
 };
 use std::path::{Path, PathBuf};
 
@@ -40,6 +42,11 @@ pub struct Args {
     /// detector: the ground-truth boxes of a synthetic or annotated video.
     #[arg(long)]
     pub boxes_from: Option<PathBuf>,
+    /// Box mapping from the face detector's boxes to the landmark model's convention (JSON
+    /// written by `faceeval detect --write-mapping`); without it the detector's boxes are used
+    /// as they are.
+    #[arg(long)]
+    pub face_box: Option<PathBuf>,
     /// The per-frame baseline: every frame from its own box with a cold fit, no tracking,
     /// adaptation or smoothing.
     #[arg(long)]
@@ -147,7 +154,17 @@ pub fn run(args: &Args) -> Result<()> {
     let fitter = LandmarkFitter::new(face, &fit).context("setting up the landmark fitter")?;
     let finder: Box<dyn FaceFinder> = match &args.boxes_from {
         Some(ds) => Box::new(given_boxes(ds, &args.video)?),
-        None => bail!("the face detector path is not merged yet: give --boxes-from DATASET"),
+        None => {
+            let mapping = match &args.face_box {
+                Some(p) => {
+                    BoxMapping::load(p).with_context(|| format!("reading the box mapping {}", p.display()))?
+                }
+                None => BoxMapping::identity(),
+            };
+            let detector =
+                FaceDetector::new(&FaceDetectorParams::default()).context("loading the face detector")?;
+            Box::new(DetectorFinder { detector, mapping })
+        }
     };
     let (w, h) = source.size();
     let mut tracker =

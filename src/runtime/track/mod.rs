@@ -16,6 +16,7 @@ pub use adapt::{AdaptEvent, UserAdaptation};
 pub use output::{read_track, FrameRecord, OutputOptions, TrackWriter};
 pub use params::{AdaptParams, LandmarkOutput, SmoothingMode, TrackMode, TrackParams, TrackSpec};
 pub use tracker::{
-    box_from_shape, mean_in_box, FaceFinder, FrameStatus, GivenBoxes, StepTimes, TrackedFrame, Tracker,
+    box_from_shape, mean_in_box, DetectorFinder, FaceFinder, FrameStatus, GivenBoxes, StepTimes,
+    TrackedFrame, Tracker,
 };
 pub use video::{track_video, TrackSummary};

@@ -544,3 +544,21 @@ impl Tracker {
         Ok(())
     }
 }
+
+/// The face detector as the tracker's start and re-start: its boxes mapped to the landmark
+/// model's box convention (`BoxMapping`, learned on annotated faces by `faceeval detect`).
+pub struct DetectorFinder {
+    pub detector: crate::runtime::face_detect::FaceDetector,
+    pub mapping: crate::runtime::face_detect::BoxMapping,
+}
+
+impl FaceFinder for DetectorFinder {
+    fn find(&mut self, image: &GrayImage, _index: usize) -> Result<Vec<BBox>> {
+        Ok(self
+            .detector
+            .detect(image)
+            .into_iter()
+            .map(|c| self.mapping.apply(&c.bbox))
+            .collect())
+    }
+}

@@ -213,12 +213,18 @@ mod tests {
         // The crown's hair is about `thickness` above the highest scalp point.
         let top = v.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
         let hair_top = hair.positions.iter().map(|p| p[1]).fold(f32::INFINITY, f32::min);
-        assert!(top - hair_top > 12.0 && top - hair_top < 22.0, "{top} vs {hair_top}");
+        assert!(
+            top - hair_top > 12.0 && top - hair_top < 22.0,
+            "{top} vs {hair_top}"
+        );
         // Nothing hangs over the eyes, nose or mouth.
         let brow_y = lm[17..27].iter().map(|&i| v[i][1]).fold(f32::INFINITY, f32::min);
         let eye_z = v[lm[36]][2];
         for p in &hair.positions {
-            assert!(p[1] < brow_y || p[2] > eye_z + 10.0, "hair point {p:?} over the face");
+            assert!(
+                p[1] < brow_y || p[2] > eye_z + 10.0,
+                "hair point {p:?} over the face"
+            );
         }
     }
 }

@@ -70,9 +70,8 @@ pub fn motion_blur(canvas: &mut Canvas, length: f32, angle: f32) {
         let (fx, fy) = (x - x0 as f32, y - y0 as f32);
         let p = |xx: usize, yy: usize| src[yy * w + xx];
         let (a, b, cc, d) = (p(x0, y0), p(x1, y0), p(x0, y1), p(x1, y1));
-        [0, 1, 2].map(|k| {
-            (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (cc[k] * (1.0 - fx) + d[k] * fx) * fy
-        })
+        [0, 1, 2]
+            .map(|k| (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (cc[k] * (1.0 - fx) + d[k] * fx) * fy)
     };
     use rayon::prelude::*;
     canvas.data.par_chunks_mut(w).enumerate().for_each(|(y, row)| {

@@ -52,7 +52,10 @@ impl Schedule {
                 let len = rng.gen_range(d[0]..=d[1]);
                 let start = rng.gen_range(0..=n_frames - len);
                 let r = [start, start + len];
-                if out.iter().all(|o: &[usize; 2]| r[1] + GAP <= o[0] || o[1] + GAP <= r[0]) {
+                if out
+                    .iter()
+                    .all(|o: &[usize; 2]| r[1] + GAP <= o[0] || o[1] + GAP <= r[0])
+                {
                     out.push(r);
                     placed += 1;
                 }
@@ -241,8 +244,14 @@ pub struct ScheduleError {
 impl EventsSpec {
     /// Every event of a video of `n_frames`, sorted by start; `base_light` is the light the
     /// lighting change departs from.
-    pub fn schedule(&self, n_frames: usize, base_light: &Light, specular: bool) -> Result<Vec<Event>, ScheduleError> {
-        let ranges = |s: &Schedule, key: &'static str| s.ranges(n_frames).map_err(|msg| ScheduleError { key, msg });
+    pub fn schedule(
+        &self,
+        n_frames: usize,
+        base_light: &Light,
+        specular: bool,
+    ) -> Result<Vec<Event>, ScheduleError> {
+        let ranges =
+            |s: &Schedule, key: &'static str| s.ranges(n_frames).map_err(|msg| ScheduleError { key, msg });
         let mut out = Vec::new();
         let h = &self.hand;
         let mut rng = ChaCha8Rng::seed_from_u64(h.schedule.seed ^ 0x68616E64);

@@ -17,7 +17,9 @@ pub mod talking;
 use crate::config::DepthFormat;
 use crate::dataset::{detector_box, png_bytes, write_manifest, ManifestRow};
 use crate::render::{accessories, hand, RenderMesh};
-use crate::scene::{self, rotation_from_euler, to_camera, FaceSource, MotionBlur, Render, SceneParams, SceneRanges};
+use crate::scene::{
+    self, rotation_from_euler, to_camera, FaceSource, MotionBlur, Render, SceneParams, SceneRanges,
+};
 use events::{blend_light, bump, leave_fraction, Event, EventsSpec};
 use facecap::io::atomic::{create_dir_all, write_atomic_bytes};
 use facecap::io::pts::write_pts;
@@ -150,11 +152,13 @@ pub struct Video<'a> {
 
 /// The rows a talking track drives; `Err` names the missing blendshape.
 fn talking_rows(face: &dyn FaceSource) -> Result<TalkingRows> {
-    let jaw_open = face.named_expression_row("jaw_open").ok_or_else(|| Error::Config {
-        path: PathBuf::from("video.talking"),
-        key: "video.talking".into(),
-        msg: "the face model has no `jaw_open` expression to talk with".into(),
-    })?;
+    let jaw_open = face
+        .named_expression_row("jaw_open")
+        .ok_or_else(|| Error::Config {
+            path: PathBuf::from("video.talking"),
+            key: "video.talking".into(),
+            msg: "the face model has no `jaw_open` expression to talk with".into(),
+        })?;
     Ok(TalkingRows {
         jaw_open,
         rounded: face.named_expression_row("lip_funnel"),
@@ -199,7 +203,12 @@ impl<'a> Video<'a> {
             expression_rows,
         };
         let talking = match &spec.talking {
-            Some(t) => Some(TalkingTrack::sample(t, talking_rows(face)?, spec.frames, spec.fps)),
+            Some(t) => Some(TalkingTrack::sample(
+                t,
+                talking_rows(face)?,
+                spec.frames,
+                spec.fps,
+            )),
             None => None,
         };
         let events = spec
@@ -244,7 +253,12 @@ impl<'a> Video<'a> {
 
     /// The names of the events active in `frame`.
     pub fn active_events(&self, frame: usize) -> Vec<&'static str> {
-        let mut names: Vec<&'static str> = self.events.iter().filter(|e| e.active(frame)).map(Event::name).collect();
+        let mut names: Vec<&'static str> = self
+            .events
+            .iter()
+            .filter(|e| e.active(frame))
+            .map(Event::name)
+            .collect();
         names.dedup();
         names
     }
@@ -341,7 +355,11 @@ impl<'a> Video<'a> {
                     let b = self.centre_pixel((frame + 1).min(spec.frames.saturating_sub(1)));
                     let d = [b[0] - a[0], b[1] - a[1]];
                     // Along the head's image motion; horizontal when the head is still.
-                    let angle = if d[0].hypot(d[1]) > 0.2 { d[1].atan2(d[0]) } else { 0.0 };
+                    let angle = if d[0].hypot(d[1]) > 0.2 {
+                        d[1].atan2(d[0])
+                    } else {
+                        0.0
+                    };
                     p.degradation.motion_blur = Some(MotionBlur {
                         length_px: *length_px,
                         angle_deg: angle.to_degrees(),
@@ -355,8 +373,17 @@ impl<'a> Video<'a> {
 
     /// The hand of `frame` in camera space, if a hand event is active. `cam` is the face
     /// model's mesh in camera space, `extra` the accessories.
-    fn hand_mesh(&self, frame: usize, p: &SceneParams, cam: &[[f32; 3]], extra: Option<&RenderMesh>) -> Option<RenderMesh> {
-        let ev = self.events.iter().find(|e| matches!(e, Event::Hand { .. }) && e.active(frame))?;
+    fn hand_mesh(
+        &self,
+        frame: usize,
+        p: &SceneParams,
+        cam: &[[f32; 3]],
+        extra: Option<&RenderMesh>,
+    ) -> Option<RenderMesh> {
+        let ev = self
+            .events
+            .iter()
+            .find(|e| matches!(e, Event::Hand { .. }) && e.active(frame))?;
         let Event::Hand {
             target,
             direction,
@@ -378,7 +405,10 @@ impl<'a> Video<'a> {
             }
         }
         let face_px = (hi[0] - lo[0]).max(hi[1] - lo[1]);
-        let at = pts.get(target).copied().filter(|q| q[0].is_finite() && q[1].is_finite())?;
+        let at = pts
+            .get(target)
+            .copied()
+            .filter(|q| q[0].is_finite() && q[1].is_finite())?;
         // Enters one face size away, passes over the target at mid-event, leaves on the far side.
         let s = 2.0 * ev.phase(frame) - 1.0;
         let c = [
@@ -391,7 +421,11 @@ impl<'a> Video<'a> {
             .map(|q| q[2])
             .fold(f32::INFINITY, f32::min);
         let z = front - distance - hand::half_thickness(size);
-        let centre = [(c[0] - p.camera.cx) / p.camera.fx * z, (c[1] - p.camera.cy) / p.camera.fy * z, z];
+        let centre = [
+            (c[0] - p.camera.cx) / p.camera.fx * z,
+            (c[1] - p.camera.cy) / p.camera.fy * z,
+            z,
+        ];
         Some(hand::hand(centre, size, direction))
     }
 
@@ -403,14 +437,18 @@ impl<'a> Video<'a> {
         p.seed = crate::dataset::image_seed(self.spec.seed, frame);
         let verts = face.mesh(&p.identity, &p.expression);
         let mut extra = accessory_mesh_for(face, &p, &verts);
-        let cam: Vec<[f32; 3]> = verts.iter().map(|&v| to_camera(&p.rotation, &p.translation, v)).collect();
+        let cam: Vec<[f32; 3]> = verts
+            .iter()
+            .map(|&v| to_camera(&p.rotation, &p.translation, v))
+            .collect();
         if let Some(h) = self.hand_mesh(frame, &p, &cam, extra.as_ref()) {
             extra.get_or_insert_with(RenderMesh::default).append(&h);
         }
         let r = scene::render_mesh(face, &p, verts, extra.as_ref(), &self.spec.ranges)?;
         let labels = labels::labels(&r);
         let (w, h) = (r.width(), r.height());
-        let inside = |q: [f32; 2]| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= (w - 1) as f32 && q[1] <= (h - 1) as f32;
+        let inside =
+            |q: [f32; 2]| q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= (w - 1) as f32 && q[1] <= (h - 1) as f32;
         let points: Vec<[f32; 2]> = r.landmarks.points().collect();
         let n_inside = points.iter().filter(|&&q| inside(q)).count();
         let occluded_landmarks = points
@@ -502,10 +540,11 @@ pub fn labels_png(labels: &[u8], w: u32, h: u32, path: &std::path::Path) -> Resu
 
 fn encode(img: image::DynamicImage, path: &std::path::Path) -> Result<Vec<u8>> {
     let mut buf = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut buf, image::ImageFormat::Png).map_err(|e| Error::Image {
-        path: path.to_path_buf(),
-        msg: e.to_string(),
-    })?;
+    img.write_to(&mut buf, image::ImageFormat::Png)
+        .map_err(|e| Error::Image {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
     Ok(buf.into_inner())
 }
 
@@ -525,7 +564,11 @@ fn write_frame(spec: &VideoSpec, fr: &Frame) -> Result<ManifestRow> {
     write_atomic_bytes(&png, &png_bytes(&r.image, &png)?)?;
     write_pts(spec.out.join(format!("{name}.pts")), &r.landmarks)?;
     let bbox = detector_box(&r.landmarks, 0.0, 0);
-    let occluded = fr.occluded_landmarks.iter().any(|&i| r.visible.get(i) == Some(&false)) && fr.events.contains(&"hand");
+    let occluded = fr
+        .occluded_landmarks
+        .iter()
+        .any(|&i| r.visible.get(i) == Some(&false))
+        && fr.events.contains(&"hand");
     let mut subsets: Vec<String> = scene::subset_tags(r.params.yaw, occluded, r.params.extreme_expression)
         .into_iter()
         .map(String::from)

@@ -196,7 +196,10 @@ mod tests {
             .filter(|&f| open[f] > 0.1 && open[f] >= open[f - 1] && open[f] > open[f + 1])
             .count();
         let rate = peaks as f32 / (speaking as f32 / fps);
-        assert!((2.5..=6.5).contains(&rate), "{rate} openings per second of speech");
+        assert!(
+            (2.5..=6.5).contains(&rate),
+            "{rate} openings per second of speech"
+        );
         for f in 0..frames {
             if !t.speaking(f as f32) {
                 assert_eq!(open[f], 0.0, "frame {f} is a pause");
@@ -204,7 +207,10 @@ mod tests {
             assert!((0.0..=1.0).contains(&open[f]));
         }
         let paused = frames - speaking;
-        assert!(paused > 60 && speaking > 400, "speaking {speaking}, paused {paused}");
+        assert!(
+            paused > 60 && speaking > 400,
+            "speaking {speaking}, paused {paused}"
+        );
     }
 
     #[test]
