@@ -50,7 +50,7 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
     let synth = env!("CARGO_BIN_EXE_facesynth");
     run_ok(
         synth,
-        &["--quiet", "dataset", "--config", "faces.toml", "--out", "faces"],
+        &["dataset", "--config", "faces.toml", "--out", "faces", "--quiet"],
         r,
     );
     run_ok(
@@ -60,7 +60,7 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
     );
     run_ok(
         synth,
-        &["--quiet", "video", "--config", "video.toml", "--out", "video"],
+        &["video", "--config", "video.toml", "--out", "video", "--quiet"],
         r,
     );
 

@@ -89,6 +89,10 @@ pub struct TrackParams {
     /// A frame has failed when its failure score (the robust fit residual per face size,
     /// see `quality::failure_score`) exceeds this.
     pub failure_threshold: f64,
+    /// A frame has failed when the HOG at its landmarks is further than this from the model's
+    /// mean face feature, relative to that feature's norm (`quality::appearance_score`;
+    /// cascades only).
+    pub appearance_threshold: f64,
     /// A face with fewer than this share of its landmarks inside the frame is lost.
     pub min_inside_share: f64,
     /// After a lost frame, retry from the last good box for this many frames when the face
@@ -114,6 +118,7 @@ impl Default for TrackParams {
             blur_ratio: 0.5,
             blur_history: 30,
             failure_threshold: 0.06,
+            appearance_threshold: 0.6,
             min_inside_share: 0.5,
             retry_last_box: 3,
             redetect_every: 0,
@@ -173,6 +178,13 @@ impl TrackParams {
                 "must be positive",
             ));
         }
+        if !(self.appearance_threshold.is_finite() && self.appearance_threshold > 0.0) {
+            return Err(Error::invalid(
+                "appearance_threshold",
+                self.appearance_threshold,
+                "must be positive",
+            ));
+        }
         check_share("min_inside_share", self.min_inside_share, true)?;
         if !(self.smoothing_strength.is_finite() && self.smoothing_strength >= 0.0) {
             return Err(Error::invalid(
@@ -221,6 +233,15 @@ impl TrackParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_documented_config_is_the_default() {
+        let text = include_str!("../../../configs/track.toml");
+        assert_eq!(
+            TrackParams::from_toml(text, "configs/track.toml").unwrap(),
+            TrackParams::default()
+        );
+    }
 
     #[test]
     fn defaults_check_and_bad_values_name_their_key() {

@@ -4,7 +4,7 @@
 
 use super::adapt::{AdaptEvent, UserAdaptation};
 use super::params::{LandmarkOutput, SmoothingMode, TrackMode, TrackSpec};
-use super::quality::{failure_score, inside_share, laplacian_std};
+use super::quality::{appearance_score, failure_score, inside_share, laplacian_std};
 use super::smooth::{smooth_at, window};
 use crate::fit::core::PersonBlendshapes;
 use crate::fit::{FitResult, LandmarkFitter, PinholeCamera, Rigid};
@@ -86,6 +86,7 @@ pub struct TrackedFrame {
     pub expression: Option<Vec<f64>>,
     /// The reported landmarks (`TrackParams::landmarks`).
     pub landmarks: Option<Shape>,
+    /// The failure score in units of its threshold (above 1: failed), see `Tracker::attempt`.
     pub failure_score: Option<f64>,
     pub identity_version: u32,
     pub identity: Vec<f64>,
@@ -302,10 +303,13 @@ impl Tracker {
             .ok();
         t.fit_ms += millis(t1);
         let fit = fit?;
-        let score = failure_score(&fit, &shape);
         let p = &self.spec.params;
-        let ok = score <= p.failure_threshold
-            && inside_share(&shape, self.size.0, self.size.1) >= p.min_inside_share;
+        let looks = appearance_score(&self.detector, image, &bbox, &shape);
+        // the failure score: the worse of the fit residual and the appearance, each in units
+        // of its threshold
+        let score = (failure_score(&fit, &shape) / p.failure_threshold)
+            .max(looks.map_or(0.0, |a| a / p.appearance_threshold));
+        let ok = score <= 1.0 && inside_share(&shape, self.size.0, self.size.1) >= p.min_inside_share;
         Some(Attempt {
             bbox,
             shape,
