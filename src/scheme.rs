@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LandmarkGroup {
     pub name: String,
     pub start: usize,
@@ -30,6 +31,7 @@ impl LandmarkGroup {
 }
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LandmarkScheme {
     pub name: String,
     pub n_points: usize,
@@ -110,6 +112,25 @@ impl LandmarkScheme {
         }
     }
 
+    /// Refuses a dataset whose ground truth follows another scheme than this model's (5-point
+    /// annotations run through a 68-point model would be scored against the wrong points).
+    pub fn check_dataset(
+        &self,
+        dataset: &LandmarkScheme,
+        dataset_path: &std::path::Path,
+    ) -> crate::Result<()> {
+        if self.n_points == dataset.n_points && self.name == dataset.name {
+            return Ok(());
+        }
+        Err(crate::Error::Dataset {
+            path: dataset_path.to_path_buf(),
+            msg: format!(
+                "its ground truth has {} points (scheme `{}`) but the model predicts {} (scheme `{}`)",
+                dataset.n_points, dataset.name, self.n_points, self.name
+            ),
+        })
+    }
+
     pub fn group(&self, name: &str) -> Option<Range<usize>> {
         self.groups.iter().find(|g| g.name == name).map(|g| g.range())
     }
@@ -118,12 +139,31 @@ impl LandmarkScheme {
         !self.left_eye.is_empty() && !self.right_eye.is_empty()
     }
 
-    /// Structural validity: every index in range, mirror a permutation.
+    /// Structural validity: a name, every index in range, groups named once and within the
+    /// points, mirror a permutation.
     pub fn check(&self) -> crate::Result<()> {
         let n = self.n_points;
         let bad = |what: &str, i: usize| {
             crate::Error::invalid("scheme", &self.name, format!("{what} index {i} >= n_points {n}"))
         };
+        if self.name.trim().is_empty() {
+            return Err(crate::Error::invalid("scheme.name", "\"\"", "must not be empty"));
+        }
+        for (k, g) in self.groups.iter().enumerate() {
+            if g.name.trim().is_empty() {
+                return Err(crate::Error::invalid("scheme.groups", k, "group without a name"));
+            }
+            if g.start > g.end || g.end > n {
+                return Err(crate::Error::invalid(
+                    "scheme.groups",
+                    &g.name,
+                    format!("points {}..{} are not a range within 0..{n}", g.start, g.end),
+                ));
+            }
+            if self.groups[..k].iter().any(|o| o.name == g.name) {
+                return Err(crate::Error::invalid("scheme.groups", &g.name, "named twice"));
+            }
+        }
         for &i in self.left_eye.iter().chain(&self.right_eye) {
             if i >= n {
                 return Err(bad("eye", i));
@@ -183,14 +223,88 @@ mod tests {
     use super::*;
 
     #[test]
-    fn builtin_schemes_are_valid() {
+    fn builtin_schemes_are_valid_and_round_trip_through_json() {
         for s in [
             LandmarkScheme::ibug68(),
             LandmarkScheme::five_point(),
             LandmarkScheme::generic(29),
         ] {
-            s.check().unwrap();
+            assert!(s.check().is_ok(), "{}: {:?}", s.name, s.check());
+            let json = serde_json::to_string(&s).unwrap();
+            assert_eq!(serde_json::from_str::<LandmarkScheme>(&json).unwrap(), s);
+            // The mirror is an involution: flipping twice is the identity.
+            assert!((0..s.n_points).all(|i| s.mirror[s.mirror[i]] == i), "{}", s.name);
         }
+    }
+
+    fn reason(s: &LandmarkScheme) -> String {
+        s.check().expect_err("an invalid scheme was accepted").to_string()
+    }
+
+    #[test]
+    fn group_ending_past_the_points_is_refused() {
+        // A group ending at point 70 of 68 used to pass, since check() ignored groups.
+        let mut s = LandmarkScheme::ibug68();
+        s.groups[8].end = 70;
+        assert!(reason(&s).contains("inner_lip") && reason(&s).contains("60..70"));
+        let mut s = LandmarkScheme::ibug68();
+        s.groups[0].start = 18;
+        assert!(reason(&s).contains("18..17"));
+        let mut s = LandmarkScheme::ibug68();
+        s.groups[1].name = "jaw".into();
+        assert!(reason(&s).contains("named twice"));
+        let mut s = LandmarkScheme::five_point();
+        s.groups[0].name = " ".into();
+        assert!(reason(&s).contains("without a name"));
+    }
+
+    #[test]
+    fn bad_indices_and_mirrors_are_refused() {
+        let mut s = LandmarkScheme::ibug68();
+        s.left_eye.push(68);
+        assert!(reason(&s).contains("eye index 68"));
+        let mut s = LandmarkScheme::ibug68();
+        s.outer_corners = Some((36, 99));
+        assert!(reason(&s).contains("outer corner index 99"));
+        let mut s = LandmarkScheme::five_point();
+        s.mirror = vec![1, 0, 2, 4, 4];
+        assert!(reason(&s).contains("not a permutation"));
+        let mut s = LandmarkScheme::five_point();
+        s.mirror.pop();
+        assert!(reason(&s).contains("must list 5"));
+        let mut s = LandmarkScheme::generic(3);
+        s.name.clear();
+        assert!(reason(&s).contains("scheme.name"));
+    }
+
+    #[test]
+    fn a_dataset_of_another_scheme_is_refused() {
+        let model = LandmarkScheme::ibug68();
+        let p = std::path::Path::new("data/five");
+        let e = model
+            .check_dataset(&LandmarkScheme::five_point(), p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("data/five") && e.contains("5 points") && e.contains("predicts 68"),
+            "{e}"
+        );
+        assert!(model.check_dataset(&LandmarkScheme::generic(68), p).is_err());
+        assert!(model
+            .check_dataset(&LandmarkScheme::for_point_count(68), p)
+            .is_ok());
+    }
+
+    #[test]
+    fn misspelled_keys_are_refused_when_read() {
+        let json = serde_json::to_string(&LandmarkScheme::five_point()).unwrap();
+        let typo = json.replace("\"left_eye\"", "\"left_eyes\"");
+        assert!(serde_json::from_str::<LandmarkScheme>(&typo).is_err());
+        let typo = json.replacen("\"start\"", "\"begin\"", 1);
+        assert!(serde_json::from_str::<LandmarkScheme>(&typo).is_err());
+        let extra = json.replacen('{', "{\"n_pionts\":5,", 1);
+        let e = serde_json::from_str::<LandmarkScheme>(&extra).unwrap_err();
+        assert!(e.to_string().contains("n_pionts"), "{e}");
     }
 
     #[test]

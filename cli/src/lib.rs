@@ -1,7 +1,9 @@
 //! Shared helpers of the facecap command-line tools.
 
+pub mod exit;
 pub mod faceeval;
 pub mod facefit;
 pub mod facesynth;
 pub mod facetrain;
+pub mod numbers;
 pub mod selection;

@@ -17,11 +17,15 @@ pub struct DatasetSelection {
     pub split: String,
     /// Use only the held-out part of a seeded split of the whole folder: FRACTION is the share
     /// used for training (as in facetrain's `split = { fraction, seed }`).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub holdout_fraction: Option<f64>,
     /// Seed of the held-out split.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// Leave out bad files (unreadable, landmarks or box far outside the image, ...) and list
+    /// them, instead of stopping at the first.
+    #[arg(long)]
+    pub skip_bad: bool,
 }
 
 impl DatasetSelection {
@@ -40,8 +44,11 @@ impl DatasetSelection {
     /// the indices of the selected samples.
     pub fn open(&self, options: DatasetOptions) -> Result<(Dataset, Vec<usize>)> {
         let (split, holdout) = self.resolve()?;
-        let ds = Dataset::open(&self.dataset, &options.split(split))
+        let skip_bad = self.skip_bad || options.skip_bad;
+        let options = options.split(split).skip_bad(skip_bad);
+        let ds = Dataset::open(&self.dataset, &options)
             .with_context(|| format!("opening dataset {}", self.dataset.display()))?;
+        eprint!("{}", ds.skipped_report());
         let idx = match holdout {
             Some((fraction, seed)) => ds.split_seeded(fraction, seed).context("--holdout-fraction")?.1,
             None => (0..ds.len()).collect(),

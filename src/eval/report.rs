@@ -4,7 +4,7 @@
 use super::benchmark::Evaluation;
 use super::plot::CedPlot;
 use super::table::{overview_table, subset_table, Table};
-use crate::io::{create_dir_all, write_atomic_bytes};
+use crate::io::{create_dir_all, csv_text, write_atomic_bytes};
 use crate::Result;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -48,17 +48,14 @@ fn write_table(dir: &Path, stem: &str, table: &Table) -> Result<()> {
     write_atomic_bytes(dir.join(format!("{stem}.json")), json.as_bytes())
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
 /// One row per image and method: `image,method,nme,status` (`nme` empty when missing).
 pub fn per_image_csv(eval: &Evaluation) -> String {
-    let mut out = String::from("image,method,nme,status\n");
+    let mut rows = vec![vec![
+        "image".to_string(),
+        "method".into(),
+        "nme".into(),
+        "status".into(),
+    ]];
     for (i, key) in eval.keys.iter().enumerate() {
         for m in &eval.methods {
             let (nme, status) = match &m.errors[i] {
@@ -72,10 +69,10 @@ pub fn per_image_csv(eval: &Evaluation) -> String {
                 ),
                 None => (String::new(), "missing"),
             };
-            let _ = writeln!(out, "{},{},{nme},{status}", csv_field(key), csv_field(&m.name));
+            rows.push(vec![key.clone(), m.name.clone(), nme, status.to_string()]);
         }
     }
-    out
+    csv_text(rows)
 }
 
 /// Mean normalised error of each landmark on the main subset, one column per method.
@@ -87,23 +84,15 @@ pub fn per_landmark_csv(eval: &Evaluation) -> String {
         .map(|m| m.per_landmark_mean(&subset.indices))
         .collect();
     let n = means.iter().map(Vec::len).max().unwrap_or(0);
-    let mut out = String::from("landmark");
-    for m in &eval.methods {
-        out.push(',');
-        out += &csv_field(&m.name);
-    }
-    out.push('\n');
+    let header = std::iter::once("landmark".to_string()).chain(eval.methods.iter().map(|m| m.name.clone()));
+    let mut rows = vec![header.collect::<Vec<_>>()];
     for k in 0..n {
-        out += &k.to_string();
-        for m in &means {
-            out.push(',');
-            if let Some(v) = m.get(k) {
-                let _ = write!(out, "{v}");
-            }
-        }
-        out.push('\n');
+        let values = means
+            .iter()
+            .map(|m| m.get(k).map(|v| v.to_string()).unwrap_or_default());
+        rows.push(std::iter::once(k.to_string()).chain(values).collect());
     }
-    out
+    csv_text(rows)
 }
 
 /// The CED of every method on one subset sampled at 0.1 % steps of the error up to `ced_max`
@@ -115,21 +104,17 @@ pub fn ced_csv(eval: &Evaluation, subset: &super::benchmark::Subset) -> String {
         .iter()
         .map(|m| m.ced(&subset.indices).sampled(eval.spec.ced_max, n_steps))
         .collect();
-    let mut out = String::from("error");
-    for m in &eval.methods {
-        out.push(',');
-        out += &csv_field(&m.name);
-    }
-    out.push('\n');
+    let header = std::iter::once("error".to_string()).chain(eval.methods.iter().map(|m| m.name.clone()));
+    let mut rows = vec![header.collect::<Vec<_>>()];
     for k in 0..=n_steps {
         let e = curves.first().map(|c| c[k].0).unwrap_or(0.0);
-        let _ = write!(out, "{e}");
-        for c in &curves {
-            let _ = write!(out, ",{}", c[k].1);
-        }
-        out.push('\n');
+        rows.push(
+            std::iter::once(e.to_string())
+                .chain(curves.iter().map(|c| c[k].1.to_string()))
+                .collect(),
+        );
     }
-    out
+    csv_text(rows)
 }
 
 /// Writes the report into `dir` and returns the path of `summary.md`.

@@ -132,27 +132,14 @@ impl Table {
         out
     }
 
-    /// RFC 4180 CSV with a header row; numbers unrounded.
+    /// RFC 4180 CSV with a header row (through `io::csv_text`); numbers unrounded.
     pub fn to_csv(&self) -> String {
-        let quote = |s: &str| {
-            if s.contains([',', '"', '\n', '\r']) {
-                format!("\"{}\"", s.replace('"', "\"\""))
-            } else {
-                s.to_string()
-            }
-        };
-        let mut out = self
-            .columns
+        let header = std::iter::once(self.columns.clone());
+        let rows = self
+            .rows
             .iter()
-            .map(|c| quote(c))
-            .collect::<Vec<_>>()
-            .join(",");
-        out.push('\n');
-        for r in &self.rows {
-            out += &r.iter().map(|c| quote(&c.plain())).collect::<Vec<_>>().join(",");
-            out.push('\n');
-        }
-        out
+            .map(|r| r.iter().map(Cell::plain).collect::<Vec<_>>());
+        crate::io::csv_text(header.chain(rows))
     }
 
     /// `{"title": .., "columns": [..], "rows": [{column: value, ..}, ..]}`; NaN and inf as null.

@@ -1,30 +1,12 @@
-//! Wavefront OBJ and ASCII PLY writers for inspecting meshes in Blender / MeshLab. Files are
-//! written to a temporary name beside the target and renamed, so a reader never sees half a file.
+//! Wavefront OBJ and ASCII PLY writers for inspecting meshes in Blender / MeshLab. Files go
+//! through `io::atomic`, so a reader never sees half a file.
 
 use crate::{Error, Result};
 use std::io::Write;
 use std::path::Path;
 
 fn write_atomically(path: &Path, body: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
-    let name = path.file_name().ok_or_else(|| {
-        Error::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::InvalidInput, "no file name"),
-        )
-    })?;
-    let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
-    let result = (|| {
-        let file = std::fs::File::create(&tmp)?;
-        let mut w = std::io::BufWriter::new(file);
-        body(&mut w)?;
-        w.flush()?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        Error::io(path, e)
-    })
+    crate::io::atomic::write_atomic(path, body)
 }
 
 fn check_triangles(n_vertices: usize, triangles: &[[u32; 3]]) -> Result<()> {

@@ -1,5 +1,8 @@
 //! Atomic file output: every writer in facecap goes through [`write_atomic`], so a crash or an
 //! error midway never leaves a half-written model, table or `.pts` under the final name.
+//!
+//! A process killed between creating and renaming its temporary file leaves it behind; the next
+//! write of the same path removes such leftovers of dead processes ([`remove_stale_temporaries`]).
 
 use crate::{Error, Result};
 use std::fs::File;
@@ -28,6 +31,7 @@ where
     F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
 {
     let path = path.as_ref();
+    remove_stale_temporaries(path);
     let tmp = temp_name(path);
     let result = (|| -> std::io::Result<()> {
         let file = File::create(&tmp)?;
@@ -42,6 +46,95 @@ where
         return Err(Error::io(path, e));
     }
     Ok(())
+}
+
+/// The writing process of a temporary name beside `path`, if `name` is one: the current
+/// `.{file}.tmp.{pid}.{n}` form and the older `.{file}.tmp{pid}` form of the model and mesh writers.
+fn temporary_owner(file: &str, name: &str) -> Option<u32> {
+    let rest = name.strip_prefix('.')?.strip_prefix(file)?.strip_prefix(".tmp")?;
+    match rest.strip_prefix('.') {
+        Some(r) => {
+            let (pid, n) = r.split_once('.')?;
+            n.parse::<u64>().ok()?;
+            pid.parse().ok()
+        }
+        None => rest.parse().ok(),
+    }
+}
+
+/// Whether process `pid` may still be writing: alive per `/proc` where there is one; elsewhere
+/// a temporary file counts as live for an hour.
+fn may_be_live(pid: u32, tmp: &Path) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    let proc = Path::new("/proc");
+    if proc.is_dir() {
+        return proc.join(pid.to_string()).exists();
+    }
+    let age = std::fs::metadata(tmp)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.elapsed().ok());
+    match age {
+        Some(age) => age.as_secs() < 3600,
+        None => true,
+    }
+}
+
+/// Removes temporary files of earlier, interrupted writes of `path` (their process is gone).
+/// Best effort: a folder that cannot be listed is left as it is. Returns how many were removed.
+pub fn remove_stale_temporaries(path: &Path) -> usize {
+    let (Some(dir), Some(file)) = (path.parent(), path.file_name()) else {
+        return 0;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let file = file.to_string_lossy();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = temporary_owner(&file, &name.to_string_lossy()) else {
+            continue;
+        };
+        let tmp = entry.path();
+        if !may_be_live(pid, &tmp) && std::fs::remove_file(&tmp).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Removes every stale temporary file (of any target) directly in `dir`; for a folder that an
+/// interrupted batch job (`facesynth dataset`) filled. Returns how many were removed.
+pub fn remove_stale_temporaries_in(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(stem) = name.strip_prefix('.') else {
+            continue;
+        };
+        let Some(at) = stem.find(".tmp") else {
+            continue;
+        };
+        let file = &stem[..at];
+        if let Some(pid) = temporary_owner(file, &name) {
+            let tmp = entry.path();
+            if !may_be_live(pid, &tmp) && std::fs::remove_file(&tmp).is_ok() {
+                removed += 1;
+            }
+        }
+    }
+    removed
 }
 
 /// [`write_atomic`] for content already in memory.
@@ -83,6 +176,44 @@ mod tests {
         assert!(err.to_string().contains("a.txt"), "{err}");
         assert_eq!(std::fs::read(&p).unwrap(), b"old");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    /// A pid that is not running: above the kernel's pid limit.
+    const DEAD_PID: u32 = 4_194_305;
+
+    #[test]
+    fn stale_temporaries_of_a_killed_write_are_removed_on_the_next_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("big.bin");
+        // As left by a killed facesynth (current form) and a killed model write (older form).
+        let stale = [
+            dir.path().join(format!(".big.bin.tmp.{DEAD_PID}.82")),
+            dir.path().join(format!(".big.bin.tmp{DEAD_PID}")),
+        ];
+        // A live process's temporary and another file's leftover stay.
+        let live = dir
+            .path()
+            .join(format!(".big.bin.tmp.{}.999", std::process::id()));
+        let other = dir.path().join(format!(".other.bin.tmp.{DEAD_PID}.1"));
+        for f in stale.iter().chain([&live, &other]) {
+            std::fs::write(f, b"partial").unwrap();
+        }
+        write_atomic_bytes(&p, b"whole").unwrap();
+        assert!(stale.iter().all(|f| !f.exists()));
+        assert!(live.exists() && other.exists());
+        assert_eq!(std::fs::read(&p).unwrap(), b"whole");
+        assert_eq!(remove_stale_temporaries_in(dir.path()), 1);
+        assert!(!other.exists() && live.exists());
+    }
+
+    #[test]
+    fn temporary_names_are_recognised_only_for_their_file() {
+        assert_eq!(temporary_owner("a.pts", ".a.pts.tmp.12.3"), Some(12));
+        assert_eq!(temporary_owner("a.pts", ".a.pts.tmp12"), Some(12));
+        assert_eq!(temporary_owner("a.pts", ".a.pts.tmp.12"), None);
+        assert_eq!(temporary_owner("a.pts", ".b.pts.tmp.12.3"), None);
+        assert_eq!(temporary_owner("a.pts", "a.pts.tmp.12.3"), None);
+        assert_eq!(temporary_owner("a.pts", ".a.pts.tmpx"), None);
     }
 
     #[test]

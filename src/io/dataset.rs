@@ -189,6 +189,25 @@ struct Candidate {
 
 const DATABASES: [&str; 4] = ["lfpw", "helen", "afw", "ibug"];
 
+/// Marker that `facesynth dataset` keeps in its output folder while it writes, removed after the
+/// manifest (written last): a folder holding it is an interrupted run and is refused.
+pub const SYNTH_IN_PROGRESS: &str = ".facesynth-incomplete";
+
+/// A sidecar key only facesynth writes: its folders are complete only with their manifest.
+const SYNTH_SIDECAR_KEY: &str = "landmark_vertices";
+
+/// The folder and its parent (a user may open `out/trainset` of a facesynth `out`).
+fn folder_and_parent(root: &Path) -> impl Iterator<Item = &Path> {
+    std::iter::once(root).chain(root.parent().filter(|p| !p.as_os_str().is_empty()))
+}
+
+fn interrupted_synth(root: &Path, why: &str) -> Error {
+    Error::Dataset {
+        path: root.to_path_buf(),
+        msg: format!("{why}: an interrupted `facesynth dataset` run; run it again to complete the folder"),
+    }
+}
+
 impl Dataset {
     /// Opens the dataset under `root` (a folder, or a `manifest.csv` file).
     pub fn open(root: impl AsRef<Path>, options: &DatasetOptions) -> Result<Dataset> {
@@ -207,6 +226,9 @@ impl Dataset {
                 msg: "no such folder or manifest".into(),
             });
         };
+        if let Some(dir) = folder_and_parent(&root).find(|d| d.join(SYNTH_IN_PROGRESS).exists()) {
+            return Err(interrupted_synth(dir, &format!("{SYNTH_IN_PROGRESS} is present")));
+        }
         let root_tags = root_components(&root);
 
         let mut skipped = Vec::new();
@@ -258,6 +280,21 @@ impl Dataset {
                     }
                 }
             }
+        }
+
+        let synth_sidecar = samples.iter().any(|s| {
+            s.meta
+                .as_ref()
+                .is_some_and(|m| m.get(SYNTH_SIDECAR_KEY).is_some())
+        });
+        if manifest.is_none()
+            && synth_sidecar
+            && !folder_and_parent(&root).any(|d| d.join(MANIFEST_NAME).is_file())
+        {
+            return Err(interrupted_synth(
+                &root,
+                &format!("facesynth images without their {MANIFEST_NAME}"),
+            ));
         }
 
         // The point count of most files is the reference; the others are the odd ones.
@@ -604,6 +641,33 @@ fn read_sidecar(path: &Path) -> Result<Option<Sidecar>> {
     }))
 }
 
+/// Ground truth and box must belong to the image: a landmark may leave the frame (a tracked face
+/// does), but not by more than one image size, and the face box must overlap the image.
+fn check_inside_image(shape: &Shape, bbox: &BBox, (w, h): (u32, u32)) -> std::result::Result<(), String> {
+    let (w, h) = (w as f32, h as f32);
+    let near = |v: f32, size: f32| v >= -size && v <= 2.0 * size;
+    if let Some((i, p)) = shape
+        .points()
+        .enumerate()
+        .find(|(_, p)| !(near(p[0], w) && near(p[1], h)))
+    {
+        return Err(format!(
+            "landmark {} at ({}, {}) lies more than one image size outside",
+            i + 1,
+            p[0],
+            p[1]
+        ));
+    }
+    let overlaps = bbox.x < w && bbox.y < h && bbox.x + bbox.width > 0.0 && bbox.y + bbox.height > 0.0;
+    if !overlaps {
+        return Err(format!(
+            "face box [{}, {}, {}, {}] lies outside",
+            bbox.x, bbox.y, bbox.width, bbox.height
+        ));
+    }
+    Ok(())
+}
+
 fn read_sample(
     c: Candidate,
     root_tags: &[String],
@@ -692,6 +756,12 @@ fn read_sample(
     } else {
         (rule.derive(&shape, &file_name), BBoxSource::Derived)
     };
+    if let Some(size) = image_size {
+        check_inside_image(&shape, &bbox, size).map_err(|msg| Error::Dataset {
+            path: c.pts.clone(),
+            msg: format!("{msg} of the {}x{} image {}", size.0, size.1, c.image.display()),
+        })?;
+    }
     Ok(Sample {
         image_path: c.image,
         pts_path: c.pts,

@@ -27,15 +27,13 @@ fn image_error(path: &Path, msg: impl std::fmt::Display) -> Error {
 pub fn load_dynamic(path: impl AsRef<Path>) -> Result<DynamicImage> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    if bytes.is_empty() {
-        return Err(image_error(path, "empty file"));
-    }
+    sniff_format(&bytes, path)?;
     let decoded = std::panic::catch_unwind(|| {
         let reader = ImageReader::new(std::io::Cursor::new(&bytes))
             .with_guessed_format()
             .map_err(|e| e.to_string())?;
         match reader.format() {
-            None => return Err("unsupported or unrecognised image format".to_string()),
+            None => return Err(describe_non_image(&bytes)),
             // The JPEG decoder fills a cut-off scan with grey instead of failing, so a missing
             // end-of-image marker (FF D9) is the only sign of truncation.
             Some(ImageFormat::Jpeg) if !has_jpeg_end(&bytes) => {
@@ -51,6 +49,42 @@ pub fn load_dynamic(path: impl AsRef<Path>) -> Result<DynamicImage> {
         Ok(Err(msg)) => Err(image_error(path, msg)),
         Err(_) => Err(image_error(path, "decoder failed (corrupt or truncated file)")),
     }
+}
+
+/// The format from the file's first bytes (never its extension: a text file named `.jpg` is
+/// text, not a truncated JPEG); an error saying what the file is otherwise.
+fn sniff_format(head: &[u8], path: &Path) -> Result<ImageFormat> {
+    image::guess_format(head).map_err(|_| image_error(path, describe_non_image(head)))
+}
+
+/// What a file that is no supported image looks like: empty, text, or which bytes it starts with.
+fn describe_non_image(head: &[u8]) -> String {
+    if head.is_empty() {
+        return "empty file (0 bytes), not an image".to_string();
+    }
+    let sample = &head[..head.len().min(32)];
+    let printable = sample
+        .iter()
+        .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (0x20..0x7f).contains(&b));
+    if printable {
+        let text: String = String::from_utf8_lossy(sample).chars().take(24).collect();
+        return format!(
+            "a text file, not an image (starts with {:?}); expected PNG, JPEG or BMP",
+            text.trim_end()
+        );
+    }
+    let hex: Vec<String> = sample.iter().take(8).map(|b| format!("{b:02x}")).collect();
+    format!("not a PNG, JPEG or BMP image (first bytes {})", hex.join(" "))
+}
+
+/// The first `n` bytes of a file (fewer if it is shorter).
+fn file_head(path: &Path, n: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let io = |e| Error::io(path, e);
+    let f = std::fs::File::open(path).map_err(io)?;
+    let mut head = Vec::with_capacity(n as usize);
+    f.take(n).read_to_end(&mut head).map_err(io)?;
+    Ok(head)
 }
 
 /// An FF D9 marker among the last bytes (some writers pad after it).
@@ -84,17 +118,12 @@ pub fn load_rgb(path: impl AsRef<Path>) -> Result<RgbImage> {
 /// Width and height from the file header only (cheap; used when scanning a dataset).
 pub fn image_dimensions(path: impl AsRef<Path>) -> Result<(u32, u32)> {
     let path = path.as_ref();
-    let reader = ImageReader::open(path)
-        .map_err(|e| Error::io(path, e))?
-        .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?;
-    match reader.format() {
-        None => return Err(image_error(path, "unsupported or unrecognised image format")),
-        Some(ImageFormat::Jpeg) if !has_jpeg_end(&file_tail(path, 64)?) => {
-            return Err(image_error(path, "truncated JPEG (no end-of-image marker)"))
-        }
-        _ => {}
+    let format = sniff_format(&file_head(path, 64)?, path)?;
+    if format == ImageFormat::Jpeg && !has_jpeg_end(&file_tail(path, 64)?) {
+        return Err(image_error(path, "truncated JPEG (no end-of-image marker)"));
     }
+    let mut reader = ImageReader::open(path).map_err(|e| Error::io(path, e))?;
+    reader.set_format(format);
     match std::panic::catch_unwind(move || reader.into_dimensions()) {
         Ok(Ok((w, h))) if w > 0 && h > 0 => Ok((w, h)),
         Ok(Ok(_)) => Err(image_error(path, "image has zero size")),
@@ -162,6 +191,24 @@ mod tests {
             .to_string()
             .contains("truncated"));
         assert_eq!(image_dimensions(&whole).unwrap(), (64, 64));
+        // Named `.jpg` but empty or text: say what the file is (it used to read "truncated JPEG").
+        let zero = dir.path().join("zero.jpg");
+        std::fs::write(&zero, b"").unwrap();
+        let text = dir.path().join("notes.jpg");
+        std::fs::write(&text, b"version: 1\nn_points: 68\n").unwrap();
+        for (p, says) in [(&zero, "empty file"), (&text, "a text file")] {
+            for e in [
+                load_gray(p).unwrap_err().to_string(),
+                image_dimensions(p).unwrap_err().to_string(),
+            ] {
+                assert!(e.contains(says) && !e.contains("truncated"), "{e}");
+                assert!(e.contains(p.file_name().unwrap().to_str().unwrap()), "{e}");
+            }
+        }
+        let binary = dir.path().join("bin.jpg");
+        std::fs::write(&binary, [0u8, 1, 2, 3, 250, 251]).unwrap();
+        let e = image_dimensions(&binary).unwrap_err().to_string();
+        assert!(e.contains("first bytes 00 01 02 03 fa fb"), "{e}");
         let empty = dir.path().join("empty.png");
         std::fs::write(&empty, b"").unwrap();
         assert!(load_gray(&empty).unwrap_err().to_string().contains("empty.png"));

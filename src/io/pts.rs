@@ -4,11 +4,22 @@
 //! are 0-based. The shift is done exactly on the decimal text (see `decimal`), so reading a file
 //! gives the correctly rounded `x_file - 1`, and `read(write(s)) == s` bit for bit.
 //! The reader tolerates CRLF, blank lines, surrounding whitespace and a missing trailing newline.
+//! It refuses what no annotation can be: more points than the file has room for, and coordinates
+//! beyond [`MAX_COORDINATE`] (where they stop being pixel positions); whether a point lies too far
+//! outside its image is the dataset's check, which knows the image size.
 
 use super::atomic::write_atomic;
 use super::decimal::{format_plus_one, parse_minus_one};
 use crate::{Error, Result, Shape};
 use std::path::Path;
+
+/// The largest coordinate magnitude a `.pts` file may hold: 2^24, where an f32 stops resolving
+/// whole pixels, so a larger value is a corrupt file, not an annotation.
+pub const MAX_COORDINATE: f32 = 16_777_216.0;
+
+/// The fewest bytes a point takes on disk (`1 1` and a line end), which bounds `n_points` by
+/// the file's size before anything is allocated from it.
+const MIN_POINT_BYTES: usize = 4;
 
 /// Reads a `.pts` file into a 0-based shape.
 pub fn read_pts(path: impl AsRef<Path>) -> Result<Shape> {
@@ -53,6 +64,16 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
                 let n = value
                     .parse::<usize>()
                     .map_err(|_| err(no, format!("n_points `{value}` is not a count")))?;
+                let room = text.len() / MIN_POINT_BYTES;
+                if n > room {
+                    return Err(err(
+                        no,
+                        format!(
+                            "n_points {n} cannot fit in a file of {} bytes (at most {room} points)",
+                            text.len()
+                        ),
+                    ));
+                }
                 header_n = Some(n);
             }
             other => return Err(err(no, format!("unknown header key `{other}`"))),
@@ -85,6 +106,12 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
         }
         for s in [xs, ys] {
             let v = parse_minus_one(s).ok_or_else(|| err(no, format!("`{s}` is not a finite number")))?;
+            if v.abs() > MAX_COORDINATE {
+                return Err(err(
+                    no,
+                    format!("coordinate `{s}` is beyond +-{MAX_COORDINATE} pixels (a corrupt file?)"),
+                ));
+            }
             coords.push(v);
         }
     }
@@ -147,6 +174,41 @@ mod tests {
         assert_eq!(s.point(1), [9.5, 19.25]);
         let text = format_pts(&s).unwrap();
         assert_eq!(text, "version: 1\nn_points: 2\n{\n1 1\n10.5 20.25\n}\n");
+    }
+
+    #[test]
+    fn huge_n_points_is_an_error_bounded_by_the_file_size_not_an_abort() {
+        // Used to abort (`memory allocation of 799999999999992 bytes failed`) or panic
+        // (`capacity overflow`) before any point was read.
+        for n in ["99999999999999", "4611686018427387904", "18446744073709551615"] {
+            let text = format!("version: 1\nn_points: {n}\n{{\n1 1\n}}\n");
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains("cannot fit") && e.contains("t.pts:2"), "{e}");
+        }
+        let e = parse("version: 1\nn_points: 99999999999999999999\n{\n}\n").unwrap_err();
+        assert!(e.to_string().contains("not a count"), "{e}");
+        // The bound is tight enough to keep real files: 68 points of `1 1` lines.
+        let mut text = String::from("n_points: 68\n{\n");
+        text.push_str(&"1 1\n".repeat(68));
+        text.push_str("}\n");
+        assert_eq!(parse(&text).unwrap().len(), 68);
+    }
+
+    #[test]
+    fn absurd_coordinates_are_refused_with_the_line() {
+        // 1e30 used to be read and scored (NME 4e28 %).
+        let e = parse("version: 1\nn_points: 2\n{\n1 1\n1e30 5\n}\n").unwrap_err();
+        assert!(
+            e.to_string().contains("t.pts:5") && e.to_string().contains("1e30"),
+            "{e}"
+        );
+        for bad in ["inf", "NaN", "-1e8"] {
+            let text = format!("n_points: 1\n{{\n{bad} 1\n}}\n");
+            assert!(parse(&text).is_err(), "{bad}");
+        }
+        // Points partly outside a frame (negative, large but plausible) stay valid.
+        let s = parse("n_points: 2\n{\n-250.5 3\n9000 12000\n}\n").unwrap();
+        assert_eq!(s.point(0), [-251.5, 2.0]);
     }
 
     #[test]

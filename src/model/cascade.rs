@@ -893,13 +893,15 @@ pub fn read_model(path: &Path) -> Result<CascadeModel> {
             msg: format!("metadata key `layout`: {e}"),
         })?;
     let info = meta.get("info").cloned().unwrap_or_default();
-    CascadeModel::from_parts(file.kind(), layout, info, |name| file.array_f32(name)).map_err(|e| match e {
-        Error::ModelFile { .. } => e,
-        other => Error::ModelFile {
-            path: path.to_path_buf(),
-            msg: other.to_string(),
-        },
-    })
+    CascadeModel::from_parts(file.kind(), layout, info, |name| file.array_f32(name))
+        .map_err(|e| match e {
+            Error::ModelFile { .. } => e,
+            other => Error::ModelFile {
+                path: path.to_path_buf(),
+                msg: other.to_string(),
+            },
+        })
+        .and_then(|model| super::validate::validated(&file, model))
 }
 
 #[cfg(test)]

@@ -6,7 +6,6 @@
 //! bytes actually present before anything is allocated from it.
 
 use crate::{Error, Result};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The first 8 bytes of every model file.
@@ -206,29 +205,11 @@ impl ModelFileWriter {
         Ok(out)
     }
 
-    /// Write to `path` through a temporary file in the same folder, renamed into place, so a
-    /// reader never sees a half-written model.
+    /// Write to `path` through [`crate::io::atomic`] (temporary file renamed into place, stale
+    /// temporaries of interrupted writes removed), so a reader never sees a half-written model.
     pub fn write(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes()?;
-        let file_name = path.file_name().ok_or_else(|| Error::ModelFile {
-            path: path.to_path_buf(),
-            msg: "not a file path".into(),
-        })?;
-        let tmp = path.with_file_name(format!(
-            ".{}.tmp{}",
-            file_name.to_string_lossy(),
-            std::process::id()
-        ));
-        let result = (|| {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(&bytes)?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)
-        })();
-        result.map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            Error::io(path, e)
-        })
+        crate::io::atomic::write_atomic_bytes(path, &bytes)
     }
 }
 
@@ -312,9 +293,19 @@ impl<'a> Cursor<'a> {
             .ok_or_else(|| self.err(format!("{what} {raw} exceeds the {left} bytes left")))
     }
 
+    /// Skips the padding to the next multiple of 8; padding is reserved and must be zero.
     fn align8(&mut self, what: &str) -> Result<()> {
         let pad = (8 - self.pos % 8) % 8;
-        self.take(pad, what).map(|_| ())
+        let start = self.pos;
+        let bytes = self.take(pad, what)?;
+        match bytes.iter().position(|&b| b != 0) {
+            Some(i) => Err(self.err(format!(
+                "{what} at byte {} is {:#04x}, reserved bytes must be zero",
+                start + i,
+                bytes[i]
+            ))),
+            None => Ok(()),
+        }
     }
 }
 
@@ -389,8 +380,18 @@ impl ModelFile {
         let mut arrays: Vec<ArrayEntry> = Vec::with_capacity(n_arrays);
         for i in 0..n_arrays {
             let name_len = c.u32("array name length")? as usize;
+            let at = c.pos;
             let head = c.take(4, "array dtype")?;
             let (code, ndim) = (head[0], head[1] as usize);
+            if head[2] != 0 || head[3] != 0 {
+                return Err(err(format!(
+                    "array {i}: reserved bytes {} and {} are {:#04x} {:#04x}, must be zero",
+                    at + 2,
+                    at + 3,
+                    head[2],
+                    head[3]
+                )));
+            }
             if name_len == 0 || name_len > MAX_NAME_LEN {
                 return Err(err(format!(
                     "array {i}: name length {name_len} is not in 1..={MAX_NAME_LEN}"
@@ -520,6 +521,23 @@ impl ModelFile {
             a.name,
             a.dtype.name()
         ))
+    }
+
+    /// The index of the first NaN or infinite element of a floating-point array (`None` for a
+    /// finite one, an integer array, or no such array); scans the stored bytes in place.
+    pub fn first_non_finite(&self, name: &str) -> Option<usize> {
+        let a = self.arrays.iter().find(|a| a.name == name)?;
+        let d = self.data(a);
+        match a.dtype {
+            DType::F32 => d
+                .chunks_exact(4)
+                .position(|b| !f32::from_le_bytes([b[0], b[1], b[2], b[3]]).is_finite()),
+            // An f16 is NaN or infinite exactly when its five exponent bits are all set.
+            DType::F16 => d
+                .chunks_exact(2)
+                .position(|b| u16::from_le_bytes([b[0], b[1]]) & 0x7C00 == 0x7C00),
+            DType::U32 | DType::U8 => None,
+        }
     }
 
     /// A floating-point array (stored as f32 or f16) as f32, with its shape.

@@ -4,3 +4,4 @@ pub mod cascade;
 pub mod face_model_file;
 pub mod file;
 pub mod scdm;
+pub mod validate;

@@ -555,24 +555,27 @@ impl ScdmModel {
             }
             stages.push(ScdmStage { projection, domains });
         }
-        Ok(ScdmModel {
-            scheme: l.scheme,
-            hog: l.hog,
-            crop,
-            geometry: ScdmGeometry {
-                landmarks: LandmarkModel {
-                    core,
-                    map,
-                    vertices: l.vertices,
+        super::validate::validated(
+            &file,
+            ScdmModel {
+                scheme: l.scheme,
+                hog: l.hog,
+                crop,
+                geometry: ScdmGeometry {
+                    landmarks: LandmarkModel {
+                        core,
+                        map,
+                        vertices: l.vertices,
+                    },
+                    focal: l.focal,
+                    side: crop.side(),
                 },
-                focal: l.focal,
-                side: crop.side(),
+                mean,
+                phi_star,
+                stages,
+                info: meta.get("info").cloned().unwrap_or_default(),
             },
-            mean,
-            phi_star,
-            stages,
-            info: meta.get("info").cloned().unwrap_or_default(),
-        })
+        )
     }
 }
 

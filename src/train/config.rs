@@ -217,9 +217,61 @@ pub struct ResolvedConfig {
     pub perturb: PerturbParams,
 }
 
-fn key_of_toml_error(msg: &str) -> String {
+/// A TOML or type error of a config file as an error naming the key: the dotted key of the line
+/// the error points at (`perturbations.count`, `stages` for `stages = -1`), else the field serde
+/// names (`missing field `output``). The message keeps TOML's own multi-line excerpt with the
+/// caret under the offending text.
+pub fn toml_error(text: &str, path: &Path, e: &toml::de::Error) -> Error {
+    Error::Config {
+        path: path.to_path_buf(),
+        key: key_of_toml_error(text, e),
+        msg: format!("\n{}", e.to_string().trim_end()),
+    }
+}
+
+fn key_of_toml_error(text: &str, e: &toml::de::Error) -> String {
     // serde names the field in backticks: "unknown field `foo`", "missing field `bar`".
-    msg.split('`').nth(1).unwrap_or("?").to_string()
+    let named = e.message().split('`').nth(1).map(str::to_string);
+    let msg = e.message();
+    let field_error = msg.starts_with("unknown field") || msg.starts_with("missing field");
+    let at = e.span().map(|s| s.start.min(text.len()));
+    let table_key = at.and_then(|at| key_at(text, at));
+    match (field_error, named, table_key) {
+        (true, Some(field), Some((table, _))) => join_key(&table, &field),
+        (true, Some(field), None) => field,
+        (_, _, Some((table, Some(key)))) => join_key(&table, &key),
+        (_, Some(named), _) if !named.is_empty() => named,
+        (_, _, Some((table, None))) if !table.is_empty() => table,
+        _ => "(file)".to_string(),
+    }
+}
+
+fn join_key(table: &str, key: &str) -> String {
+    if table.is_empty() {
+        key.to_string()
+    } else {
+        format!("{table}.{key}")
+    }
+}
+
+/// The table (`[a.b]` header above byte `at`, "" for the top level) and the key of the
+/// `key = value` line holding `at`, if that line is one.
+fn key_at(text: &str, at: usize) -> Option<(String, Option<String>)> {
+    let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[at..].find('\n').map_or(text.len(), |i| at + i);
+    let line = &text[line_start..line_end];
+    let table = text[..line_start]
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && !l.starts_with("[["))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+        .unwrap_or_default();
+    let key = line
+        .split_once('=')
+        .map(|(k, _)| k.trim().trim_matches('"').to_string())
+        .filter(|k| !k.is_empty() && !k.starts_with('#'));
+    Some((table, key))
 }
 
 impl TrainConfig {
@@ -229,14 +281,15 @@ impl TrainConfig {
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<TrainConfig> {
-        toml::from_str(text).map_err(|e| {
-            let msg = e.message().to_string();
-            Error::Config {
-                path: path.to_path_buf(),
-                key: key_of_toml_error(&msg),
-                msg: e.to_string().trim().replace('\n', " "),
-            }
-        })
+        toml::from_str(text).map_err(|e| toml_error(text, path, &e))
+    }
+
+    /// Whether the config file sets the top-level `partition` key itself (it defaults to
+    /// sign-correlation), so a command that fixes the partition can refuse a file that disagrees.
+    pub fn declares_partition(path: &Path) -> Result<bool> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let table: toml::Table = text.parse().map_err(|e| toml_error(&text, path, &e))?;
+        Ok(table.contains_key("partition"))
     }
 
     /// Checks every value and that the dataset folder exists; `source` names the file in errors.
@@ -442,14 +495,11 @@ pub struct ResolvedScdm {
 impl ScdmConfig {
     pub fn read(path: &Path) -> Result<ScdmConfig> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        toml::from_str(&text).map_err(|e| {
-            let msg = e.message().to_string();
-            Error::Config {
-                path: path.to_path_buf(),
-                key: key_of_toml_error(&msg),
-                msg: e.to_string().trim().replace('\n', " "),
-            }
-        })
+        Self::parse(&text, path)
+    }
+
+    pub fn parse(text: &str, path: &Path) -> Result<ScdmConfig> {
+        toml::from_str(text).map_err(|e| toml_error(text, path, &e))
     }
 
     pub fn resolve(&self, source: &Path) -> Result<ResolvedScdm> {
@@ -550,6 +600,45 @@ mod tests {
         let e = TrainConfig::parse(&text, Path::new("c.toml")).unwrap_err();
         let s = e.to_string();
         assert!(s.contains("c.toml") && s.contains("wobble"), "{s}");
+    }
+
+    fn key_of(text: &str) -> String {
+        match TrainConfig::parse(text, Path::new("c.toml")) {
+            Err(Error::Config { key, msg, .. }) => {
+                // TOML's excerpt stays multi-line, with the line number and a caret.
+                assert!(
+                    msg.contains("line ") && msg.contains('^') && msg.contains('\n'),
+                    "{msg}"
+                );
+                key
+            }
+            other => panic!("expected a config error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn type_errors_name_the_key_not_the_value() {
+        // `stages = -1` used to report key `-1`; a wrong type reported key `?`.
+        let dir = tempfile::tempdir().unwrap();
+        let b = base(dir.path());
+        assert_eq!(key_of(&format!("stages = -1\n{b}")), "stages");
+        assert_eq!(key_of(&format!("stages = \"four\"\n{b}")), "stages");
+        assert_eq!(
+            key_of(&format!("{b}[perturbations]\ncount = 2.5\n")),
+            "perturbations.count"
+        );
+        assert_eq!(
+            key_of(&format!("{b}[features]\ncell_size = true\n")),
+            "features.cell_size"
+        );
+        assert_eq!(key_of(&format!("{b}mirror = \"yes\"\n")), "dataset.mirror");
+        assert_eq!(
+            key_of(&format!("{b}[perturbations]\nwobble = 1\n")),
+            "perturbations.wobble"
+        );
+        assert_eq!(key_of("[dataset]\npath = \"x\"\n"), "output");
+        let scdm = ScdmConfig::parse(&format!("stages = -1\n{b}"), Path::new("s.toml"));
+        assert!(matches!(scdm, Err(Error::Config { ref key, .. }) if key == "stages"));
     }
 
     #[test]

@@ -30,6 +30,11 @@ pub struct DatasetSection {
     pub bbox_jitter: f32,
 }
 
+/// The seed of the procedural face model every facesynth config renders with unless it says
+/// otherwise; `facefit --synth-seed` defaults to it, so fitting synthetic landmarks uses the
+/// model that drew them.
+pub const DEFAULT_MODEL_SEED: u64 = 7;
+
 impl Default for DatasetSection {
     fn default() -> Self {
         DatasetSection {
@@ -38,7 +43,7 @@ impl Default for DatasetSection {
             size: 256,
             seed: 1,
             face: FaceKind::Morphable,
-            model_seed: 7,
+            model_seed: DEFAULT_MODEL_SEED,
             n_id: 50,
             n_exp: 25,
             bbox_jitter: 0.05,

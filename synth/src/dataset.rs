@@ -144,23 +144,24 @@ pub fn write_render(spec: &DatasetSpec, index: usize, r: Render) -> Result<Manif
     })
 }
 
-/// The manifest as CSV text (columns of `facecap::io::manifest`).
+/// The manifest as CSV text (columns of `facecap::io::manifest`), through `facecap::io::csv_text`
+/// so a field with a comma or quote stays one field.
 pub fn manifest_csv(rows: &[ManifestRow]) -> String {
-    let mut s = String::from("image,pts,split,subsets,x,y,w,h\n");
-    for r in rows {
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
-            r.image,
-            r.pts,
-            r.split,
+    let header = ["image", "pts", "split", "subsets", "x", "y", "w", "h"].map(String::from);
+    let body = rows.iter().map(|r| {
+        let b = &r.bbox;
+        [
+            r.image.clone(),
+            r.pts.clone(),
+            r.split.clone(),
             r.subsets.join(";"),
-            r.bbox.x,
-            r.bbox.y,
-            r.bbox.width,
-            r.bbox.height
-        ));
-    }
-    s
+            b.x.to_string(),
+            b.y.to_string(),
+            b.width.to_string(),
+            b.height.to_string(),
+        ]
+    });
+    facecap::io::csv_text(std::iter::once(header).chain(body))
 }
 
 /// Counts of what was written.
@@ -170,12 +171,33 @@ pub struct DatasetSummary {
     pub test: usize,
     pub common: usize,
     pub challenging: usize,
+    /// Tagged both `common` and `challenging` (the tags overlap; they are not a partition).
+    pub both: usize,
+    /// Tagged neither (only `full`).
+    pub neither: usize,
 }
 
 /// Renders the whole dataset in parallel (a progress bar unless quiet) and writes the manifest.
+///
+/// The manifest is written last, and `facecap::io::SYNTH_IN_PROGRESS` marks the folder until
+/// then, so readers refuse a run that was killed midway; the next run removes the temporary files
+/// such a run leaves and rewrites every image.
 pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSummary> {
     create_dir_all(spec.out.join("trainset"))?;
     create_dir_all(spec.out.join("testset"))?;
+    let marker = spec.out.join(facecap::io::SYNTH_IN_PROGRESS);
+    write_atomic_bytes(&marker, b"facesynth dataset is writing this folder\n")?;
+    let manifest = spec.out.join(facecap::io::manifest::MANIFEST_NAME);
+    if manifest.exists() {
+        std::fs::remove_file(&manifest).map_err(|e| Error::io(&manifest, e))?;
+    }
+    for dir in [
+        spec.out.clone(),
+        spec.out.join("trainset"),
+        spec.out.join("testset"),
+    ] {
+        facecap::io::atomic::remove_stale_temporaries_in(&dir);
+    }
     let total = spec.train + spec.test;
     let bar = facecap::progress::bar(total as u64, "rendering faces");
     // Batches of 8 share one pass over the bilinear core when building their meshes.
@@ -200,12 +222,16 @@ pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSumm
         .flatten()
         .collect();
     bar.finish_and_clear();
-    write_atomic_bytes(spec.out.join("manifest.csv"), manifest_csv(&rows).as_bytes())?;
+    write_atomic_bytes(&manifest, manifest_csv(&rows).as_bytes())?;
+    std::fs::remove_file(&marker).map_err(|e| Error::io(&marker, e))?;
     let has = |r: &ManifestRow, t: &str| r.subsets.iter().any(|s| s == t);
+    let count = |f: &dyn Fn(&ManifestRow) -> bool| rows.iter().filter(|r| f(r)).count();
     Ok(DatasetSummary {
         train: spec.train,
         test: spec.test,
-        common: rows.iter().filter(|r| has(r, "common")).count(),
-        challenging: rows.iter().filter(|r| has(r, "challenging")).count(),
+        common: count(&|r| has(r, "common")),
+        challenging: count(&|r| has(r, "challenging")),
+        both: count(&|r| has(r, "common") && has(r, "challenging")),
+        neither: count(&|r| !has(r, "common") && !has(r, "challenging")),
     })
 }

@@ -1,7 +1,8 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, exit_with, mesh, partition, report};
+use facecap_cli::faceeval::{ced, mesh, partition, report};
+use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
@@ -26,7 +27,7 @@ enum Command {
     Mesh(mesh::MeshArgs),
 }
 
-fn main() {
+fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Ced(args) => ced::run(&args),
@@ -34,5 +35,5 @@ fn main() {
         Command::Partition(args) => partition::run(&args),
         Command::Mesh(args) => mesh::run(&args),
     };
-    exit_with(result);
+    facecap_cli::exit::exit("faceeval", result)
 }

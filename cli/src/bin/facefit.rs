@@ -21,14 +21,5 @@ struct Cli {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     facecap::progress::set_quiet(cli.quiet);
-    match facefit::run(cli.command) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(err) => {
-            eprintln!("facefit: error: {err}");
-            for cause in err.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
-            ExitCode::FAILURE
-        }
-    }
+    facecap_cli::exit::exit("facefit", facefit::run(cli.command))
 }

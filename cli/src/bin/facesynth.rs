@@ -31,5 +31,5 @@ fn main() -> std::process::ExitCode {
         Command::Video(a) => video::run(a),
         Command::Sheet(a) => sheet::run(a),
     };
-    facecap_cli::facesynth::exit(result)
+    facecap_cli::exit::exit("facesynth", result)
 }

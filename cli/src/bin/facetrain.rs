@@ -6,7 +6,8 @@ use facecap_cli::facetrain::{predict, scdm, train};
 #[derive(Parser)]
 #[command(
     name = "facetrain",
-    about = "Train SDM / GSDM landmark detectors and run them"
+    version,
+    about = "Train SDM, GSDM and SCDM landmark detectors and predict landmarks with them"
 )]
 struct Cli {
     /// Hide progress bars.
@@ -28,7 +29,7 @@ enum Command {
     Predict(predict::PredictArgs),
 }
 
-fn main() {
+fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     facecap::progress::set_quiet(cli.quiet);
     let result = match &cli.command {
@@ -37,11 +38,5 @@ fn main() {
         Command::Scdm(a) => scdm::run(a),
         Command::Predict(a) => predict::run(a),
     };
-    if let Err(e) = result {
-        eprintln!("facetrain: error: {e}");
-        for cause in e.chain().skip(1) {
-            eprintln!("  caused by: {cause}");
-        }
-        std::process::exit(1);
-    }
+    facecap_cli::exit::exit("facetrain", result)
 }

@@ -22,14 +22,11 @@ pub struct CedArgs {
     #[arg(long, default_value = "inter-pupil")]
     pub norm: String,
     /// Failure threshold on the normalised error (also the AUC limit).
-    #[arg(long, default_value_t = 0.08)]
+    #[arg(long, default_value_t = 0.08, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub threshold: f64,
     /// Right end of the plotted CED (default 1.25 x threshold).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub ced_max: Option<f64>,
-    /// Leave out bad dataset files (listed in the report) instead of failing.
-    #[arg(long)]
-    pub skip_bad: bool,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -59,7 +56,7 @@ pub fn run(args: &CedArgs) -> Result<()> {
     let job = EvalJob {
         title: args.title.clone(),
         dataset: args.data.dataset.clone(),
-        options: DatasetOptions::new().split(split).skip_bad(args.skip_bad),
+        options: DatasetOptions::new().split(split).skip_bad(args.data.skip_bad),
         holdout,
         methods,
         spec,

@@ -42,7 +42,7 @@ pub struct MeshArgs {
     pub face_model: Option<PathBuf>,
     /// Nominal focal length of the fits, in face-box sides; default: the first SCDM model's,
     /// else 3.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub focal: Option<f64>,
     /// Leave out the fit to the ground-truth landmarks.
     #[arg(long)]

@@ -286,20 +286,6 @@ fn print_tables(eval: &Evaluation) {
     }
 }
 
-/// Prints the error with its whole cause chain and exits non-zero; exits 0 on success.
-pub fn exit_with(result: Result<()>) -> ! {
-    match result {
-        Ok(()) => std::process::exit(0),
-        Err(e) => {
-            eprintln!("error: {e}");
-            for cause in e.chain().skip(1) {
-                eprintln!("  caused by: {cause}");
-            }
-            std::process::exit(1)
-        }
-    }
-}
-
 /// `base.join(p)` unless `p` is absolute.
 pub fn resolve(base: &Path, p: &Path) -> PathBuf {
     if p.is_absolute() {

@@ -32,10 +32,12 @@ pub fn run(args: &ImageArgs) -> Result<()> {
     let shape = facecap::io::read_pts(&args.pts)
         .with_context(|| format!("reading landmarks {}", args.pts.display()))?;
     let fitter = args.model.fitter(&params)?;
-    eprintln!(
-        "facefit image: {params:?}; camera {camera:?}; synth seed {}",
-        args.model.synth_seed
-    );
+    if !facecap::progress::quiet_requested() {
+        eprintln!(
+            "facefit image: {params:?}; camera {camera:?}; synth seed {}",
+            args.model.synth_seed
+        );
+    }
     let fit = if args.fit_identity {
         fit_single_image(&fitter, &shape, &camera)
     } else {

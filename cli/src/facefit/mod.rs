@@ -33,8 +33,8 @@ pub struct ModelArgs {
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Seed of the procedural face model built on the fly with facecap-synth (the model the
-    /// synthetic datasets are rendered from).
-    #[arg(long, default_value_t = 1)]
+    /// synthetic datasets are rendered from; the default is the facesynth configs' `model_seed`).
+    #[arg(long, default_value_t = facecap_synth::config::DEFAULT_MODEL_SEED)]
     pub synth_seed: u64,
     /// Identity knobs of the built model.
     #[arg(long, default_value_t = 50)]
@@ -46,7 +46,7 @@ pub struct ModelArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Huber threshold in pixels (`inf` for least squares).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub huber_delta: Option<f64>,
 }
 
@@ -60,7 +60,7 @@ pub struct CameraArgs {
     #[arg(long)]
     pub height: u32,
     /// Focal length in pixels; default: a 45 degree horizontal field of view.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::numbers::positive)]
     pub focal: Option<f64>,
     /// First radial distortion coefficient (Eq. 4.15).
     #[arg(long, default_value_t = 0.0)]

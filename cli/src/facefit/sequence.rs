@@ -20,7 +20,7 @@ pub struct SequenceArgs {
     #[arg(long)]
     pub solve_focal: bool,
     /// DCT smoothing strength of pose and expression tracks (Eq. 5.7); 0 is off.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = crate::numbers::non_negative)]
     pub smoothing: Option<f64>,
     /// Output folder (created if missing).
     #[arg(long)]
@@ -56,11 +56,13 @@ pub fn run(args: &SequenceArgs) -> Result<()> {
         .map(|p| facecap::io::read_pts(p).with_context(|| format!("reading landmarks {}", p.display())))
         .collect::<Result<Vec<_>>>()?;
     let fitter = args.model.fitter(&params)?;
-    eprintln!(
-        "facefit sequence: {} frames; {params:?}; camera {camera:?}; synth seed {}",
-        files.len(),
-        args.model.synth_seed
-    );
+    if !facecap::progress::quiet_requested() {
+        eprintln!(
+            "facefit sequence: {} frames; {params:?}; camera {camera:?}; synth seed {}",
+            files.len(),
+            args.model.synth_seed
+        );
+    }
     let seq = fitter
         .fit_sequence(&shapes, &camera)
         .context("fitting the sequence")?;

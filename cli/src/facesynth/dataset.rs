@@ -74,11 +74,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let s = generate(face.as_ref(), &spec).context("rendering the dataset")?;
     let secs = t.elapsed().as_secs_f64();
     eprintln!(
-        "wrote {} images in {secs:.1} s ({:.1} images/s): {} common, {} challenging",
+        "wrote {} images in {secs:.1} s ({:.1} images/s): {} common, {} challenging \
+         (the tags overlap: {} are both, {} neither)",
         s.train + s.test,
         (s.train + s.test) as f64 / secs.max(1e-9),
         s.common,
-        s.challenging
+        s.challenging,
+        s.both,
+        s.neither
     );
     Ok(())
 }

@@ -15,6 +15,8 @@ pub struct PredictArgs {
     pub model: PathBuf,
     #[command(flatten)]
     pub data: crate::selection::DatasetSelection,
+    /// Output folder: one .pts per image at its dataset key, and faces.csv (every face, its
+    /// part and box, for outside tools such as scripts/dlib_ert.py).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -23,6 +25,13 @@ pub fn run(args: &PredictArgs) -> Result<()> {
     let det =
         AnyDetector::load(&args.model).with_context(|| format!("loading model {}", args.model.display()))?;
     let (ds, idx) = args.data.open(DatasetOptions::new())?;
+    let scheme = match &det {
+        AnyDetector::Cascade(d) => &d.model().scheme,
+        AnyDetector::Scdm(d) => &d.model().scheme,
+    };
+    scheme
+        .check_dataset(&ds.scheme, &args.data.dataset)
+        .with_context(|| format!("model {}", args.model.display()))?;
     facecap::io::create_dir_all(&args.out)?;
     write_faces_csv(args, &ds, &idx)?;
     let bar = facecap::progress::bar(idx.len() as u64, "predict");
@@ -65,22 +74,21 @@ pub fn run(args: &PredictArgs) -> Result<()> {
 /// `other` = the rest, e.g. the training share of a seeded split) and its box, 0-based pixels,
 /// so an outside tool (scripts/dlib_ert.py) trains and tests on exactly the same faces and boxes.
 fn write_faces_csv(args: &PredictArgs, ds: &Dataset, predicted: &[usize]) -> Result<()> {
-    let mut text = String::from("image,pts,key,part,x,y,width,height\n");
     let chosen: std::collections::HashSet<usize> = predicted.iter().copied().collect();
-    for (i, s) in ds.samples.iter().enumerate() {
+    let header = ["image", "pts", "key", "part", "x", "y", "width", "height"].map(String::from);
+    let rows = ds.samples.iter().enumerate().map(|(i, s)| {
         let part = if chosen.contains(&i) { "predicted" } else { "other" };
-        text.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
-            s.image_path.display(),
-            s.pts_path.display(),
-            s.key,
-            part,
-            s.bbox.x,
-            s.bbox.y,
-            s.bbox.width,
-            s.bbox.height
-        ));
-    }
-    facecap::io::write_atomic_bytes(args.out.join("faces.csv"), text.as_bytes())?;
+        [
+            s.image_path.display().to_string(),
+            s.pts_path.display().to_string(),
+            s.key.clone(),
+            part.to_string(),
+            s.bbox.x.to_string(),
+            s.bbox.y.to_string(),
+            s.bbox.width.to_string(),
+            s.bbox.height.to_string(),
+        ]
+    });
+    facecap::io::write_csv(args.out.join("faces.csv"), std::iter::once(header).chain(rows))?;
     Ok(())
 }

@@ -21,8 +21,8 @@ pub struct TrainArgs {
     /// Override the config's output model path.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// GSDM only: override the partition ("pca" or "sign-correlation").
-    #[arg(long)]
+    /// GSDM only: override the config's partition.
+    #[arg(long, value_parser = ["pca", "sign-correlation"])]
     pub partition: Option<String>,
 }
 
@@ -36,17 +36,31 @@ pub fn run(args: &TrainArgs, sdm: bool) -> Result<()> {
     if let Some(o) = &args.out {
         cfg.output = o.clone();
     }
+    if sdm {
+        // A conflicting config is an error, not an override.
+        if cfg.partition != "none" && TrainConfig::declares_partition(&args.config)? {
+            anyhow::bail!(
+                "{}: key `partition` is \"{}\", but `facetrain sdm` trains partition = \"none\" \
+                 (use `facetrain gsdm`, or remove the key)",
+                args.config.display(),
+                cfg.partition
+            );
+        }
+        if args.partition.is_some() {
+            anyhow::bail!("--partition is for `facetrain gsdm`; `facetrain sdm` has no partition");
+        }
+        cfg.partition = "none".into();
+    }
     if let Some(p) = &args.partition {
         cfg.partition = p.clone();
-    }
-    if sdm {
-        cfg.partition = "none".into();
     }
     let resolved = cfg.resolve(&args.config)?;
     if !sdm && resolved.cascade.params.partition.kind == PartitionKind::None {
         anyhow::bail!("{}: `facetrain gsdm` needs partition = \"pca\" or \"sign-correlation\" (use `facetrain sdm` for none)", args.config.display());
     }
-    eprintln!("# resolved config ({})\n{}", resolved.kind(), resolved.to_toml());
+    if !facecap::progress::quiet_requested() {
+        eprintln!("# resolved config ({})\n{}", resolved.kind(), resolved.to_toml());
+    }
     train(&resolved)
 }
 
