@@ -1,7 +1,8 @@
 //! Landmark detection speed: median time per face and faces per second for trained cascades.
 //!
 //! `FACECAP_MODELS` lists model files (comma-separated; default `models/gsdm-sc-lfpw.bin`) and
-//! `FACECAP_DATASET` the faces to run on (default `/work/shared/data/lfpw/trainset`, first 32).
+//! `FACECAP_DATASET` the faces to run on (default `lfpw/trainset` under `$FACECAP_DATA`, else under
+//! `../shared/data` beside the checkout; first 32).
 //! Run: `cargo bench --bench detect` (one core: `RAYON_NUM_THREADS=1`; detection itself is
 //! single-threaded per face).
 //!
@@ -19,9 +20,10 @@ use std::hint::black_box;
 
 fn detect(c: &mut Criterion) {
     let models = std::env::var("FACECAP_MODELS").unwrap_or_else(|_| "models/gsdm-sc-lfpw.bin".into());
+    let default_faces = facecap::io::data_dir().join("lfpw/trainset");
     let faces = support::faces(
         "FACECAP_DATASET",
-        "/work/shared/data/lfpw/trainset",
+        &default_faces.display().to_string(),
         SplitFilter::All,
         32,
     );

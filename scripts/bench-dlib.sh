@@ -11,7 +11,8 @@ set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 model="${1:?usage: bench-dlib.sh MODEL.bin [DATASET] [FRACTION] [SEED]}"
-dataset="${2:-/work/shared/data/lfpw/trainset}"
+# Default: lfpw/trainset under $FACECAP_DATA, else under ../shared/data beside the checkout.
+dataset="${2:-${FACECAP_DATA:-$root/../shared/data}/lfpw/trainset}"
 fraction="${3:-0.8}"
 seed="${4:-7}"
 work="$(mktemp -d)"

@@ -50,7 +50,7 @@ fn dataset(root: &Path) -> Dataset {
     {
         let img = root.join(rel);
         std::fs::create_dir_all(img.parent().unwrap()).unwrap();
-        image::GrayImage::new(4, 4).save(&img).unwrap();
+        image::GrayImage::new(256, 256).save(&img).unwrap();
         write_pts(img.with_extension("pts"), &face(1.0 + (i % 2) as f32)).unwrap();
     }
     Dataset::open(root, &DatasetOptions::default()).unwrap()

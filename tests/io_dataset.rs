@@ -16,7 +16,7 @@ fn face(n: usize, dx: f32) -> Shape {
 
 fn png(path: &Path) {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-    image::GrayImage::from_pixel(8, 6, image::Luma([90]))
+    image::GrayImage::from_pixel(128, 128, image::Luma([90]))
         .save(path)
         .unwrap();
 }
@@ -64,7 +64,7 @@ fn three_hundred_w_layout_gives_splits_and_subsets() {
     assert_eq!(ds.subset("full"), [1, 3, 4]);
     assert_eq!(ds.samples[2].split.as_deref(), Some("train"));
     assert!(ds.samples.iter().all(|s| s.bbox_source == BBoxSource::Derived));
-    assert_eq!(ds.samples[0].image_size, Some((8, 6)));
+    assert_eq!(ds.samples[0].image_size, Some((128, 128)));
 
     let test = Dataset::open(r, &DatasetOptions::new().split(SplitFilter::Test)).unwrap();
     let keys: Vec<&str> = test.samples.iter().map(|s| s.key.as_str()).collect();
@@ -272,17 +272,12 @@ fn seeded_split_is_fixed_disjoint_and_complete() {
 }
 
 #[test]
+#[cfg_attr(
+    not(facecap_lfpw),
+    ignore = "needs LFPW: $FACECAP_DATA/lfpw/trainset or ../shared/data/lfpw/trainset (looked up at build time)"
+)]
 fn real_lfpw_trainset_opens_with_805_faces_of_68_points() {
-    // `../shared` beside the checkout (CI), or two levels up for a worktree under `wt/`.
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let Some(root) = ["../shared", "../../shared"]
-        .iter()
-        .map(|s| repo.join(s).join("data/lfpw/trainset"))
-        .find(|p| p.is_dir())
-    else {
-        eprintln!("note: ../shared/data/lfpw/trainset is absent; skipping the real-data test");
-        return;
-    };
+    let root = facecap::io::data_dir().join("lfpw/trainset");
     let ds = Dataset::open(&root, &DatasetOptions::default()).unwrap();
     assert_eq!(ds.len(), 805);
     assert_eq!(ds.n_points(), 68);

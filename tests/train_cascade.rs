@@ -97,49 +97,65 @@ fn mean_error(det: &LandmarkDetector, faces: &[Drawn]) -> Vec<f64> {
     per_stage
 }
 
+/// Train / test seeds of the drawn sets: the thresholds below must hold on each, not only on the
+/// set they were first read off.
+const SEEDS: [(u64, u64); 3] = [(1, 2), (11, 12), (21, 22)];
+
 #[test]
 fn sdm_reduces_training_and_test_error_stage_by_stage() {
     let crop = spec(PartitionKind::None, 3).crop;
-    let train = dataset(60, 1);
-    let faces = crop_all(&train, &crop);
-    let (model, report) =
-        train_on_faces(&faces, &spec(PartitionKind::None, 3), serde_json::json!({})).unwrap();
-    let mut last = report.initial_nme.mean;
-    for s in &report.stages {
-        assert!(s.nme.mean < last, "training NME rose: {} -> {}", last, s.nme.mean);
-        last = s.nme.mean;
+    for (train_seed, test_seed) in SEEDS {
+        let train = dataset(60, train_seed);
+        let faces = crop_all(&train, &crop);
+        let (model, report) =
+            train_on_faces(&faces, &spec(PartitionKind::None, 3), serde_json::json!({})).unwrap();
+        let mut last = report.initial_nme.mean;
+        for s in &report.stages {
+            assert!(
+                s.nme.mean < last,
+                "seed {train_seed}: training NME rose: {} -> {}",
+                last,
+                s.nme.mean
+            );
+            last = s.nme.mean;
+        }
+        assert!(
+            last < 0.6 * report.initial_nme.mean,
+            "seed {train_seed}: {} vs {}",
+            last,
+            report.initial_nme.mean
+        );
+        let det = LandmarkDetector::new(model).unwrap();
+        let test = dataset(20, test_seed);
+        let errs = mean_error(&det, &test);
+        assert!(
+            errs[3] < 0.7 * errs[0],
+            "seed {test_seed}: test error per stage {errs:?}"
+        );
     }
-    assert!(
-        last < 0.6 * report.initial_nme.mean,
-        "{} vs {}",
-        last,
-        report.initial_nme.mean
-    );
-    let det = LandmarkDetector::new(model).unwrap();
-    let test = dataset(20, 2);
-    let errs = mean_error(&det, &test);
-    assert!(errs[3] < 0.7 * errs[0], "test error per stage {errs:?}");
 }
 
 #[test]
 fn gsdm_sc_first_stage_separates_left_from_right_faces() {
     let s = spec(PartitionKind::SignCorrelation, 1);
-    let train = dataset(80, 3);
-    let faces = crop_all(&train, &s.crop);
-    let (model, report) = train_on_faces(&faces, &s, serde_json::json!({})).unwrap();
-    assert_eq!(report.stages[0].domain_sizes.len(), 2);
-    let det = LandmarkDetector::new(model).unwrap();
-    let test = dataset(40, 4);
-    let bits: Vec<bool> = test
-        .iter()
-        .map(|f| det.domain_of(&f.image, &f.bbox).unwrap()[0] == 1)
-        .collect();
-    let labels: Vec<bool> = test.iter().map(|f| f.yaw > 0.0).collect();
-    let acc = two_way_accuracy(&bits, &labels);
-    assert!(
-        acc >= 0.85,
-        "yaw-sign accuracy of the sign-correlation domains: {acc}"
-    );
+    for (train_seed, test_seed) in [(3, 4), (13, 14), (23, 24)] {
+        let train = dataset(80, train_seed);
+        let faces = crop_all(&train, &s.crop);
+        let (model, report) = train_on_faces(&faces, &s, serde_json::json!({})).unwrap();
+        assert_eq!(report.stages[0].domain_sizes.len(), 2);
+        let det = LandmarkDetector::new(model).unwrap();
+        let test = dataset(40, test_seed);
+        let bits: Vec<bool> = test
+            .iter()
+            .map(|f| det.domain_of(&f.image, &f.bbox).unwrap()[0] == 1)
+            .collect();
+        let labels: Vec<bool> = test.iter().map(|f| f.yaw > 0.0).collect();
+        let acc = two_way_accuracy(&bits, &labels);
+        assert!(
+            acc >= 0.85,
+            "seeds {train_seed}/{test_seed}: yaw-sign accuracy of the sign-correlation domains: {acc}"
+        );
+    }
 }
 
 #[test]

@@ -35,7 +35,7 @@ fn setup(root: &Path) {
     for k in 0..4 {
         let img = root.join(format!("data/testset/img{k}.png"));
         std::fs::create_dir_all(img.parent().unwrap()).unwrap();
-        image::GrayImage::new(6, 6).save(&img).unwrap();
+        image::GrayImage::new(64, 64).save(&img).unwrap();
         write_pts(img.with_extension("pts"), &face(k)).unwrap();
         std::fs::create_dir_all(root.join("good")).unwrap();
         std::fs::create_dir_all(root.join("partial")).unwrap();

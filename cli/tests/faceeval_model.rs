@@ -8,17 +8,12 @@ use common::{errors_by_method, run_ok as run};
 use std::path::Path;
 
 #[test]
+#[cfg_attr(
+    not(facecap_lfpw),
+    ignore = "needs LFPW: $FACECAP_DATA/lfpw/trainset or ../shared/data/lfpw/trainset (looked up at build time)"
+)]
 fn model_scores_match_its_written_predictions() {
-    // `../shared` beside the checkout (CI), or two levels up for a worktree under `wt/`.
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let Some(lfpw) = ["../shared", "../../shared"]
-        .iter()
-        .map(|s| repo.join(s).join("data/lfpw/trainset"))
-        .find(|p| p.is_dir())
-    else {
-        eprintln!("note: ../shared/data/lfpw/trainset is absent; skipping the model test");
-        return;
-    };
+    let lfpw = facecap::io::data_dir().join("lfpw/trainset");
     let dir = tempfile::tempdir().unwrap();
     let r = dir.path();
     let mut manifest = String::from("image,split\n");

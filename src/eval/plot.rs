@@ -11,6 +11,47 @@ use std::path::Path;
 const FONT: &str = "sans-serif";
 const SIZE: (u32, u32) = (900, 640);
 const THRESHOLD_COLOUR: RGBColor = RGBColor(60, 60, 60);
+/// Curve colours that all stand out on white (Tableau 10 with its light yellow-green and cyan
+/// replaced by black and teal): plotters' Palette99 starts with a yellow that vanishes on white.
+const CURVE_COLOURS: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(0, 0, 0),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(0, 128, 128),
+    RGBColor(127, 127, 127),
+];
+/// Height of one legend line in the strip under the chart.
+const LEGEND_LINE: u32 = 24;
+
+/// The share of errors a CED's x range must hold: past it the curves would leave the plot.
+const RANGE_SHARE: f64 = 0.9;
+
+/// The x range of a CED: `at_least` (the failure threshold's range) when it holds
+/// [`RANGE_SHARE`] of the finite errors, else the next 1-2-2.5-5 step above their 90th percentile,
+/// so most of a plot is not empty when most errors lie beyond the threshold.
+pub fn ced_range(errors: &[f64], at_least: f64) -> f64 {
+    let mut e: Vec<f64> = errors.iter().copied().filter(|v| v.is_finite()).collect();
+    if e.is_empty() {
+        return at_least;
+    }
+    e.sort_by(f64::total_cmp);
+    let q = e[((RANGE_SHARE * e.len() as f64).ceil() as usize).clamp(1, e.len()) - 1];
+    if q <= at_least {
+        return at_least;
+    }
+    let decade = 10f64.powi(q.log10().floor() as i32);
+    let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * decade)
+        .find(|&v| v >= q)
+        .unwrap_or(10.0 * decade);
+    step.max(at_least)
+}
 
 /// Registers the plotting font once per process.
 fn register_font() -> Result<()> {
@@ -61,13 +102,23 @@ impl CedPlot {
                 }
             })
             .collect();
+        let errors: Vec<f64> = eval
+            .methods
+            .iter()
+            .flat_map(|m| {
+                subset
+                    .indices
+                    .iter()
+                    .filter_map(|&i| m.errors[i].as_ref().map(|e| e.nme))
+            })
+            .collect();
         CedPlot {
             title: format!("CED on {} ({} images)", subset.name, subset.indices.len()),
             x_label: format!(
                 "point-to-point error normalised by {} (%)",
                 eval.spec.norm.describe()
             ),
-            x_max: eval.spec.ced_max,
+            x_max: ced_range(&errors, eval.spec.ced_max),
             threshold: Some(eval.spec.threshold),
             curves,
         }
@@ -95,7 +146,12 @@ impl CedPlot {
     {
         let err = |e: &dyn std::fmt::Display| Error::numerical("plot", e.to_string());
         root.fill(&WHITE).map_err(|e| err(&e))?;
-        let mut chart = ChartBuilder::on(&root)
+        // The legend gets its own strip under the chart, so it never covers a curve.
+        let (_, height) = root.dim_in_pixel();
+        let entries = self.curves.len() + usize::from(self.threshold.is_some());
+        let strip = (LEGEND_LINE * entries as u32 + 12).min(height / 2);
+        let (chart_area, legend_area) = root.split_vertically(height - strip);
+        let mut chart = ChartBuilder::on(&chart_area)
             .caption(&self.title, (FONT, 26))
             .margin(18)
             .x_label_area_size(56)
@@ -111,6 +167,7 @@ impl CedPlot {
             .light_line_style(RGBColor(242, 242, 242))
             .draw()
             .map_err(|e| err(&e))?;
+        let mut legend: Vec<(String, RGBColor, bool)> = vec![];
         if let Some(threshold) = self.threshold {
             let t = 100.0 * threshold;
             chart
@@ -120,26 +177,38 @@ impl CedPlot {
                     5,
                     THRESHOLD_COLOUR.stroke_width(2),
                 ))
-                .map_err(|e| err(&e))?
-                .label(format!("threshold {t}%"))
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 24, y)], THRESHOLD_COLOUR.stroke_width(2)));
+                .map_err(|e| err(&e))?;
+            legend.push((format!("failure threshold {t}%"), THRESHOLD_COLOUR, true));
         }
         for (k, c) in self.curves.iter().enumerate() {
-            let colour = Palette99::pick(k).to_rgba();
+            let colour = CURVE_COLOURS[k % CURVE_COLOURS.len()];
             chart
-                .draw_series(LineSeries::new(self.polyline(&c.steps), colour.stroke_width(2)))
-                .map_err(|e| err(&e))?
-                .label(&c.label)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], colour.stroke_width(2)));
+                .draw_series(LineSeries::new(self.polyline(&c.steps), colour.stroke_width(3)))
+                .map_err(|e| err(&e))?;
+            legend.push((c.label.clone(), colour, false));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .label_font((FONT, 16))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.4))
-            .draw()
-            .map_err(|e| err(&e))?;
+        for (k, (label, colour, dashed)) in legend.iter().enumerate() {
+            let y = 6 + (LEGEND_LINE as i32) * k as i32 + LEGEND_LINE as i32 / 2;
+            let (x0, x1) = (90, 126);
+            if *dashed {
+                for x in (x0..x1).step_by(10) {
+                    legend_area
+                        .draw(&PathElement::new([(x, y), (x + 6, y)], colour.stroke_width(2)))
+                        .map_err(|e| err(&e))?;
+                }
+            } else {
+                legend_area
+                    .draw(&PathElement::new([(x0, y), (x1, y)], colour.stroke_width(3)))
+                    .map_err(|e| err(&e))?;
+            }
+            let style = TextStyle::from((FONT, 16).into_font()).pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            ));
+            legend_area
+                .draw(&Text::new(label.clone(), (x1 + 10, y), style))
+                .map_err(|e| err(&e))?;
+        }
         root.present().map_err(|e| err(&e))?;
         Ok(())
     }
@@ -223,5 +292,42 @@ mod tests {
         assert!(dark > 500, "{dark} dark pixels");
         let svg = p.to_svg().unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("CED test") && svg.contains("threshold 8%"));
+        assert!(
+            svg.contains(">A<") || svg.contains(">A </") || svg.contains("A</text>"),
+            "legend label"
+        );
+    }
+
+    #[test]
+    fn legend_sits_below_the_plot_area() {
+        // The legend strip is the bottom rows; the chart's white plot area above it holds no
+        // legend box: the row band just above the strip is free of the legend's frame colour.
+        let png = plot().to_png().unwrap();
+        let img = image::load_from_memory(&png).unwrap().into_rgb8();
+        let strip = LEGEND_LINE * 2 + 12;
+        let curve = CURVE_COLOURS[0];
+        let in_strip = (SIZE.1 - strip..SIZE.1)
+            .flat_map(|y| (0..SIZE.0).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0 == [curve.0, curve.1, curve.2])
+            .count();
+        assert!(
+            in_strip > 20,
+            "legend sample of the first curve: {in_strip} pixels"
+        );
+    }
+
+    #[test]
+    fn ced_range_follows_the_data_when_most_errors_lie_beyond_the_threshold() {
+        // Thesis-style default 10 %: kept when 90 % of the errors are within it.
+        let small: Vec<f64> = (0..100).map(|i| 0.001 * i as f64).collect();
+        assert_eq!(ced_range(&small, 0.1), 0.1);
+        // Three quarters above 10 % (the quickstart case): 90th percentile 0.29 -> 0.5 (50 %).
+        let big: Vec<f64> = (0..100).map(|i| 0.05 + 0.0025 * i as f64).collect();
+        let q90 = big[89];
+        assert!((q90 - 0.2725).abs() < 1e-12);
+        assert_eq!(ced_range(&big, 0.1), 0.5);
+        assert_eq!(ced_range(&[0.11, 0.12, 0.13], 0.1), 0.2);
+        assert_eq!(ced_range(&[0.3, f64::INFINITY, f64::NAN], 0.1), 0.5);
+        assert_eq!(ced_range(&[], 0.1), 0.1);
     }
 }

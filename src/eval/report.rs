@@ -117,6 +117,40 @@ pub fn ced_csv(eval: &Evaluation, subset: &super::benchmark::Subset) -> String {
     csv_text(rows)
 }
 
+/// How the subsets other than the main one overlap, when they do or leave images out: the 300-W
+/// tags are not a partition (a face can be both `common` and `challenging`, or neither).
+pub fn subset_overlap(eval: &Evaluation) -> Option<String> {
+    let main = eval.main_subset();
+    let tags: Vec<&super::benchmark::Subset> = eval.subsets.iter().filter(|s| s.name != main.name).collect();
+    if tags.len() < 2 {
+        return None;
+    }
+    let mut parts = vec![];
+    for (i, a) in tags.iter().enumerate() {
+        for b in &tags[i + 1..] {
+            let both = a.indices.iter().filter(|k| b.indices.contains(k)).count();
+            if both > 0 {
+                parts.push(format!("{} and {} share {both}", a.name, b.name));
+            }
+        }
+    }
+    let neither = main
+        .indices
+        .iter()
+        .filter(|k| !tags.iter().any(|t| t.indices.contains(k)))
+        .count();
+    if neither > 0 {
+        let names: Vec<&str> = tags.iter().map(|t| t.name.as_str()).collect();
+        parts.push(format!(
+            "{neither} of the {} {} images are in none of {}",
+            main.indices.len(),
+            main.name,
+            names.join(", ")
+        ));
+    }
+    (!parts.is_empty()).then(|| format!("subsets overlap (tags, not a partition): {}", parts.join("; ")))
+}
+
 /// Writes the report into `dir` and returns the path of `summary.md`.
 pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Result<PathBuf> {
     create_dir_all(dir)?;
@@ -150,6 +184,9 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
     let _ = writeln!(md, "- images without a prediction count as failures (error = infinity in the CED); mean / median / std are over predicted images");
     for (name, source) in &ctx.sources {
         let _ = writeln!(md, "- method `{name}`: {source}");
+    }
+    if let Some(line) = subset_overlap(eval) {
+        let _ = writeln!(md, "- {line}");
     }
     md.push('\n');
 
@@ -231,4 +268,46 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
     let summary = dir.join("summary.md");
     write_atomic_bytes(&summary, md.as_bytes())?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod overlap_tests {
+    use super::*;
+    use crate::eval::benchmark::{EvalOptions, Subset};
+
+    fn eval_with(subsets: &[(&str, Vec<usize>)]) -> Evaluation {
+        Evaluation {
+            spec: EvalOptions::new().check().expect("default options"),
+            keys: (0..6).map(|i| format!("img{i}")).collect(),
+            methods: vec![],
+            subsets: subsets
+                .iter()
+                .map(|(n, i)| Subset {
+                    name: n.to_string(),
+                    indices: i.clone(),
+                })
+                .collect(),
+            scheme_name: "ibug68".into(),
+        }
+    }
+
+    #[test]
+    fn overlapping_and_untagged_subsets_are_stated() {
+        // 6 faces: common {0, 1, 2}, challenging {2, 3}; face 2 is both, faces 4 and 5 neither.
+        let e = eval_with(&[
+            ("full", (0..6).collect()),
+            ("common", vec![0, 1, 2]),
+            ("challenging", vec![2, 3]),
+        ]);
+        assert_eq!(
+            subset_overlap(&e).as_deref(),
+            Some(
+                "subsets overlap (tags, not a partition): common and challenging share 1; \
+                 2 of the 6 full images are in none of common, challenging"
+            )
+        );
+        // A partition says nothing.
+        let e = eval_with(&[("full", (0..4).collect()), ("a", vec![0, 1]), ("b", vec![2, 3])]);
+        assert_eq!(subset_overlap(&e), None);
+    }
 }

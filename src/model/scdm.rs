@@ -555,27 +555,25 @@ impl ScdmModel {
             }
             stages.push(ScdmStage { projection, domains });
         }
-        super::validate::validated(
-            &file,
-            ScdmModel {
-                scheme: l.scheme,
-                hog: l.hog,
-                crop,
-                geometry: ScdmGeometry {
-                    landmarks: LandmarkModel {
-                        core,
-                        map,
-                        vertices: l.vertices,
-                    },
-                    focal: l.focal,
-                    side: crop.side(),
+        let model = ScdmModel {
+            scheme: l.scheme,
+            hog: l.hog,
+            crop,
+            geometry: ScdmGeometry {
+                landmarks: LandmarkModel {
+                    core,
+                    map,
+                    vertices: l.vertices,
                 },
-                mean,
-                phi_star,
-                stages,
-                info: meta.get("info").cloned().unwrap_or_default(),
+                focal: l.focal,
+                side: crop.side(),
             },
-        )
+            mean,
+            phi_star,
+            stages,
+            info: meta.get("info").cloned().unwrap_or_default(),
+        };
+        super::validate::validated(&file, model)
     }
 }
 

@@ -434,22 +434,50 @@ mod tests {
         let p = Path::new("x.toml");
         let e = SynthConfig::parse("[pose]\nyaw = \"wide\"\n", p).err();
         assert_eq!(e.map(key_of).as_deref(), Some("pose.yaw"));
-        let c = SynthConfig::parse("[pose]\nyaw = [40, -40]\n", p).unwrap_or_default();
+        let c = SynthConfig::parse("[pose]\nyaw = [40, -40]\n", p).expect("parses");
         assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("pose.yaw"));
-        let c = SynthConfig::parse("[degrade]\njpeg_quality = [0, 90]\n", p).unwrap_or_default();
+        let c = SynthConfig::parse("[degrade]\njpeg_quality = [0, 90]\n", p).expect("parses");
         assert_eq!(
             c.check(p).err().map(key_of).as_deref(),
             Some("degrade.jpeg_quality")
         );
-        let c = SynthConfig::parse("[dataset]\nsize = 8\n", p).unwrap_or_default();
+        let c = SynthConfig::parse("[dataset]\nsize = 8\n", p).expect("parses");
         assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("dataset.size"));
     }
 
     #[test]
     fn defaults_are_valid_and_sections_map_onto_the_ranges() {
         let p = Path::new("x.toml");
-        let c = SynthConfig::parse("[dataset]\nsize = 128\n[pose]\nyaw = [-10, 20]\n", p).unwrap_or_default();
-        let r = c.check(p).unwrap_or_default();
+        // Parse and check must both succeed: a failure of either fails the test.
+        let c = SynthConfig::parse("[dataset]\nsize = 128\n[pose]\nyaw = [-10, 20]\n", p).expect("parses");
+        let r = c.check(p).expect("checks");
         assert_eq!((r.width, r.yaw_deg), (128, [-10.0, 20.0]));
+        // The defaults differ from the values above, so the parse is what set them.
+        let d = SynthConfig::default().check(p).expect("defaults check");
+        assert_ne!((d.width, d.yaw_deg), (128, [-10.0, 20.0]));
+    }
+
+    #[test]
+    fn every_synth_config_renders_with_the_one_default_model_seed() {
+        // `facefit --synth-seed` defaults to DEFAULT_MODEL_SEED; the configs must draw with it.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut seen = 0;
+        for e in std::fs::read_dir(&dir).expect("configs/") {
+            let path = e.expect("entry").path();
+            let name = path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default()
+                .to_string();
+            if !(name.starts_with("synth-") && name.ends_with(".toml")) {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).expect("readable");
+            let c = SynthConfig::parse(&text, &path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            c.check(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(c.dataset.model_seed, DEFAULT_MODEL_SEED, "{name}");
+            seen += 1;
+        }
+        assert!(seen >= 2, "found {seen} synth configs");
     }
 }

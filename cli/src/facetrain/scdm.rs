@@ -30,6 +30,9 @@ pub struct ScdmArgs {
     /// Override the config's output model path.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Override the config's `dataset.path` (where your LFPW / 300-W copy is).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
 }
 
 pub fn run(args: &ScdmArgs) -> Result<()> {
@@ -40,6 +43,9 @@ pub fn run(args: &ScdmArgs) -> Result<()> {
     }
     if let Some(o) = &args.out {
         cfg.output = o.clone();
+    }
+    if let Some(d) = &args.dataset {
+        cfg.dataset.path = d.clone();
     }
     let resolved = cfg.resolve(&args.config)?;
     eprintln!(

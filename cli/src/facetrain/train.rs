@@ -21,6 +21,9 @@ pub struct TrainArgs {
     /// Override the config's output model path.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Override the config's `dataset.path` (where your LFPW / 300-W copy is).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
     /// GSDM only: override the config's partition.
     #[arg(long, value_parser = ["pca", "sign-correlation"])]
     pub partition: Option<String>,
@@ -35,6 +38,9 @@ pub fn run(args: &TrainArgs, sdm: bool) -> Result<()> {
     }
     if let Some(o) = &args.out {
         cfg.output = o.clone();
+    }
+    if let Some(d) = &args.dataset {
+        cfg.dataset.path = d.clone();
     }
     if sdm {
         // A conflicting config is an error, not an override.
