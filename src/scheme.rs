@@ -174,7 +174,8 @@ impl LandmarkScheme {
                 return Err(bad("outer corner", a.max(b)));
             }
         }
-        let mut seen = vec![false; n];
+        // The mirror's length first: it bounds `n` by data actually present before `seen` is
+        // allocated (a model file claiming n_points = 2^64 - 1 used to abort here).
         if self.mirror.len() != n {
             return Err(crate::Error::invalid(
                 "scheme.mirror",
@@ -182,6 +183,7 @@ impl LandmarkScheme {
                 format!("must list {n} points"),
             ));
         }
+        let mut seen = vec![false; n];
         for &m in &self.mirror {
             if m >= n || std::mem::replace(&mut seen[m], true) {
                 return Err(crate::Error::invalid("scheme.mirror", m, "not a permutation"));
@@ -293,6 +295,15 @@ mod tests {
         assert!(model
             .check_dataset(&LandmarkScheme::for_point_count(68), p)
             .is_ok());
+    }
+
+    #[test]
+    fn a_huge_point_count_is_an_error_not_an_abort() {
+        // Found by tests/loaders_fuzz.rs: `n_points = u64::MAX` in a model's metadata.
+        let mut s = LandmarkScheme::five_point();
+        s.n_points = usize::MAX;
+        s.groups.clear();
+        assert!(reason(&s).contains("must list"));
     }
 
     #[test]

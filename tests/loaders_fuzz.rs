@@ -364,7 +364,7 @@ fn model_reader_survives_metadata_mutations() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("meta.bin");
     let mut rng = ChaCha8Rng::seed_from_u64(SEED + 1);
-    let n = cases(300);
+    let n = cases(600);
     let mut accepted = 0;
     for i in 0..n {
         let mut meta = file.metadata().clone();

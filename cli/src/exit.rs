@@ -62,9 +62,7 @@ mod tests {
         );
         assert!(report.contains("caused by: /no/such/dir/a.pts: "), "{report}");
         // The OS message appears once (it used to be repeated as its own cause).
-        let os = std::io::Error::from(std::io::ErrorKind::NotFound).to_string();
-        let os = os.split(" (").next().unwrap_or(&os).to_string();
-        assert_eq!(report.matches(&os).count(), 1, "{report}");
+        assert_eq!(report.matches("(os error 2)").count(), 1, "{report}");
     }
 
     #[test]

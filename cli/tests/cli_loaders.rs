@@ -79,9 +79,8 @@ fn errors_carry_the_tool_prefix_and_each_cause_once() {
         e.starts_with("facetrain: error: ") && e.contains("missing.toml"),
         "{e}"
     );
-    let os = std::io::Error::from(std::io::ErrorKind::NotFound).to_string();
-    let os = os.split(" (").next().unwrap().to_string();
-    assert_eq!(e.matches(&os).count(), 1, "the cause is repeated: {e}");
+    // The OS's own text ends in `(os error 2)`; it used to appear twice.
+    assert_eq!(e.matches("(os error 2)").count(), 1, "the cause is repeated: {e}");
 }
 
 #[test]
@@ -132,30 +131,29 @@ fn a_conflicting_config_and_a_bad_partition_flag_are_refused() {
 #[test]
 fn negative_numbers_are_read_as_values_and_refused_with_a_reason() {
     let dir = tempfile::tempdir().unwrap();
-    for args in [
-        [
-            "ced",
-            "--dataset",
-            "d",
-            "--pred",
-            "a=b",
-            "--out",
-            "o",
-            "--threshold",
-            "-1",
-        ],
-        [
-            "ced",
-            "--dataset",
-            "d",
-            "--pred",
-            "a=b",
-            "--out",
-            "o",
-            "--threshold=-1",
-        ],
-    ] {
-        let o = run(FACEEVAL, &args, dir.path());
+    let apart: &[&str] = &[
+        "ced",
+        "--dataset",
+        "d",
+        "--pred",
+        "a=b",
+        "--out",
+        "o",
+        "--threshold",
+        "-1",
+    ];
+    let joined: &[&str] = &[
+        "ced",
+        "--dataset",
+        "d",
+        "--pred",
+        "a=b",
+        "--out",
+        "o",
+        "--threshold=-1",
+    ];
+    for args in [apart, joined] {
+        let o = run(FACEEVAL, args, dir.path());
         let e = stderr(&o);
         assert!(!o.status.success(), "{e}");
         assert!(
@@ -386,9 +384,10 @@ fn ced_report_table_matches_the_golden_file() {
         r,
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let table = std::fs::read_to_string(r.join("out/table_full.md"))
-        .or_else(|_| std::fs::read_to_string(r.join("out/overview.md")))
-        .unwrap();
+    // The folder has no 300-W tags, so its one subset is `all`: the overview and its table.
+    let table = ["overview.md", "table_all.md"]
+        .map(|f| std::fs::read_to_string(r.join("out").join(f)).unwrap())
+        .join("\n");
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/ced_table.md");
     if std::env::var_os("FACECAP_BLESS").is_some() {
         std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
@@ -396,4 +395,27 @@ fn ced_report_table_matches_the_golden_file() {
     }
     let want = std::fs::read_to_string(&golden).expect("golden file (FACECAP_BLESS=1 writes it)");
     assert_eq!(table, want, "the report table drifted from {}", golden.display());
+}
+
+#[test]
+fn quiet_means_quiet() {
+    // `facefit --quiet` used to print a `FitParams { .. }; camera PinholeCamera { .. }` dump.
+    let dir = tempfile::tempdir().unwrap();
+    let pts = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fuzz_corpus/pts/lfpw_image_0001.pts");
+    let pts = pts.display().to_string();
+    let args = [
+        "image", "--pts", &pts, "--width", "400", "--height", "400", "--out", "fit",
+    ];
+    let loud = run(FACEFIT, &args, dir.path());
+    assert!(loud.status.success(), "{}", stderr(&loud));
+    assert!(stderr(&loud).contains("synth seed 7"), "{}", stderr(&loud));
+    let mut quiet = vec!["--quiet"];
+    quiet.extend(args);
+    let o = run(FACEFIT, &quiet, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        !stderr(&o).contains("FitParams") && !stderr(&o).contains("PinholeCamera"),
+        "{}",
+        stderr(&o)
+    );
 }

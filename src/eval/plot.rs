@@ -258,7 +258,7 @@ mod tests {
             x_max: 0.1,
             threshold: Some(0.08),
             curves: vec![CedCurve {
-                label: "A".into(),
+                label: "method-A".into(),
                 steps: vec![(0.02, 0.25), (0.04, 0.5), (0.2, 0.75)],
             }],
         }

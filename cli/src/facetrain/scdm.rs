@@ -220,12 +220,12 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
     }
     let bytes = model.write(&cfg.output, cfg.full_precision)?;
     println!(
-        "wrote {} (scdm, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.4}",
+        "wrote {} (scdm, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.2} %",
         cfg.output.display(),
         bytes as f64 / 1e6,
         report.seconds,
         t0.elapsed().as_secs_f64(),
-        report.steps.last().map_or(report.initial_nme, |s| s.nme)
+        100.0 * report.steps.last().map_or(report.initial_nme, |s| s.nme)
     );
     Ok(())
 }

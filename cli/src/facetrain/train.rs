@@ -107,16 +107,17 @@ fn train(resolved: &ResolvedConfig) -> Result<()> {
     }
     let bytes = write_model(&model, &cfg.output, cfg.full_precision)?;
     println!(
-        "wrote {} ({}, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.4}",
+        "wrote {} ({}, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.2} %",
         cfg.output.display(),
         model.kind,
         bytes as f64 / 1e6,
         report.seconds,
         t0.elapsed().as_secs_f64(),
-        report
-            .stages
-            .last()
-            .map_or(report.initial_nme.mean, |s| s.nme.mean)
+        100.0
+            * report
+                .stages
+                .last()
+                .map_or(report.initial_nme.mean, |s| s.nme.mean)
     );
     Ok(())
 }
