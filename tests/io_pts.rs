@@ -60,7 +60,9 @@ fn awkward_floats_round_trip() {
         1.0 / 3.0,
         12345.678,
         -0.0,
-        3.0e38,
+        // The largest magnitude a .pts may hold (facecap::io::pts::MAX_COORDINATE); 3e38 used to
+        // be here, and is now refused as no pixel position.
+        16777215.0,
     ];
     let shape = Shape::from_flat(awkward.iter().flat_map(|&v| [v, -v]).collect()).unwrap();
     let text = format_pts(&shape).unwrap();

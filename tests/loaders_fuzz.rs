@@ -379,7 +379,12 @@ fn model_reader_survives_metadata_mutations() {
             }
             *v = replacements[rng.gen_range(0..replacements.len())].clone();
         }
-        let kind = ["gsdm-sc", "sdm", "gsdm-pca"][usize::from(rng.gen_bool(0.1))];
+        // Mostly the true kind, so the metadata edit is what is tested; sometimes a relabel.
+        let kind = if rng.gen_bool(0.9) {
+            "gsdm-sc"
+        } else {
+            ["sdm", "gsdm-pca"][rng.gen_range(0..2)]
+        };
         let mut w = ModelFileWriter::new(kind, meta);
         for (name, dtype, dims, v) in &arrays {
             match dtype {

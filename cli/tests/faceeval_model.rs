@@ -5,7 +5,6 @@
 mod common;
 
 use common::{errors_by_method, run_ok as run};
-use std::path::Path;
 
 #[test]
 #[cfg_attr(

@@ -292,10 +292,7 @@ mod tests {
         assert!(dark > 500, "{dark} dark pixels");
         let svg = p.to_svg().unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("CED test") && svg.contains("threshold 8%"));
-        assert!(
-            svg.contains(">A<") || svg.contains(">A </") || svg.contains("A</text>"),
-            "legend label"
-        );
+        assert!(svg.contains("method-A"), "legend label");
     }
 
     #[test]

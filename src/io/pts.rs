@@ -38,7 +38,8 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
         .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty());
 
-    let mut header_n: Option<usize> = None;
+    // The declared count and its line.
+    let mut header_n: Option<(usize, usize)> = None;
     let mut last_line = 0;
     let mut opened = false;
     for (no, line) in lines.by_ref() {
@@ -64,17 +65,7 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
                 let n = value
                     .parse::<usize>()
                     .map_err(|_| err(no, format!("n_points `{value}` is not a count")))?;
-                let room = text.len() / MIN_POINT_BYTES;
-                if n > room {
-                    return Err(err(
-                        no,
-                        format!(
-                            "n_points {n} cannot fit in a file of {} bytes (at most {room} points)",
-                            text.len()
-                        ),
-                    ));
-                }
-                header_n = Some(n);
+                header_n = Some((n, no));
             }
             other => return Err(err(no, format!("unknown header key `{other}`"))),
         }
@@ -82,14 +73,26 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
     if !opened {
         return Err(err(last_line.max(1), "missing `{` before the points".to_string()));
     }
-    let Some(n) = header_n else {
+    let Some((n, n_line)) = header_n else {
         return Err(err(
             last_line,
             "missing `n_points:` header before `{`".to_string(),
         ));
     };
+    // A count the file has no room for is refused without allocating for it; the points are
+    // still read first, so a bad token is reported at its own line.
+    let room = text.len() / MIN_POINT_BYTES;
+    let cannot_fit = || {
+        err(
+            n_line,
+            format!(
+                "n_points {n} cannot fit in a file of {} bytes (at most {room} points)",
+                text.len()
+            ),
+        )
+    };
 
-    let mut coords = Vec::with_capacity(2 * n);
+    let mut coords = Vec::with_capacity(2 * n.min(room));
     let mut closed = false;
     for (no, line) in lines.by_ref() {
         last_line = no;
@@ -101,7 +104,7 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
         let (Some(xs), Some(ys), None) = (fields.next(), fields.next(), fields.next()) else {
             return Err(err(no, format!("expected two numbers `x y`, found `{line}`")));
         };
-        if coords.len() == 2 * n {
+        if coords.len() / 2 == n {
             return Err(err(no, format!("more points than n_points = {n}")));
         }
         for s in [xs, ys] {
@@ -118,6 +121,9 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
     if !closed {
         return Err(err(last_line, "missing closing `}`".to_string()));
     }
+    if n > room {
+        return Err(cannot_fit());
+    }
     if coords.len() != 2 * n {
         return Err(err(
             last_line,
@@ -131,7 +137,7 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Shape> {
 }
 
 /// Formats a 0-based shape as `.pts` text (1-based, shortest exact decimals, `\n` line ends).
-/// Errors when a coordinate is NaN or infinite.
+/// Errors when a coordinate is NaN, infinite or beyond [`MAX_COORDINATE`].
 pub fn format_pts(shape: &Shape) -> Result<String> {
     let mut s = format!("version: 1\nn_points: {}\n{{\n", shape.len());
     for (i, p) in shape.points().enumerate() {
@@ -144,6 +150,14 @@ pub fn format_pts(shape: &Shape) -> Result<String> {
                 format!("non-finite coordinate {p:?}"),
             ));
         };
+        if p[0].abs() > MAX_COORDINATE || p[1].abs() > MAX_COORDINATE {
+            // Never write what the reader refuses.
+            return Err(Error::invalid(
+                "shape point",
+                i,
+                format!("coordinate {p:?} is beyond +-{MAX_COORDINATE} pixels"),
+            ));
+        }
         s.push_str(&x);
         s.push(' ');
         s.push_str(&y);
@@ -206,6 +220,7 @@ mod tests {
             let text = format!("n_points: 1\n{{\n{bad} 1\n}}\n");
             assert!(parse(&text).is_err(), "{bad}");
         }
+        assert!(format_pts(&Shape::from_flat(vec![0.0, 3.0e38]).unwrap()).is_err());
         // Points partly outside a frame (negative, large but plausible) stay valid.
         let s = parse("n_points: 2\n{\n-250.5 3\n9000 12000\n}\n").unwrap();
         assert_eq!(s.point(0), [-251.5, 2.0]);
