@@ -73,8 +73,11 @@ fn regenerate_corpus_model() {
     write_model(&model, &corpus_model(), false).unwrap();
 }
 
-/// The corpus file's arrays, as (name, dtype, dims, values).
-fn arrays(file: &ModelFile) -> Vec<(String, DType, Vec<usize>, Vec<f32>)> {
+/// One stored array: name, dtype, dims, values.
+type Array = (String, DType, Vec<usize>, Vec<f32>);
+
+/// The corpus file's arrays.
+fn arrays(file: &ModelFile) -> Vec<Array> {
     file.names()
         .into_iter()
         .map(|n| {
@@ -86,7 +89,7 @@ fn arrays(file: &ModelFile) -> Vec<(String, DType, Vec<usize>, Vec<f32>)> {
 }
 
 /// A valid container (right checksum) holding the edited kind, metadata and arrays.
-fn rebuild(kind: &str, meta: &Value, arrays: &[(String, DType, Vec<usize>, Vec<f32>)]) -> Vec<u8> {
+fn rebuild(kind: &str, meta: &Value, arrays: &[Array]) -> Vec<u8> {
     let mut w = ModelFileWriter::new(kind, meta.clone());
     for (name, dtype, dims, v) in arrays {
         match dtype {
@@ -109,7 +112,7 @@ fn refused(bytes: &[u8]) -> String {
     e
 }
 
-fn original() -> (ModelFile, Value, Vec<(String, DType, Vec<usize>, Vec<f32>)>) {
+fn original() -> (ModelFile, Value, Vec<Array>) {
     let file = ModelFile::read(&corpus_model()).unwrap();
     let meta = file.metadata().clone();
     let a = arrays(&file);
