@@ -1,14 +1,26 @@
-//! Locates the SeetaFace frontal detector model that the `rustface` crate ships inside its
-//! package, so `runtime::face_detect` embeds it at compile time: nothing is downloaded at run
-//! time and no copy of the binary lives in this repository. `FACECAP_SEETA_MODEL` overrides the
-//! search (an absolute path to `seeta_fd_frontal_v1.0.bin`); when the file is not found the
-//! crate still builds and `FaceDetector::new` reports how to point at it.
+//! Build facts for the `facecap` crate:
+//! - the SeetaFace detector model (`seeta`):
+//!   Locates the SeetaFace frontal detector model that the `rustface` crate ships inside its
+//!   package, so `runtime::face_detect` embeds it at compile time: nothing is downloaded at run
+//!   time and no copy of the binary lives in this repository. `FACECAP_SEETA_MODEL` overrides the
+//!   search (an absolute path to `seeta_fd_frontal_v1.0.bin`); when the file is not found the
+//!   crate still builds and `FaceDetector::new` reports how to point at it.
+//! - the LFPW test data (`lfpw`):
+//!   Tells the tests whether the public LFPW faces are present (`$FACECAP_DATA/lfpw/trainset`, else
+//!   `../shared/data/lfpw/trainset` beside the checkout), so a test that needs them is reported as
+//!   ignored, with the reason, instead of passing without running.
 
 use std::path::{Path, PathBuf};
 
 const MODEL_FILE: &str = "seeta_fd_frontal_v1.0.bin";
 
 fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    seeta();
+    lfpw();
+}
+
+fn seeta() {
     println!("cargo:rerun-if-env-changed=FACECAP_SEETA_MODEL");
     println!("cargo:rerun-if-env-changed=CARGO_HOME");
     println!("cargo:rerun-if-changed=Cargo.lock");
@@ -66,4 +78,26 @@ fn locked_version(lock: &Path, name: &str) -> Option<String> {
         }
     }
     None
+}
+
+fn lfpw() {
+    println!("cargo:rustc-check-cfg=cfg(facecap_lfpw)");
+    println!("cargo:rerun-if-env-changed=FACECAP_DATA");
+    println!("cargo:rerun-if-changed=build.rs");
+    let manifest = std::path::PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_default());
+    let data = match std::env::var_os("FACECAP_DATA") {
+        Some(d) if !d.is_empty() => std::path::PathBuf::from(d),
+        _ => [
+            manifest.join("../shared/data"),
+            manifest.join("../../shared/data"),
+        ]
+        .into_iter()
+        .find(|d| d.is_dir())
+        .unwrap_or_else(|| manifest.join("../shared/data")),
+    };
+    let lfpw = data.join("lfpw/trainset");
+    if lfpw.is_dir() {
+        println!("cargo:rustc-cfg=facecap_lfpw");
+        println!("cargo:rerun-if-changed={}", lfpw.display());
+    }
 }

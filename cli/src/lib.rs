@@ -1,8 +1,10 @@
 //! Shared helpers of the facecap command-line tools.
 
+pub mod exit;
 pub mod faceeval;
 pub mod facefit;
 pub mod facesynth;
 pub mod facetrack;
 pub mod facetrain;
+pub mod numbers;
 pub mod selection;

@@ -4,7 +4,7 @@
 use super::benchmark::Evaluation;
 use super::plot::CedPlot;
 use super::table::{overview_table, subset_table, Table};
-use crate::io::{create_dir_all, write_atomic_bytes};
+use crate::io::{create_dir_all, csv_text, write_atomic_bytes};
 use crate::Result;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -48,17 +48,14 @@ fn write_table(dir: &Path, stem: &str, table: &Table) -> Result<()> {
     write_atomic_bytes(dir.join(format!("{stem}.json")), json.as_bytes())
 }
 
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
-
 /// One row per image and method: `image,method,nme,status` (`nme` empty when missing).
 pub fn per_image_csv(eval: &Evaluation) -> String {
-    let mut out = String::from("image,method,nme,status\n");
+    let mut rows = vec![vec![
+        "image".to_string(),
+        "method".into(),
+        "nme".into(),
+        "status".into(),
+    ]];
     for (i, key) in eval.keys.iter().enumerate() {
         for m in &eval.methods {
             let (nme, status) = match &m.errors[i] {
@@ -72,10 +69,10 @@ pub fn per_image_csv(eval: &Evaluation) -> String {
                 ),
                 None => (String::new(), "missing"),
             };
-            let _ = writeln!(out, "{},{},{nme},{status}", csv_field(key), csv_field(&m.name));
+            rows.push(vec![key.clone(), m.name.clone(), nme, status.to_string()]);
         }
     }
-    out
+    csv_text(rows)
 }
 
 /// Mean normalised error of each landmark on the main subset, one column per method.
@@ -87,23 +84,15 @@ pub fn per_landmark_csv(eval: &Evaluation) -> String {
         .map(|m| m.per_landmark_mean(&subset.indices))
         .collect();
     let n = means.iter().map(Vec::len).max().unwrap_or(0);
-    let mut out = String::from("landmark");
-    for m in &eval.methods {
-        out.push(',');
-        out += &csv_field(&m.name);
-    }
-    out.push('\n');
+    let header = std::iter::once("landmark".to_string()).chain(eval.methods.iter().map(|m| m.name.clone()));
+    let mut rows = vec![header.collect::<Vec<_>>()];
     for k in 0..n {
-        out += &k.to_string();
-        for m in &means {
-            out.push(',');
-            if let Some(v) = m.get(k) {
-                let _ = write!(out, "{v}");
-            }
-        }
-        out.push('\n');
+        let values = means
+            .iter()
+            .map(|m| m.get(k).map(|v| v.to_string()).unwrap_or_default());
+        rows.push(std::iter::once(k.to_string()).chain(values).collect());
     }
-    out
+    csv_text(rows)
 }
 
 /// The CED of every method on one subset sampled at 0.1 % steps of the error up to `ced_max`
@@ -115,21 +104,51 @@ pub fn ced_csv(eval: &Evaluation, subset: &super::benchmark::Subset) -> String {
         .iter()
         .map(|m| m.ced(&subset.indices).sampled(eval.spec.ced_max, n_steps))
         .collect();
-    let mut out = String::from("error");
-    for m in &eval.methods {
-        out.push(',');
-        out += &csv_field(&m.name);
-    }
-    out.push('\n');
+    let header = std::iter::once("error".to_string()).chain(eval.methods.iter().map(|m| m.name.clone()));
+    let mut rows = vec![header.collect::<Vec<_>>()];
     for k in 0..=n_steps {
         let e = curves.first().map(|c| c[k].0).unwrap_or(0.0);
-        let _ = write!(out, "{e}");
-        for c in &curves {
-            let _ = write!(out, ",{}", c[k].1);
-        }
-        out.push('\n');
+        rows.push(
+            std::iter::once(e.to_string())
+                .chain(curves.iter().map(|c| c[k].1.to_string()))
+                .collect(),
+        );
     }
-    out
+    csv_text(rows)
+}
+
+/// How the subsets other than the main one overlap, when they do or leave images out: the 300-W
+/// tags are not a partition (a face can be both `common` and `challenging`, or neither).
+pub fn subset_overlap(eval: &Evaluation) -> Option<String> {
+    let main = eval.main_subset();
+    let tags: Vec<&super::benchmark::Subset> = eval.subsets.iter().filter(|s| s.name != main.name).collect();
+    if tags.len() < 2 {
+        return None;
+    }
+    let mut parts = vec![];
+    for (i, a) in tags.iter().enumerate() {
+        for b in &tags[i + 1..] {
+            let both = a.indices.iter().filter(|k| b.indices.contains(k)).count();
+            if both > 0 {
+                parts.push(format!("{} and {} share {both}", a.name, b.name));
+            }
+        }
+    }
+    let neither = main
+        .indices
+        .iter()
+        .filter(|k| !tags.iter().any(|t| t.indices.contains(k)))
+        .count();
+    if neither > 0 {
+        let names: Vec<&str> = tags.iter().map(|t| t.name.as_str()).collect();
+        parts.push(format!(
+            "{neither} of the {} {} images are in none of {}",
+            main.indices.len(),
+            main.name,
+            names.join(", ")
+        ));
+    }
+    (!parts.is_empty()).then(|| format!("subsets overlap (tags, not a partition): {}", parts.join("; ")))
 }
 
 /// Writes the report into `dir` and returns the path of `summary.md`.
@@ -165,6 +184,9 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
     let _ = writeln!(md, "- images without a prediction count as failures (error = infinity in the CED); mean / median / std are over predicted images");
     for (name, source) in &ctx.sources {
         let _ = writeln!(md, "- method `{name}`: {source}");
+    }
+    if let Some(line) = subset_overlap(eval) {
+        let _ = writeln!(md, "- {line}");
     }
     md.push('\n');
 
@@ -246,4 +268,46 @@ pub fn write_report(dir: &Path, eval: &Evaluation, ctx: &ReportContext) -> Resul
     let summary = dir.join("summary.md");
     write_atomic_bytes(&summary, md.as_bytes())?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod overlap_tests {
+    use super::*;
+    use crate::eval::benchmark::{EvalOptions, Subset};
+
+    fn eval_with(subsets: &[(&str, Vec<usize>)]) -> Evaluation {
+        Evaluation {
+            spec: EvalOptions::new().check().expect("default options"),
+            keys: (0..6).map(|i| format!("img{i}")).collect(),
+            methods: vec![],
+            subsets: subsets
+                .iter()
+                .map(|(n, i)| Subset {
+                    name: n.to_string(),
+                    indices: i.clone(),
+                })
+                .collect(),
+            scheme_name: "ibug68".into(),
+        }
+    }
+
+    #[test]
+    fn overlapping_and_untagged_subsets_are_stated() {
+        // 6 faces: common {0, 1, 2}, challenging {2, 3}; face 2 is both, faces 4 and 5 neither.
+        let e = eval_with(&[
+            ("full", (0..6).collect()),
+            ("common", vec![0, 1, 2]),
+            ("challenging", vec![2, 3]),
+        ]);
+        assert_eq!(
+            subset_overlap(&e).as_deref(),
+            Some(
+                "subsets overlap (tags, not a partition): common and challenging share 1; \
+                 2 of the 6 full images are in none of common, challenging"
+            )
+        );
+        // A partition says nothing.
+        let e = eval_with(&[("full", (0..4).collect()), ("a", vec![0, 1]), ("b", vec![2, 3])]);
+        assert_eq!(subset_overlap(&e), None);
+    }
 }

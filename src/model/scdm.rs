@@ -555,7 +555,7 @@ impl ScdmModel {
             }
             stages.push(ScdmStage { projection, domains });
         }
-        Ok(ScdmModel {
+        let model = ScdmModel {
             scheme: l.scheme,
             hog: l.hog,
             crop,
@@ -572,7 +572,8 @@ impl ScdmModel {
             phi_star,
             stages,
             info: meta.get("info").cloned().unwrap_or_default(),
-        })
+        };
+        super::validate::validated(&file, model)
     }
 }
 

@@ -1,7 +1,8 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, detect, exit_with, mesh, partition, report, track};
+use facecap_cli::faceeval::{ced, detect, mesh, partition, report, track};
+use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
@@ -31,7 +32,7 @@ enum Command {
     Detect(detect::DetectArgs),
 }
 
-fn main() {
+fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Ced(args) => ced::run(&args),
@@ -41,5 +42,5 @@ fn main() {
         Command::Track(args) => track::run(&args),
         Command::Detect(args) => detect::run(&args),
     };
-    exit_with(result);
+    facecap_cli::exit::exit("faceeval", result)
 }

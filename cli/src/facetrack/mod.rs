@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(long)]
     pub face_model: Option<PathBuf>,
     /// Seed of the procedural face model when neither --face-model nor a facesynth.toml says.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = facecap_synth::config::DEFAULT_MODEL_SEED)]
     pub synth_seed: u64,
     /// Face boxes from this dataset folder (frames matched by name) instead of the face
     /// detector: the ground-truth boxes of a synthetic or annotated video.

@@ -21,8 +21,11 @@ pub struct TrainArgs {
     /// Override the config's output model path.
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// GSDM only: override the partition ("pca" or "sign-correlation").
+    /// Override the config's `dataset.path` (where your LFPW / 300-W copy is).
     #[arg(long)]
+    pub dataset: Option<PathBuf>,
+    /// GSDM only: override the config's partition.
+    #[arg(long, value_parser = ["pca", "sign-correlation"])]
     pub partition: Option<String>,
 }
 
@@ -36,17 +39,34 @@ pub fn run(args: &TrainArgs, sdm: bool) -> Result<()> {
     if let Some(o) = &args.out {
         cfg.output = o.clone();
     }
-    if let Some(p) = &args.partition {
-        cfg.partition = p.clone();
+    if let Some(d) = &args.dataset {
+        cfg.dataset.path = d.clone();
     }
     if sdm {
+        // A conflicting config is an error, not an override.
+        if cfg.partition != "none" && TrainConfig::declares_partition(&args.config)? {
+            anyhow::bail!(
+                "{}: key `partition` is \"{}\", but `facetrain sdm` trains partition = \"none\" \
+                 (use `facetrain gsdm`, or remove the key)",
+                args.config.display(),
+                cfg.partition
+            );
+        }
+        if args.partition.is_some() {
+            anyhow::bail!("--partition is for `facetrain gsdm`; `facetrain sdm` has no partition");
+        }
         cfg.partition = "none".into();
+    }
+    if let Some(p) = &args.partition {
+        cfg.partition = p.clone();
     }
     let resolved = cfg.resolve(&args.config)?;
     if !sdm && resolved.cascade.params.partition.kind == PartitionKind::None {
         anyhow::bail!("{}: `facetrain gsdm` needs partition = \"pca\" or \"sign-correlation\" (use `facetrain sdm` for none)", args.config.display());
     }
-    eprintln!("# resolved config ({})\n{}", resolved.kind(), resolved.to_toml());
+    if !facecap::progress::quiet_requested() {
+        eprintln!("# resolved config ({})\n{}", resolved.kind(), resolved.to_toml());
+    }
     train(&resolved)
 }
 
@@ -87,16 +107,17 @@ fn train(resolved: &ResolvedConfig) -> Result<()> {
     }
     let bytes = write_model(&model, &cfg.output, cfg.full_precision)?;
     println!(
-        "wrote {} ({}, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.4}",
+        "wrote {} ({}, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.2} %",
         cfg.output.display(),
         model.kind,
         bytes as f64 / 1e6,
         report.seconds,
         t0.elapsed().as_secs_f64(),
-        report
-            .stages
-            .last()
-            .map_or(report.initial_nme.mean, |s| s.nme.mean)
+        100.0
+            * report
+                .stages
+                .last()
+                .map_or(report.initial_nme.mean, |s| s.nme.mean)
     );
     Ok(())
 }
