@@ -205,7 +205,7 @@ fn y4m_reads_every_chroma_layout_and_frame_parameters() {
         ("mono", 0),
     ] {
         let mut planes = y.clone();
-        planes.extend(std::iter::repeat_n(128u8, chroma_len));
+        planes.extend(vec![128u8; chroma_len]);
         let mut bytes = raw_y4m(
             &format!("YUV4MPEG2 W4 H2 F30:1 It A0:0 C{tag} XYSCSS=ANY"),
             &[planes.clone()],
