@@ -237,7 +237,7 @@ fn y4m_reads_every_chroma_layout_and_frame_parameters() {
     let path = dir.path().join("full.y4m");
     std::fs::write(
         &path,
-        raw_y4m("YUV4MPEG2 W4 H2 Cmono XCOLORRANGE=FULL", &[y.clone()]),
+        raw_y4m("YUV4MPEG2 W4 H2 Cmono XCOLORRANGE=FULL", std::slice::from_ref(&y)),
     )
     .unwrap();
     let f = open_video(&path).unwrap().next_frame().unwrap().unwrap();
@@ -266,7 +266,7 @@ fn truncated_and_garbage_y4m_are_errors_naming_file_and_frame() {
     );
     assert!(src.next_frame().is_none());
 
-    let mut bad_frame = raw_y4m("YUV4MPEG2 W4 H2 C420", &[frame.clone()]);
+    let mut bad_frame = raw_y4m("YUV4MPEG2 W4 H2 C420", std::slice::from_ref(&frame));
     bad_frame.extend_from_slice(b"FRAMEX\n");
     bad_frame.extend_from_slice(&frame);
     let path = dir.path().join("badframe.y4m");

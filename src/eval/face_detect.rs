@@ -305,6 +305,9 @@ pub fn evaluate_detector(
     })
 }
 
+/// Reads one head angle of a face row.
+type HeadAngle = fn(&FaceRow) -> Option<f64>;
+
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -365,7 +368,7 @@ impl DetectEvaluation {
         let measured: Vec<&FaceRow> = self.measured().collect();
         let mut groups: Vec<(String, Vec<&FaceRow>)> = vec![("all".into(), measured.clone())];
         let bin = self.options.yaw_bin_deg;
-        let angles: [(&str, fn(&FaceRow) -> Option<f64>); 2] = [("yaw", |r| r.yaw), ("roll", |r| r.roll)];
+        let angles: [(&str, HeadAngle); 2] = [("yaw", |r| r.yaw), ("roll", |r| r.roll)];
         for (label, angle) in angles {
             if !measured.iter().any(|r| angle(r).is_some()) {
                 continue;

@@ -892,12 +892,9 @@ mod tests {
         let header = Y4mHeader::parse("YUV4MPEG2 W1 H1 C444").unwrap();
         for (ycc, rgb) in codes {
             let (img, gray) = decode_planes(&header, &ycc);
-            for ch in 0..3 {
-                assert!(
-                    (img.get_pixel(0, 0).0[ch] as i32 - rgb[ch] as i32).abs() <= 2,
-                    "{ycc:?} -> {:?}",
-                    img.get_pixel(0, 0)
-                );
+            let got = img.get_pixel(0, 0).0;
+            for (g, want) in got.iter().zip(rgb) {
+                assert!((*g as i32 - want as i32).abs() <= 2, "{ycc:?} -> {got:?}");
             }
             let luma = 0.299 * rgb[0] as f32 + 0.587 * rgb[1] as f32 + 0.114 * rgb[2] as f32;
             assert!((gray.get_pixel(0, 0).0[0] as f32 - luma).abs() <= 1.5);

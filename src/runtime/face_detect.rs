@@ -471,6 +471,13 @@ mod tests {
     }
 
     #[test]
+    fn detector_can_be_shared_across_threads() {
+        fn shareable<T: Send + Sync>() {}
+        shareable::<FaceDetector>();
+        shareable::<BoxMapping>();
+    }
+
+    #[test]
     fn params_check_rejects_what_rustface_would_panic_on() {
         assert!(FaceDetectorParams::new().check().is_ok());
         assert!(FaceDetectorParams::new().min_face_size(19).check().is_err());
