@@ -642,26 +642,27 @@ fn read_sidecar(path: &Path) -> Result<Option<Sidecar>> {
 }
 
 /// Ground truth and box must belong to the image: a landmark may leave the frame (a tracked face
-/// does), but not by more than one image size, and the face box must overlap the image.
+/// does, fully, in a video's leave-and-return), but not by more than four image sizes, and the
+/// face box's centre must lie within the same reach.
 fn check_inside_image(shape: &Shape, bbox: &BBox, (w, h): (u32, u32)) -> std::result::Result<(), String> {
     let (w, h) = (w as f32, h as f32);
-    let near = |v: f32, size: f32| v >= -size && v <= 2.0 * size;
+    let near = |v: f32, size: f32| v >= -4.0 * size && v <= 5.0 * size;
     if let Some((i, p)) = shape
         .points()
         .enumerate()
         .find(|(_, p)| !(near(p[0], w) && near(p[1], h)))
     {
         return Err(format!(
-            "landmark {} at ({}, {}) lies more than one image size outside",
+            "landmark {} at ({}, {}) lies more than four image sizes outside",
             i + 1,
             p[0],
             p[1]
         ));
     }
-    let overlaps = bbox.x < w && bbox.y < h && bbox.x + bbox.width > 0.0 && bbox.y + bbox.height > 0.0;
-    if !overlaps {
+    let c = bbox.centre();
+    if !(near(c[0], w) && near(c[1], h)) {
         return Err(format!(
-            "face box [{}, {}, {}, {}] lies outside",
+            "face box [{}, {}, {}, {}] lies more than four image sizes outside",
             bbox.x, bbox.y, bbox.width, bbox.height
         ));
     }
