@@ -207,7 +207,7 @@ impl TrackWriter {
         if let Some(shape) = &frame.landmarks {
             write_pts(self.dir.join("pts").join(format!("{name}.pts")), shape)?;
         }
-        let every = |n: usize| n > 0 && frame.index % n == 0;
+        let every = |n: usize| n > 0 && frame.index.is_multiple_of(n);
         let mesh = match (&frame.pose, &frame.expression) {
             (Some(pose), Some(e)) if every(self.options.mesh_every) || every(self.options.overlay_every) => {
                 Some(camera_mesh(fitter, &frame.identity, e, pose))

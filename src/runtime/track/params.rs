@@ -118,7 +118,7 @@ impl Default for TrackParams {
             blur_ratio: 0.5,
             blur_history: 30,
             failure_threshold: 0.06,
-            appearance_threshold: 0.6,
+            appearance_threshold: 0.65,
             min_inside_share: 0.5,
             retry_last_box: 3,
             redetect_every: 0,

@@ -371,7 +371,7 @@ impl Tracker {
                 }
             }
         }
-        let periodic = p.redetect_every > 0 && index % p.redetect_every == 0;
+        let periodic = p.redetect_every > 0 && index.is_multiple_of(p.redetect_every);
         if status == FrameStatus::Lost || (tracking && periodic && recent.is_none()) {
             let t1 = Instant::now();
             let boxes = match self.finder.as_mut() {
