@@ -7,9 +7,9 @@
 //! `configs/synth-300w.toml`).
 
 use facecap::face3d::LandmarkModel;
+use facecap::features::FaceCrop;
 use facecap::features::{HogParams, ShapeIndexedHog};
 use facecap::io::{Dataset, DatasetOptions, SplitFilter};
-use facecap::model::cascade::FaceCrop;
 use facecap::model::scdm::{Block, FaceParams, ScdmGeometry};
 use facecap::train::data::crop_faces;
 use facecap::train::pipeline::normalising_distance;

@@ -3,7 +3,8 @@
 //! Data flows one way through the modules:
 //! dataset (`io`) -> features (`features`) -> trainer (`train`) -> model file (`model`)
 //! -> runtime (`runtime`) -> predictions -> evaluator (`eval`) -> report.
-//! `shape`, `scheme`, `face3d` and `error` are the shared vocabulary below all of them; `fit`
+//! `shape`, `scheme`, `metrics` (the landmark error), `face3d` and `error` are the shared
+//! vocabulary below all of them; `fit`
 //! (the 3D bilinear-model fitter) sits beside `face3d` and serves both training and the runtime.
 
 pub mod error;
@@ -12,6 +13,7 @@ pub mod face3d;
 pub mod features;
 pub mod fit;
 pub mod io;
+pub mod metrics;
 pub mod model;
 pub mod progress;
 pub mod runtime;

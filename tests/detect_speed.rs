@@ -6,11 +6,10 @@
 mod drawn_faces;
 
 use drawn_faces::{draw_random, Drawn};
+use facecap::features::{initial_shape, transform_box, FaceCrop};
 use facecap::features::{HogParams, PreparedImage};
-use facecap::model::cascade::{
-    initial_shape, read_model, transform_box, write_model, CascadeModel, FaceCrop, HalfProjection,
-    Projection, StageScratch,
-};
+use facecap::model::cascade::{read_model, write_model, CascadeModel, StageScratch};
+use facecap::model::linear::{HalfProjection, Projection};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::train::cascade::CascadeParams;
 use facecap::train::data::CropFace;

@@ -1,8 +1,9 @@
 //! End-to-end cascade training on small procedurally drawn faces: dark blobs at the landmarks
 //! of a 9-point face on a noisy background, turned left or right by a planted yaw.
 
+use facecap::features::FaceCrop;
 use facecap::features::{HogParams, PreparedImage};
-use facecap::model::cascade::{read_model, write_model, FaceCrop};
+use facecap::model::cascade::{read_model, write_model};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::train::cascade::CascadeParams;
 use facecap::train::data::CropFace;
@@ -37,7 +38,7 @@ fn crop_all(faces: &[Drawn], crop: &FaceCrop) -> Vec<CropFace> {
             CropFace {
                 image: PreparedImage::from_gray(crop.side(), crop.side(), data).unwrap(),
                 truth: f.truth.transformed(&t),
-                bbox: facecap::model::cascade::transform_box(&f.bbox, &t),
+                bbox: facecap::features::transform_box(&f.bbox, &t),
                 mirrored: false,
                 source: i,
             }

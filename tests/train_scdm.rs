@@ -3,8 +3,8 @@
 //! trained model recovers landmarks and head rotation on unseen faces better than its mean start,
 //! and the model file round-trips (f32 exactly, f16 closely) and rejects damage.
 
+use facecap::features::{transform_box, FaceCrop};
 use facecap::features::{HogParams, PreparedImage};
-use facecap::model::cascade::{transform_box, FaceCrop};
 use facecap::model::scdm::{ScdmGeometry, ScdmModel};
 use facecap::runtime::scdm::ScdmDetector;
 use facecap::train::data::CropFace;

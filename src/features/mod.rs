@@ -7,6 +7,8 @@
 //! every landmark at every scale. The descriptors are therefore independent of image
 //! resolution, in-plane rotation and face size.
 //!
+//! - [`crop`]: [`FaceCrop`], the normalised face crop every feature is computed on, and its
+//!   resampler.
 //! - [`params`]: user-facing [`HogParams`], validated once into a [`HogSpec`].
 //! - [`pyramid`]: [`PreparedImage`], the grayscale image and its anti-aliased 2x pyramid.
 //! - [`hog`]: the per-patch kernel (gradients, binning, block normalisation).
@@ -18,6 +20,7 @@
 //! The hot paths have AVX2 versions chosen at run time ([`set_simd`] turns them off), and the
 //! portable code is the same arithmetic.
 
+pub mod crop;
 pub mod hog;
 pub mod params;
 pub mod pyramid;
@@ -25,6 +28,7 @@ pub mod shape_indexed;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+pub use crop::{box_frame, initial_shape, transform_box, FaceCrop};
 pub use hog::PatchHog;
 pub use params::{HogParams, HogSpec};
 pub use pyramid::{Plane, PreparedImage};

@@ -8,13 +8,13 @@
 //! origin (`centre`, pixels) and `ln t_z`, which the image features predict more linearly than
 //! metric `t`.
 
-use super::cascade::{LinearMap, Projection};
 use super::file::{ModelFile, ModelFileWriter};
+use super::linear::{LinearMap, Projection};
 use crate::face3d::{
     BilinearCore, Blendshapes, Camera, ContourRows, LandmarkMap, LandmarkModel, Pose, Tensor3,
 };
+use crate::features::FaceCrop;
 use crate::features::HogParams;
-use crate::model::cascade::FaceCrop;
 use crate::scheme::LandmarkScheme;
 use crate::shape::{Shape, Similarity2};
 use crate::{Error, Result};

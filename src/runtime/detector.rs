@@ -4,8 +4,11 @@
 //! and each stage moves the shape by its descent domain's map (thesis Eq. 3.3); the result is
 //! mapped back to image pixels.
 
+use crate::features::transform_box;
 use crate::features::{PreparedImage, ShapeIndexedHog};
-use crate::model::cascade::{apply_canonical_increment, transform_box, CascadeModel, HalfProjection};
+use crate::model::cascade::{apply_canonical_increment, Cascade, CascadeModel};
+use crate::model::linear::{HalfProjection, Projection};
+use crate::runtime::descent::{descend, half_bases, DescentModel, DescentTrace, StepScratch};
 use crate::shape::{BBox, Shape, Similarity2};
 use crate::{Error, Result};
 use image::GrayImage;
@@ -44,12 +47,7 @@ impl LandmarkDetector {
                 got: model.cascade.phi_star.len(),
             });
         }
-        let half = model
-            .cascade
-            .stages
-            .iter()
-            .map(|st| st.projection.as_ref().and_then(HalfProjection::from_projection))
-            .collect();
+        let half = half_bases(model.cascade.stages.iter().map(|st| st.projection.as_ref()));
         Ok(LandmarkDetector { model, hog, half })
     }
 
@@ -128,41 +126,27 @@ impl LandmarkDetector {
         &self,
         crop: &PreparedImage,
         box_in_crop: &BBox,
-        mut history: Option<&mut Detection>,
+        history: Option<&mut Detection>,
     ) -> Result<Shape> {
-        let mut shape = crate::model::cascade::initial_shape(&self.model.mean_in_box, box_in_crop);
-        let cascade = &self.model.cascade;
-        let mut phi = vec![0.0f32; self.hog.dim()];
-        let mut dphi = vec![0.0f32; self.hog.dim()];
-        let (mut z, mut dx, mut estimate) = (vec![], vec![], vec![]);
-        if let Some(h) = history.as_deref_mut() {
-            h.shapes.push(shape.clone());
-        }
-        for (stage, half) in cascade.stages.iter().zip(&self.half) {
-            let t: Similarity2 = self.hog.extract(crop, &shape, &mut phi)?;
-            for ((d, a), b) in dphi.iter_mut().zip(&cascade.phi_star).zip(&phi) {
-                *d = a - b;
-            }
-            // The same residual `CascadeStage::update` computes, through the f16 basis if any.
-            let reduced: &[f32] = match half {
-                Some(p) => {
-                    z.resize(p.rows(), 0.0);
-                    p.apply(&dphi, &mut z);
-                    &z
-                }
-                None => {
-                    stage.reduce(&dphi, &mut z);
-                    &z
-                }
-            };
-            let d = stage.increment_reduced(reduced, &mut dx, &mut estimate);
-            apply_canonical_increment(&mut shape, &dx, &t);
-            if let Some(h) = history.as_deref_mut() {
-                h.shapes.push(shape.clone());
-                h.domains.push(d);
-            }
-        }
-        Ok(shape)
+        let mut shape = crate::features::initial_shape(&self.model.mean_in_box, box_in_crop);
+        let Some(h) = history else {
+            return descend(&self.model.cascade, &self.hog, &self.half, crop, &mut shape, None);
+        };
+        let mut trace = DescentTrace {
+            shapes: std::mem::take(&mut h.shapes),
+            domains: std::mem::take(&mut h.domains),
+        };
+        let out = descend(
+            &self.model.cascade,
+            &self.hog,
+            &self.half,
+            crop,
+            &mut shape,
+            Some(&mut trace),
+        );
+        h.shapes = trace.shapes;
+        h.domains = trace.domains;
+        out
     }
 
     /// The descent domain chosen at each stage.
@@ -173,5 +157,50 @@ impl LandmarkDetector {
     /// Many faces in parallel; one result per face, in order.
     pub fn detect_batch(&self, faces: &[(&GrayImage, BBox)]) -> Vec<Result<Shape>> {
         faces.par_iter().map(|(img, b)| self.detect(img, b)).collect()
+    }
+}
+
+/// SDM, GSDM-PCA and GSDM-SC in the detection loop: one step per stage, the shape increment of
+/// the domain the stage's rule picks from the features, mapped back to the image (Eq. 3.3).
+impl DescentModel for Cascade {
+    type State = Shape;
+
+    fn phi_star(&self) -> &[f32] {
+        &self.phi_star
+    }
+
+    fn stages(&self) -> usize {
+        self.stages.len()
+    }
+
+    fn steps(&self) -> usize {
+        1
+    }
+
+    fn projection(&self, stage: usize) -> Option<&Projection> {
+        self.stages[stage].projection.as_ref()
+    }
+
+    fn landmarks(&self, shape: &Shape) -> Shape {
+        shape.clone()
+    }
+
+    fn stage_domain(&self, _stage: usize, _shape: &Shape) -> usize {
+        0
+    }
+
+    fn step(
+        &self,
+        stage: usize,
+        _step: usize,
+        _stage_domain: usize,
+        z: &[f32],
+        to_canonical: &Similarity2,
+        shape: &mut Shape,
+        scratch: &mut StepScratch,
+    ) -> usize {
+        let d = self.stages[stage].increment_reduced(z, &mut scratch.delta, &mut scratch.estimate);
+        apply_canonical_increment(shape, &scratch.delta, to_canonical);
+        d
     }
 }

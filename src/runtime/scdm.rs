@@ -4,9 +4,11 @@
 //! the bilinear coefficients and, given the full face model, the mesh.
 
 use crate::face3d::{Blendshapes, Camera, FaceModel, Pose};
+use crate::features::transform_box;
 use crate::features::{PreparedImage, ShapeIndexedHog};
-use crate::model::cascade::{transform_box, HalfProjection};
+use crate::model::linear::{HalfProjection, Projection};
 use crate::model::scdm::{Block, FaceParams, ScdmModel};
+use crate::runtime::descent::{descend, half_bases, DescentModel, DescentTrace, StepScratch};
 use crate::shape::{BBox, Shape, Similarity2};
 use crate::{Error, Result};
 use image::GrayImage;
@@ -63,11 +65,7 @@ impl ScdmDetector {
                 got: model.phi_star.len(),
             });
         }
-        let half = model
-            .stages
-            .iter()
-            .map(|st| HalfProjection::from_projection(&st.projection))
-            .collect();
+        let half = half_bases(model.stages.iter().map(|st| Some(&st.projection)));
         Ok(ScdmDetector {
             model,
             hog,
@@ -120,44 +118,23 @@ impl ScdmDetector {
         _box_in_crop: &BBox,
     ) -> Result<(FaceParams, Vec<Shape>, Vec<usize>)> {
         let g = &self.model.geometry;
-        let mut p = self.model.mean.clone();
-        let mut person = self.mean_person.clone();
-        let mut positions = g.positions(&person, &p.expression);
-        let mut phi = vec![0.0f32; self.hog.dim()];
-        let mut z = vec![];
-        let mut delta = vec![];
-        let mut history = vec![g.shape(&p, &positions)];
-        for (k, stage) in self.model.stages.iter().enumerate() {
-            let maps = &stage.domains[stage.domain_of(&p)];
-            for (b, map) in Block::ALL.iter().zip(maps) {
-                let shape = history.last().cloned().unwrap_or_else(|| g.shape(&p, &positions));
-                let t = self.hog.extract(crop, &shape, &mut phi)?;
-                // ΔΦ = Φ̄* - Φ (Eq. 3.24), reduced by the stage basis.
-                phi.iter_mut()
-                    .zip(&self.model.phi_star)
-                    .for_each(|(v, s)| *v = s - *v);
-                z.resize(stage.projection.rows, 0.0);
-                match &self.half[k] {
-                    Some(h) => h.apply(&phi, &mut z),
-                    None => stage.projection.apply(&phi, &mut z),
-                }
-                delta.resize(map.d_out, 0.0);
-                map.apply(&z, &mut delta);
-                b.from_canonical(&mut delta, &t);
-                p.apply(*b, &delta);
-                match b {
-                    Block::Identity => {
-                        person = g.person(&p.identity);
-                        positions = g.positions(&person, &p.expression);
-                    }
-                    Block::Expression => positions = g.positions(&person, &p.expression),
-                    _ => {}
-                }
-                history.push(g.shape(&p, &positions));
-            }
-        }
-        let (_, subset) = g.projected(&p, &positions);
-        Ok((p, history, subset))
+        let positions = g.positions(&self.mean_person, &self.model.mean.expression);
+        let mut state = ScdmState {
+            params: self.model.mean.clone(),
+            person: self.mean_person.clone(),
+            positions,
+        };
+        let mut trace = DescentTrace::default();
+        descend(
+            &self.model,
+            &self.hog,
+            &self.half,
+            crop,
+            &mut state,
+            Some(&mut trace),
+        )?;
+        let (_, subset) = g.projected(&state.params, &state.positions);
+        Ok((state.params, trace.shapes, subset))
     }
 
     /// Many faces in parallel, one result per face.
@@ -205,5 +182,71 @@ pub fn crop_camera_in_image(cam: &Camera, to_crop: &Similarity2) -> Camera {
         cy: c[1],
         k1: 0.0,
         k2: 0.0,
+    }
+}
+
+/// The estimate SCDM moves: the parameters, the person `C ×2 u` of their identity and the
+/// landmark-vertex positions of their identity and expression.
+pub struct ScdmState {
+    pub params: FaceParams,
+    pub person: Blendshapes,
+    pub positions: Vec<[f32; 3]>,
+}
+
+/// SCDM in the detection loop: four steps per stage, each block's map of the domain the yaw
+/// entering the stage picks (Eq. 3.23).
+impl DescentModel for ScdmModel {
+    type State = ScdmState;
+
+    fn phi_star(&self) -> &[f32] {
+        &self.phi_star
+    }
+
+    fn stages(&self) -> usize {
+        self.stages.len()
+    }
+
+    fn steps(&self) -> usize {
+        Block::ALL.len()
+    }
+
+    fn projection(&self, stage: usize) -> Option<&Projection> {
+        Some(&self.stages[stage].projection)
+    }
+
+    fn landmarks(&self, s: &ScdmState) -> Shape {
+        self.geometry.shape(&s.params, &s.positions)
+    }
+
+    fn stage_domain(&self, stage: usize, s: &ScdmState) -> usize {
+        self.stages[stage].domain_of(&s.params)
+    }
+
+    fn step(
+        &self,
+        stage: usize,
+        step: usize,
+        stage_domain: usize,
+        z: &[f32],
+        to_canonical: &Similarity2,
+        s: &mut ScdmState,
+        scratch: &mut StepScratch,
+    ) -> usize {
+        let g = &self.geometry;
+        let (b, map) = (Block::ALL[step], &self.stages[stage].domains[stage_domain][step]);
+        let delta = &mut scratch.delta;
+        delta.resize(map.d_out, 0.0);
+        map.apply(z, delta);
+        b.from_canonical(delta, to_canonical);
+        s.params.apply(b, delta);
+        match b {
+            Block::Identity => {
+                s.person = g.person(&s.params.identity);
+                s.positions = g.positions(&s.person, &s.params.expression);
+            }
+            Block::Expression => s.positions = g.positions(&s.person, &s.params.expression),
+            _ => {}
+        }
+        stage_domain
     }
 }

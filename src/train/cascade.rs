@@ -1,28 +1,19 @@
-//! The cascade loop, written once for SDM, GSDM-PCA and GSDM-SC: per stage, extract features
-//! at the current shapes, partition the samples into descent domains, fit one ridge map per
-//! domain (plus a global one) and move every shape by its domain's map.
-//!
-//! Memory: per stage only the reduced residuals (`samples x m`), the canonical increments
-//! (`samples x 2p`) and the normal equations (`m x m` per domain) are held; raw features are
-//! recomputed each stage and never stored for all samples.
+//! SDM, GSDM-PCA and GSDM-SC as variants of the one stage loop (`train::descent`): one step per
+//! stage whose target is the shape increment in the mean-shape frame (thesis Eq. 3.3), whose
+//! descent domains come from the partition rule fitted on the stage's features and increments,
+//! with one ridge map per domain plus the stage's global map.
 
-use crate::model::cascade::{
-    apply_canonical_increment, Cascade, CascadeStage, LinearMap, Projection, StageSummary,
-};
+use crate::metrics::normalised_error;
+use crate::model::cascade::{apply_canonical_increment, Cascade, CascadeStage, StageSummary};
+use crate::model::linear::{LinearMap, Projection};
 use crate::shape::{Shape, Similarity2};
+pub use crate::train::descent::ShapeFeatures;
+use crate::train::descent::{ridge_blocks, train_stages, BasisSubset, DescentVariant, HeldOut, StepData};
 use crate::train::partition::{fit_pca, fit_sign_correlation, PartitionFit, PartitionKind, PartitionParams};
-use crate::train::pca::Pca;
 use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
 use crate::{Error, Result};
 use rayon::prelude::*;
 use std::time::Instant;
-
-/// The feature function a cascade is trained over: shape-indexed features of training image
-/// `image` at `shape`, returning the similarity from the image to the mean-shape frame.
-pub trait ShapeFeatures: Sync {
-    fn dim(&self) -> usize;
-    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2>;
-}
 
 /// One training sample: an image, its ground truth and one initial shape.
 #[derive(Clone, Debug)]
@@ -30,8 +21,8 @@ pub struct TrainingSample {
     pub image: usize,
     pub truth: Shape,
     pub start: Shape,
-    /// Normalising distance of the ground truth (inter-pupil, else box diagonal), for logs.
-    pub norm: f32,
+    /// Normalising distance of the ground truth (`metrics::normalising_distance`), for logs.
+    pub norm: f64,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -175,80 +166,11 @@ pub struct TrainingReport {
     pub seconds: f64,
 }
 
-/// Point-to-point error of `shape` against `truth`, divided by `norm`.
-pub fn normalised_error(shape: &Shape, truth: &Shape, norm: f32) -> f64 {
-    let n = shape.len().max(1) as f64;
-    let sum: f64 = shape
-        .points()
-        .zip(truth.points())
-        .map(|(p, q)| ((p[0] - q[0]) as f64).hypot((p[1] - q[1]) as f64))
-        .sum();
-    sum / n / norm.max(1e-6) as f64
-}
-
 /// Trains a cascade; `fit` returns the fitted `Cascade` (which only predicts) and a report.
 #[derive(Clone, Debug)]
 pub struct CascadeTrainer {
     spec: CascadeSpec,
 }
-
-/// One stage's reduced training data.
-struct StageData {
-    z: Vec<f32>,
-    dx: Vec<f32>,
-    to_canonical: Vec<Similarity2>,
-}
-
-/// A deterministic pseudo-random unit value per (image, seed), so held-out images and PCA
-/// subsets do not depend on thread scheduling.
-pub(crate) fn unit_hash(image: usize, seed: u64, salt: u64) -> f64 {
-    let mut h = (image as u64).wrapping_add(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)) ^ salt;
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-    h ^= h >> 33;
-    (h >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// Which rows fit a stage's feature basis: about `samples` of them, chosen by a seeded hash.
-pub(crate) struct BasisSubset {
-    pub samples: usize,
-    pub seed: u64,
-    pub salt: u64,
-}
-
-/// A stage's PCA basis of the feature residual `Φ̄* - Φ` with `components` rows, fitted on the
-/// subset of the `n` training rows; `extract(i, row)` writes row `i`'s features.
-pub(crate) fn residual_basis(
-    n: usize,
-    subset: BasisSubset,
-    components: usize,
-    phi_star: &[f32],
-    extract: impl Fn(usize, &mut [f32]) -> Result<()> + Sync,
-) -> Result<Projection> {
-    let d = phi_star.len();
-    let share = subset.samples as f64 / n as f64;
-    let chosen: Vec<usize> = (0..n)
-        .filter(|&i| share >= 1.0 || unit_hash(i, subset.seed, subset.salt) < share)
-        .collect();
-    let mut rows = vec![0.0f32; chosen.len() * d];
-    rows.par_chunks_mut(d)
-        .zip(chosen.par_iter())
-        .try_for_each(|(row, &i)| -> Result<()> {
-            extract(i, row)?;
-            row.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
-            Ok(())
-        })?;
-    let pca = Pca::fit(&rows, chosen.len(), d, components)?;
-    Ok(Projection {
-        d_in: d,
-        rows: pca.k(),
-        basis: pca.components.iter().map(|&v| v as f32).collect(),
-    })
-}
-
-const BLOCK: usize = 256;
 
 impl CascadeTrainer {
     pub fn new(spec: CascadeSpec) -> Self {
@@ -286,174 +208,210 @@ impl CascadeTrainer {
                 got: bad.truth.len(),
             });
         }
-        let d = features.dim();
         let phi_star = mean_truth_features(features, samples)?;
-        let mut shapes: Vec<Shape> = samples.iter().map(|s| s.start.clone()).collect();
-        let errors = |shapes: &[Shape]| -> Vec<f64> {
-            shapes
-                .iter()
-                .zip(samples)
-                .map(|(s, t)| normalised_error(s, &t.truth, t.norm))
-                .collect()
+        let mut variant = ShapeIncrements {
+            spec: &self.spec,
+            mean_shape,
+            samples,
+            images: samples.iter().map(|s| s.image).collect(),
+            all_rows: (0..samples.len()).collect(),
+            shapes: samples.iter().map(|s| s.start.clone()).collect(),
+            feature_dim: features.dim(),
+            stages: vec![],
+            reports: vec![],
         };
-        let initial_nme = ErrorStats::of(&errors(&shapes));
+        let initial_nme = variant.errors();
         if p.verbose {
             eprintln!(
                 "stage 0 (initial): NME mean {:.4} median {:.4} std {:.4}",
                 initial_nme.mean, initial_nme.median, initial_nme.std
             );
         }
-        let mut stages = vec![];
-        let mut reports = vec![];
-        for k in 0..p.stages {
-            let ts = Instant::now();
-            let projection = if p.feature_components > 0 && p.feature_components < d {
-                Some(self.feature_basis(features, samples, &shapes, &phi_star, k)?)
-            } else {
-                None
-            };
-            let m = projection.as_ref().map_or(d, |pr| pr.rows);
-            let data = stage_data(features, samples, &shapes, &phi_star, projection.as_ref(), n, k)?;
-            let rows = samples.len();
-            let partition = match p.partition.kind {
-                PartitionKind::None => PartitionFit {
-                    rule: crate::model::cascade::DomainRule::Single,
-                    assignment: vec![0; rows],
-                    correlations: vec![],
-                },
-                PartitionKind::Pca => fit_pca(&data.z, &data.dx, rows, m, n)?,
-                PartitionKind::SignCorrelation => {
-                    fit_sign_correlation(&data.z, &data.dx, rows, m, n, mean_shape, &p.partition)?
-                }
-            };
-            let (stage, mut report) = self.fit_stage(&data, samples, partition, projection, m, n)?;
-            // Move every shape with the feature-only rule, exactly as at detection time.
-            shapes.par_iter_mut().enumerate().for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(dx, est), (i, shape)| {
-                    stage.increment_reduced(&data.z[i * m..(i + 1) * m], dx, est);
-                    apply_canonical_increment(shape, dx, &data.to_canonical[i]);
-                },
-            );
-            report.nme = ErrorStats::of(&errors(&shapes));
-            report.seconds = ts.elapsed().as_secs_f64();
-            if p.verbose {
-                eprintln!(
-                    "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}{}; lambda {:?}; {:.1} s",
-                    k + 1,
-                    p.partition.kind.name(),
-                    report.nme.mean,
-                    report.nme.median,
-                    report.nme.std,
-                    report.domain_sizes,
-                    if report.fallback.iter().any(|&f| f) {
-                        format!(" (fallback to global: {:?})", report.fallback)
-                    } else {
-                        String::new()
-                    },
-                    report.rule_agreement.map_or(String::new(), |a| format!(
-                        "; feature-only rule agrees on {:.1} %",
-                        100.0 * a
-                    )),
-                    if report.canonical_correlations.is_empty() {
-                        String::new()
-                    } else {
-                        format!("; canonical correlations {:.3?}", report.canonical_correlations)
-                    },
-                    report.lambdas,
-                    report.seconds
-                );
-            }
-            stages.push(stage);
-            reports.push(report);
-        }
+        train_stages(&mut variant, features, &phi_star, p.stages)?;
         Ok((
-            Cascade { phi_star, stages },
+            Cascade {
+                phi_star,
+                stages: variant.stages,
+            },
             TrainingReport {
                 initial_nme,
-                stages: reports,
+                stages: variant.reports,
                 seconds: t0.elapsed().as_secs_f64(),
             },
         ))
     }
+}
 
-    /// The stage's PCA basis of the feature residual, fitted on a seeded subset.
-    fn feature_basis<F: ShapeFeatures>(
-        &self,
-        features: &F,
-        samples: &[TrainingSample],
-        shapes: &[Shape],
-        phi_star: &[f32],
-        stage: usize,
-    ) -> Result<Projection> {
-        let p = &self.spec.params;
-        residual_basis(
-            samples.len(),
-            BasisSubset {
-                samples: p.pca_samples,
-                seed: p.seed,
-                salt: 0xA11CE + stage as u64,
-            },
-            p.feature_components,
-            phi_star,
-            |i, row| features.extract(samples[i].image, &shapes[i], row).map(|_| ()),
-        )
+/// The (G)SDM variant of the stage loop: every sample is a shape, its target the increment to
+/// its ground truth in the mean-shape frame.
+struct ShapeIncrements<'a> {
+    spec: &'a CascadeSpec,
+    mean_shape: &'a Shape,
+    samples: &'a [TrainingSample],
+    images: Vec<usize>,
+    all_rows: Vec<usize>,
+    shapes: Vec<Shape>,
+    feature_dim: usize,
+    stages: Vec<CascadeStage>,
+    reports: Vec<StageReport>,
+}
+
+impl ShapeIncrements<'_> {
+    fn errors(&self) -> ErrorStats {
+        let e: Vec<f64> = self
+            .shapes
+            .iter()
+            .zip(self.samples)
+            .map(|(s, t)| normalised_error(s, &t.truth, t.norm))
+            .collect();
+        ErrorStats::of(&e)
+    }
+}
+
+impl DescentVariant for ShapeIncrements<'_> {
+    type Step = (CascadeStage, StageReport);
+
+    fn steps(&self) -> usize {
+        1
     }
 
-    fn fit_stage(
-        &self,
-        data: &StageData,
-        samples: &[TrainingSample],
-        partition: PartitionFit,
-        projection: Option<Projection>,
-        m: usize,
-        n: usize,
-    ) -> Result<(CascadeStage, StageReport)> {
+    fn images(&self) -> &[usize] {
+        &self.images
+    }
+
+    fn shapes(&self) -> Vec<Shape> {
+        self.shapes.clone()
+    }
+
+    fn basis_plan(&self, stage: usize) -> Option<(BasisSubset, usize)> {
+        let p = &self.spec.params;
+        (p.feature_components > 0 && p.feature_components < self.feature_dim).then(|| {
+            (
+                BasisSubset {
+                    samples: p.pca_samples,
+                    seed: p.seed,
+                    salt: 0xA11CE + stage as u64,
+                },
+                p.feature_components,
+            )
+        })
+    }
+
+    fn label(&self, stage: usize, _step: usize) -> String {
+        format!("stage {} features", stage + 1)
+    }
+
+    /// `dx = T (x* - x)`: the increment to the truth in the mean-shape frame.
+    fn targets(&self, _step: usize, shapes: &[Shape], to_canonical: &[Similarity2]) -> (Vec<f32>, usize) {
+        let n = 2 * self.mean_shape.len();
+        let mut dx = vec![0.0f32; shapes.len() * n];
+        dx.par_chunks_mut(n).enumerate().for_each(|(i, dr)| {
+            let t = &to_canonical[i];
+            for ((o, c), g) in dr
+                .chunks_exact_mut(2)
+                .zip(shapes[i].points())
+                .zip(self.samples[i].truth.points())
+            {
+                let v = t.apply_linear([g[0] - c[0], g[1] - c[1]]);
+                o[0] = v[0];
+                o[1] = v[1];
+            }
+        });
+        (dx, n)
+    }
+
+    fn fit_step(&mut self, _stage: usize, _step: usize, data: &StepData) -> Result<Self::Step> {
+        let p = &self.spec.params;
+        let (rows, m, n) = (self.samples.len(), data.features, data.target_dim);
+        let partition = match p.partition.kind {
+            PartitionKind::None => PartitionFit {
+                rule: crate::model::domain::DomainRule::Single,
+                assignment: vec![0; rows],
+                correlations: vec![],
+            },
+            PartitionKind::Pca => fit_pca(&data.z, &data.targets, rows, m, n)?,
+            PartitionKind::SignCorrelation => {
+                fit_sign_correlation(&data.z, &data.targets, rows, m, n, self.mean_shape, &p.partition)?
+            }
+        };
+        self.fit_maps(data, partition)
+    }
+
+    /// Moves every shape with the feature-only rule, exactly as at detection time.
+    fn update(&mut self, _step: usize, data: &StepData, (stage, _): &Self::Step) {
+        let m = data.features;
+        self.shapes.par_iter_mut().enumerate().for_each_init(
+            || (Vec::new(), Vec::new()),
+            |(dx, est), (i, shape)| {
+                stage.increment_reduced(&data.z[i * m..(i + 1) * m], dx, est);
+                apply_canonical_increment(shape, dx, &data.to_canonical[i]);
+            },
+        );
+    }
+
+    fn report(&mut self, stage: usize, _step: usize, (_, report): &mut Self::Step, seconds: f64) {
+        let p = &self.spec.params;
+        report.nme = self.errors();
+        report.seconds = seconds;
+        if p.verbose {
+            eprintln!(
+                "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}{}; lambda {:?}; {:.1} s",
+                stage + 1,
+                p.partition.kind.name(),
+                report.nme.mean,
+                report.nme.median,
+                report.nme.std,
+                report.domain_sizes,
+                if report.fallback.iter().any(|&f| f) {
+                    format!(" (fallback to global: {:?})", report.fallback)
+                } else {
+                    String::new()
+                },
+                report.rule_agreement.map_or(String::new(), |a| format!(
+                    "; feature-only rule agrees on {:.1} %",
+                    100.0 * a
+                )),
+                if report.canonical_correlations.is_empty() {
+                    String::new()
+                } else {
+                    format!("; canonical correlations {:.3?}", report.canonical_correlations)
+                },
+                report.lambdas,
+                report.seconds
+            );
+        }
+    }
+
+    fn finish_stage(&mut self, projection: Option<Projection>, steps: Vec<Self::Step>) -> Result<()> {
+        for (mut stage, report) in steps {
+            stage.projection = projection.clone();
+            self.stages.push(stage);
+            self.reports.push(report);
+        }
+        Ok(())
+    }
+}
+
+impl ShapeIncrements<'_> {
+    /// One ridge map per domain and the stage's global map (over all samples), which a domain
+    /// with fewer than `min_domain_samples` samples falls back to.
+    fn fit_maps(&self, data: &StepData, partition: PartitionFit) -> Result<(CascadeStage, StageReport)> {
         let p = &self.spec.params;
         let domains = partition.rule.domain_count();
-        let rows = samples.len();
-        let empty = || -> Vec<RidgeTrainer> {
-            (0..domains)
-                .map(|_| RidgeTrainer::new(&self.spec.ridge, m, n))
-                .collect()
-        };
-        let trainers = (0..rows.div_ceil(BLOCK))
-            .into_par_iter()
-            .fold(empty, |mut acc, b| {
-                let lo = b * BLOCK;
-                let hi = (lo + BLOCK).min(rows);
-                // One block per (domain, held-out) pair keeps the f64 products in big GEMMs.
-                for (dom, trainer) in acc.iter_mut().enumerate() {
-                    for held in [false, true] {
-                        let idx: Vec<usize> = (lo..hi)
-                            .filter(|&i| {
-                                partition.assignment[i] == dom
-                                    && (unit_hash(samples[i].image, p.seed, 0x4E1D) < p.holdout_fraction)
-                                        == held
-                            })
-                            .collect();
-                        if idx.is_empty() {
-                            continue;
-                        }
-                        let x: Vec<f32> = idx
-                            .iter()
-                            .flat_map(|&i| data.z[i * m..(i + 1) * m].iter().copied())
-                            .collect();
-                        let y: Vec<f32> = idx
-                            .iter()
-                            .flat_map(|&i| data.dx[i * n..(i + 1) * n].iter().copied())
-                            .collect();
-                        trainer.add_rows(&x, &y, idx.len(), held);
-                    }
-                }
-                acc
-            })
-            .reduce(empty, |mut a, b| {
-                for (x, y) in a.iter_mut().zip(&b) {
-                    x.merge(y);
-                }
-                a
-            });
+        let (rows, m, n) = (self.samples.len(), data.features, data.target_dim);
+        let trainers = ridge_blocks(
+            &self.spec.ridge,
+            data.regression(),
+            &self.images,
+            &self.all_rows,
+            domains,
+            |i| partition.assignment[i],
+            HeldOut {
+                fraction: p.holdout_fraction,
+                seed: p.seed,
+                salt: 0x4E1D,
+            },
+        );
         let mut global = RidgeTrainer::new(&self.spec.ridge, m, n);
         for t in &trainers {
             global.merge(t);
@@ -479,7 +437,7 @@ impl CascadeTrainer {
         }
         lambdas.push(global_fit.lambda);
         let stage = CascadeStage {
-            projection,
+            projection: None,
             rule: partition.rule,
             global: global_fit.map,
             domains: if domains > 1 { maps } else { vec![None] },
@@ -488,9 +446,7 @@ impl CascadeTrainer {
             let same = (0..rows)
                 .into_par_iter()
                 .map_init(Vec::new, |est, i| {
-                    usize::from(
-                        stage.domain_reduced(&data.z[i * m..(i + 1) * m], est) == partition.assignment[i],
-                    )
+                    usize::from(stage.domain_reduced(data.z_row(i), est) == partition.assignment[i])
                 })
                 .sum::<usize>();
             Some(same as f64 / rows as f64)
@@ -534,53 +490,6 @@ fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample
     }
     let k = firsts.len().max(1) as f64;
     Ok(sum.iter().map(|v| (v / k) as f32).collect())
-}
-
-/// Features at the current shapes, reduced, with the canonical-frame increments to the truth.
-fn stage_data<F: ShapeFeatures>(
-    features: &F,
-    samples: &[TrainingSample],
-    shapes: &[Shape],
-    phi_star: &[f32],
-    projection: Option<&Projection>,
-    n: usize,
-    stage: usize,
-) -> Result<StageData> {
-    let d = features.dim();
-    let m = projection.map_or(d, |p| p.rows);
-    let rows = samples.len();
-    let mut z = vec![0.0f32; rows * m];
-    let mut dx = vec![0.0f32; rows * n];
-    let mut to_canonical = vec![Similarity2::identity(); rows];
-    let bar = crate::progress::bar(rows as u64, &format!("stage {} features", stage + 1));
-    z.par_chunks_mut(m)
-        .zip(dx.par_chunks_mut(n))
-        .zip(to_canonical.par_iter_mut())
-        .enumerate()
-        .try_for_each_init(
-            || vec![0.0f32; d],
-            |buf, (i, ((zr, dr), t))| -> Result<()> {
-                *t = features.extract(samples[i].image, &shapes[i], buf)?;
-                buf.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
-                match projection {
-                    Some(p) => p.apply(buf, zr),
-                    None => zr.copy_from_slice(buf),
-                }
-                for ((o, c), g) in dr
-                    .chunks_exact_mut(2)
-                    .zip(shapes[i].points())
-                    .zip(samples[i].truth.points())
-                {
-                    let v = t.apply_linear([g[0] - c[0], g[1] - c[1]]);
-                    o[0] = v[0];
-                    o[1] = v[1];
-                }
-                bar.inc(1);
-                Ok(())
-            },
-        )?;
-    bar.finish_and_clear();
-    Ok(StageData { z, dx, to_canonical })
 }
 
 #[cfg(test)]
@@ -715,11 +624,5 @@ mod tests {
         // With every domain on the global map the stage is plain SDM.
         assert_eq!(a.stages[0].global, b.stages[0].global);
         assert_eq!(ra.stages[0].nme, rb.stages[0].nme);
-    }
-
-    #[test]
-    fn holdout_hash_is_uniform_enough() {
-        let share = (0..10_000).filter(|&i| unit_hash(i, 7, 1) < 0.2).count();
-        assert!((1800..2200).contains(&share), "{share}");
     }
 }

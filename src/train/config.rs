@@ -3,9 +3,9 @@
 //! Every table denies unknown keys; a bad key or value is reported with the file and the key
 //! before any image is read.
 
+use crate::features::FaceCrop;
 use crate::features::HogParams;
 use crate::io::{Dataset, DatasetOptions};
-use crate::model::cascade::FaceCrop;
 use crate::train::cascade::{CascadeParams, CascadeSpec};
 use crate::train::cca::CcaParams;
 use crate::train::partition::{PartitionKind, PartitionParams};

@@ -1,8 +1,8 @@
 //! Training faces in the model's normalised crop, and the HOG feature function over them.
 
+use crate::features::{transform_box, FaceCrop};
 use crate::features::{PreparedImage, ShapeIndexedHog};
 use crate::io::Sample;
-use crate::model::cascade::{transform_box, FaceCrop};
 use crate::scheme::LandmarkScheme;
 use crate::shape::{BBox, Shape, Similarity2};
 use crate::train::cascade::ShapeFeatures;

@@ -3,8 +3,10 @@
 //!
 //! * [`ridge`]: streamed normal equations (f64), Cholesky solve, penalty relative to the mean
 //!   feature variance, chosen on held-out images when `auto`.
-//! * [`cascade`]: the loop written once (features -> partition -> per-domain ridge -> update);
-//!   SDM, GSDM-PCA and GSDM-SC differ only in the [`partition::PartitionKind`].
+//! * [`descent`]: the stage loop written once (basis -> features -> targets and domains ->
+//!   per-domain ridge -> update) and the one ridge-block accumulation; [`cascade`] (SDM,
+//!   GSDM-PCA, GSDM-SC, which differ only in the [`partition::PartitionKind`]) and [`scdm`] are
+//!   its variants.
 //! * [`partition`]: the descent domain rules. GSDM-SC partitions by the sign of the *first*
 //!   canonical component of the standardised feature residual (thesis Sec. 3.1.2: two domains
 //!   suffice), after the similarity part of `dx` is projected out, so the top pair follows the
@@ -17,6 +19,7 @@ pub mod cascade;
 pub mod cca;
 pub mod config;
 pub mod data;
+pub mod descent;
 pub mod partition;
 pub mod pca;
 pub mod perturb;

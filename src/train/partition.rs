@@ -14,7 +14,7 @@
 //! perturbation's translation or scale, whose correlation with features is nearly tied with the
 //! pose's, rather than the non-rigid (yaw) deformation.
 
-use crate::model::cascade::DomainRule;
+use crate::model::domain::DomainRule;
 use crate::shape::Shape;
 use crate::train::cca::{standardise, Cca, CcaParams};
 use crate::train::pca::Pca;

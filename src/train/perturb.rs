@@ -7,7 +7,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-pub use crate::model::cascade::{box_frame, initial_shape};
+pub use crate::features::{box_frame, initial_shape};
 
 /// The mean of the training shapes expressed in their boxes' frames.
 pub fn mean_shape_in_box(shapes: &[(&Shape, BBox)]) -> Result<Shape> {

@@ -1,8 +1,10 @@
 //! From cropped training faces to a `CascadeModel`: the mean shape, the perturbed initial
 //! shapes, the HOG feature function and the cascade trainer put together.
 
+use crate::features::FaceCrop;
 use crate::features::{HogParams, ShapeIndexedHog};
-use crate::model::cascade::{CascadeModel, FaceCrop};
+pub use crate::metrics::normalising_distance;
+use crate::model::cascade::CascadeModel;
 use crate::scheme::LandmarkScheme;
 use crate::shape::Shape;
 use crate::train::cascade::{CascadeSpec, CascadeTrainer, TrainingReport, TrainingSample};
@@ -10,18 +12,6 @@ use crate::train::data::{CropFace, HogFeatures};
 use crate::train::partition::PartitionKind;
 use crate::train::perturb::{mean_shape_in_box, PerturbParams};
 use crate::Result;
-
-/// Inter-pupil distance when the scheme has pupils, else the box diagonal.
-pub fn normalising_distance(scheme: &LandmarkScheme, shape: &Shape) -> f32 {
-    if scheme.has_pupils() {
-        let (l, r) = (shape.mean_of(&scheme.left_eye), shape.mean_of(&scheme.right_eye));
-        let d = (l[0] - r[0]).hypot(l[1] - r[1]);
-        if d > 0.0 {
-            return d;
-        }
-    }
-    shape.bbox().diagonal().max(1e-3)
-}
 
 /// Everything needed besides the faces.
 #[derive(Clone, Debug)]

@@ -4,7 +4,7 @@
 //! (f64), so memory is independent of the sample count. The penalty is relative to the mean
 //! feature variance, `lambda * mean(diag(Cov x)) * n`, so one value suits features of any scale.
 
-use crate::model::cascade::LinearMap;
+use crate::model::linear::LinearMap;
 use crate::{Error, Result};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par, Side};

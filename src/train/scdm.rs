@@ -9,20 +9,22 @@
 //! `s(P*)` is the annotation exactly.
 
 use crate::face3d::Pose;
+use crate::features::FaceCrop;
 use crate::features::{HogParams, ShapeIndexedHog};
 use crate::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
-use crate::model::cascade::{FaceCrop, LinearMap, Projection};
+use crate::metrics::{normalised_error, normalising_distance};
+use crate::model::linear::{LinearMap, Projection};
 use crate::model::scdm::{
     rotation_vector, yaw_domain, Block, FaceParams, ScdmGeometry, ScdmModel, ScdmStage,
 };
 use crate::scheme::LandmarkScheme;
 use crate::shape::{Shape, Similarity2};
-use crate::train::cascade::{
-    check_sampling, normalised_error, residual_basis, unit_hash, BasisSubset, ErrorStats,
+use crate::train::cascade::{check_sampling, ErrorStats};
+use crate::train::data::{CropFace, HogFeatures};
+use crate::train::descent::{
+    ridge_blocks, train_stages, BasisSubset, DescentVariant, HeldOut, Regression, StepData,
 };
-use crate::train::data::CropFace;
-use crate::train::pipeline::normalising_distance;
-use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
+use crate::train::ridge::{RidgeParams, RidgeSpec};
 use crate::{Error, Result};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SymmetricEigen, Vector3};
 use rand::{Rng, SeedableRng};
@@ -249,9 +251,6 @@ impl VisibleMetric {
     }
 }
 
-/// Rows per ridge accumulation block (keeps the f64 products in large GEMMs).
-const BLOCK: usize = 256;
-
 impl ScdmTrainer {
     pub fn new(spec: ScdmSpec) -> Self {
         ScdmTrainer { spec }
@@ -288,7 +287,7 @@ impl ScdmTrainer {
         let d = hog.dim();
         // Φ̄*: the mean feature at the annotations, which `s(P*)` reproduces.
         let phi_star = mean_feature(&hog, faces)?;
-        let norms: Vec<f32> = faces
+        let norms: Vec<f64> = faces
             .iter()
             .map(|f| normalising_distance(scheme, &f.truth))
             .collect();
@@ -297,12 +296,12 @@ impl ScdmTrainer {
         let owner: Vec<usize> = (0..faces.len())
             .flat_map(|i| std::iter::repeat_n(i, p.perturbations))
             .collect();
-        let mut params: Vec<FaceParams> = owner
+        let params: Vec<FaceParams> = owner
             .par_iter()
             .enumerate()
             .map(|(k, &i)| perturbed_start(&mean, &faces[i], k % p.perturbations, i, p))
             .collect();
-        let mut positions: Vec<Vec<[f32; 3]>> = vec![mean_positions.clone(); params.len()];
+        let positions: Vec<Vec<[f32; 3]>> = vec![mean_positions.clone(); params.len()];
         let metrics: Vec<Option<VisibleMetric>> = Block::ALL
             .iter()
             .map(|&b| {
@@ -311,16 +310,22 @@ impl ScdmTrainer {
                     .transpose()
             })
             .collect::<Result<_>>()?;
-        let nme_of = |params: &[FaceParams], positions: &[Vec<[f32; 3]>]| -> f64 {
-            let errs: Vec<f64> = params
-                .par_iter()
-                .zip(positions.par_iter())
-                .zip(owner.par_iter())
-                .map(|((q, pos), &i)| normalised_error(&g.shape(q, pos), &faces[i].truth, norms[i]))
-                .collect();
-            ErrorStats::of(&errs).mean
+        let mut variant = CoordinateSteps {
+            trainer: self,
+            g,
+            faces,
+            targets,
+            norms,
+            owner,
+            params,
+            positions,
+            metrics,
+            domain: vec![],
+            domain_sizes: vec![],
+            stages: vec![],
+            steps: vec![],
         };
-        let initial_nme = nme_of(&params, &positions);
+        let initial_nme = variant.nme();
         if p.verbose {
             eprintln!(
                 "SCDM: {} faces x {} starts, {} HOG dims, initial NME {:.4}",
@@ -330,116 +335,9 @@ impl ScdmTrainer {
                 initial_nme
             );
         }
-        let mut stages = vec![];
-        let mut steps = vec![];
-        for k in 0..p.stages {
-            let mut projection: Option<Projection> = None;
-            // Descent domains from the yaw the parameters entering the stage carry; the first
-            // stage starts everyone at the mean, so it has one.
-            let n_dom = if p.yaw_domains && k > 0 { 2 } else { 1 };
-            let domain: Vec<usize> = params.par_iter().map(|q| yaw_domain(n_dom, q)).collect();
-            let mut domain_sizes = vec![0usize; n_dom];
-            domain.iter().for_each(|&d| domain_sizes[d] += 1);
-            let mut maps: Vec<Vec<LinearMap>> = vec![vec![]; n_dom];
-            for (bi, b) in Block::ALL.into_iter().enumerate() {
-                let ts = Instant::now();
-                let shapes: Vec<Shape> = params
-                    .par_iter()
-                    .zip(positions.par_iter())
-                    .map(|(q, pos)| g.shape(q, pos))
-                    .collect();
-                if projection.is_none() {
-                    projection = Some(feature_basis(&hog, faces, &owner, &shapes, &phi_star, p, k)?);
-                }
-                let basis = projection.as_ref().expect("set above");
-                let m = basis.rows;
-                let (z, frames) = reduced_features(&hog, faces, &owner, &shapes, &phi_star, basis, k, b)?;
-                let n = params[0].block_len(b);
-                let mut y = vec![0.0f32; params.len() * n];
-                y.par_chunks_mut(n)
-                    .zip(params.par_iter())
-                    .zip(owner.par_iter().zip(frames.par_iter()))
-                    .for_each(|((row, q), (&i, t))| {
-                        let mut delta = q.difference(&targets[i], b);
-                        b.to_canonical(&mut delta, t);
-                        row.copy_from_slice(&delta);
-                    });
-                if let Some(metric) = &metrics[bi] {
-                    metric.whiten(&mut y, n);
-                }
-                let mut fits = vec![];
-                for (d, &size) in domain_sizes.iter().enumerate() {
-                    // A domain too small for its own map shares the stage's global one.
-                    let rows: Vec<usize> = if size >= p.min_domain_samples {
-                        (0..params.len()).filter(|&r| domain[r] == d).collect()
-                    } else {
-                        (0..params.len()).collect()
-                    };
-                    let (map, lambda) = self.ridge(&z, &y, &owner, &rows, m, n)?;
-                    let map = match &metrics[bi] {
-                        Some(metric) => metric.unwhiten(map)?,
-                        None => map,
-                    };
-                    fits.push((map, lambda));
-                }
-                // Move every sample with the learned map, exactly as at detection time.
-                params
-                    .par_iter_mut()
-                    .zip(positions.par_iter_mut())
-                    .enumerate()
-                    .for_each(|(r, (q, pos))| {
-                        let mut delta = vec![0.0f32; n];
-                        fits[domain[r]].0.apply(&z[r * m..(r + 1) * m], &mut delta);
-                        b.from_canonical(&mut delta, &frames[r]);
-                        q.apply(b, &delta);
-                        if matches!(b, Block::Expression | Block::Identity) {
-                            *pos = g.positions(&g.person(&q.identity), &q.expression);
-                        }
-                    });
-                let residual_rms = {
-                    let sse: f64 = params
-                        .par_iter()
-                        .zip(owner.par_iter())
-                        .map(|(q, &i)| {
-                            q.difference(&targets[i], b)
-                                .iter()
-                                .map(|v| (*v as f64).powi(2))
-                                .sum::<f64>()
-                        })
-                        .sum();
-                    (sse / (params.len() * n) as f64).sqrt()
-                };
-                let step = StepReport {
-                    stage: k + 1,
-                    block: b.name(),
-                    nme: nme_of(&params, &positions),
-                    residual_rms,
-                    lambda: fits[0].1,
-                    domain_sizes: domain_sizes.clone(),
-                    seconds: ts.elapsed().as_secs_f64(),
-                };
-                if p.verbose {
-                    eprintln!(
-                        "stage {} {:>12}: NME {:.4}; residual RMS {:.4}; lambda {:.3e}; domains {:?}; {:.1} s",
-                        step.stage,
-                        step.block,
-                        step.nme,
-                        step.residual_rms,
-                        step.lambda,
-                        step.domain_sizes,
-                        step.seconds
-                    );
-                }
-                steps.push(step);
-                for (d, (map, _)) in fits.into_iter().enumerate() {
-                    maps[d].push(map);
-                }
-            }
-            stages.push(ScdmStage {
-                projection: projection.expect("every stage fits a basis"),
-                domains: maps,
-            });
-        }
+        let features = HogFeatures { hog: &hog, faces };
+        train_stages(&mut variant, &features, &phi_star, p.stages)?;
+        let CoordinateSteps { stages, steps, .. } = variant;
         let report = ScdmReport {
             initial_nme,
             steps,
@@ -458,50 +356,224 @@ impl ScdmTrainer {
         Ok((model, report))
     }
 
-    /// One block's ridge map; the penalty is chosen on held-out images when `auto`.
-    fn ridge(
-        &self,
-        z: &[f32],
-        y: &[f32],
-        owner: &[usize],
-        chosen: &[usize],
-        m: usize,
-        n: usize,
-    ) -> Result<(LinearMap, f64)> {
+    /// One block's ridge map over the samples `chosen`; the penalty is chosen on held-out images
+    /// when `auto`.
+    fn ridge(&self, data: Regression<'_>, owner: &[usize], chosen: &[usize]) -> Result<(LinearMap, f64)> {
         let p = &self.spec.params;
-        let rows = chosen.len();
-        let empty = || RidgeTrainer::new(&self.spec.ridge, m, n);
-        let trainer = (0..rows.div_ceil(BLOCK))
-            .into_par_iter()
-            .fold(empty, |mut acc, blk| {
-                let (lo, hi) = (blk * BLOCK, ((blk + 1) * BLOCK).min(rows));
-                for held in [false, true] {
-                    let idx: Vec<usize> = chosen[lo..hi]
-                        .iter()
-                        .copied()
-                        .filter(|&r| (unit_hash(owner[r], p.seed, 0x5CD) < p.holdout_fraction) == held)
-                        .collect();
-                    if idx.is_empty() {
-                        continue;
-                    }
-                    let x: Vec<f32> = idx
-                        .iter()
-                        .flat_map(|&r| z[r * m..(r + 1) * m].iter().copied())
-                        .collect();
-                    let t: Vec<f32> = idx
-                        .iter()
-                        .flat_map(|&r| y[r * n..(r + 1) * n].iter().copied())
-                        .collect();
-                    acc.add_rows(&x, &t, idx.len(), held);
-                }
-                acc
-            })
-            .reduce(empty, |mut a, b| {
-                a.merge(&b);
-                a
-            });
-        let fit = trainer.fit()?;
+        let held_out = HeldOut {
+            fraction: p.holdout_fraction,
+            seed: p.seed,
+            salt: 0x5CD,
+        };
+        let trainers = ridge_blocks(&self.spec.ridge, data, owner, chosen, 1, |_| 0, held_out);
+        let fit = trainers[0].fit()?;
         Ok((fit.map, fit.lambda))
+    }
+}
+
+/// The SCDM variant of the stage loop: every sample is a parameter set `P`, each stage takes
+/// four coordinate steps (Eq. 3.23) whose targets are the block's residual `P* - P` in the
+/// mean-shape frame (Eq. 3.24), and the descent domains are the signs of the yaw `P` carries
+/// into the stage.
+struct CoordinateSteps<'a> {
+    trainer: &'a ScdmTrainer,
+    g: &'a ScdmGeometry,
+    faces: &'a [CropFace],
+    targets: &'a [FaceParams],
+    norms: Vec<f64>,
+    /// The face of every sample.
+    owner: Vec<usize>,
+    params: Vec<FaceParams>,
+    /// The landmark-vertex positions of every sample's identity and expression.
+    positions: Vec<Vec<[f32; 3]>>,
+    /// The landmark metric each block's targets are whitened by, if any.
+    metrics: Vec<Option<VisibleMetric>>,
+    /// The current stage's domain of every sample, and the domain sizes.
+    domain: Vec<usize>,
+    domain_sizes: Vec<usize>,
+    stages: Vec<ScdmStage>,
+    steps: Vec<StepReport>,
+}
+
+impl CoordinateSteps<'_> {
+    fn nme(&self) -> f64 {
+        let (g, faces) = (self.g, self.faces);
+        let errs: Vec<f64> = self
+            .params
+            .par_iter()
+            .zip(self.positions.par_iter())
+            .zip(self.owner.par_iter())
+            .map(|((q, pos), &i)| normalised_error(&g.shape(q, pos), &faces[i].truth, self.norms[i]))
+            .collect();
+        ErrorStats::of(&errs).mean
+    }
+}
+
+/// One SCDM coordinate step: its map and penalty per domain, and its report.
+struct CoordinateStep {
+    fits: Vec<(LinearMap, f64)>,
+    report: Option<StepReport>,
+}
+
+impl DescentVariant for CoordinateSteps<'_> {
+    type Step = CoordinateStep;
+
+    fn steps(&self) -> usize {
+        Block::ALL.len()
+    }
+
+    fn images(&self) -> &[usize] {
+        &self.owner
+    }
+
+    fn shapes(&self) -> Vec<Shape> {
+        self.params
+            .par_iter()
+            .zip(self.positions.par_iter())
+            .map(|(q, pos)| self.g.shape(q, pos))
+            .collect()
+    }
+
+    fn basis_plan(&self, stage: usize) -> Option<(BasisSubset, usize)> {
+        let p = &self.trainer.spec.params;
+        Some((
+            BasisSubset {
+                samples: p.pca_samples,
+                seed: p.seed,
+                salt: 0xBA515 + stage as u64,
+            },
+            p.feature_components,
+        ))
+    }
+
+    fn label(&self, stage: usize, step: usize) -> String {
+        format!("stage {} {} features", stage + 1, Block::ALL[step].name())
+    }
+
+    fn targets(&self, step: usize, _shapes: &[Shape], frames: &[Similarity2]) -> (Vec<f32>, usize) {
+        let b = Block::ALL[step];
+        let n = self.params[0].block_len(b);
+        let mut y = vec![0.0f32; self.params.len() * n];
+        y.par_chunks_mut(n)
+            .zip(self.params.par_iter())
+            .zip(self.owner.par_iter().zip(frames.par_iter()))
+            .for_each(|((row, q), (&i, t))| {
+                let mut delta = q.difference(&self.targets[i], b);
+                b.to_canonical(&mut delta, t);
+                row.copy_from_slice(&delta);
+            });
+        if let Some(metric) = &self.metrics[step] {
+            metric.whiten(&mut y, n);
+        }
+        (y, n)
+    }
+
+    fn fit_step(&mut self, stage: usize, step: usize, data: &StepData) -> Result<CoordinateStep> {
+        let p = &self.trainer.spec.params;
+        if step == 0 {
+            // Descent domains from the yaw the parameters entering the stage carry; the first
+            // stage starts everyone at the mean, so it has one.
+            let n_dom = if p.yaw_domains && stage > 0 { 2 } else { 1 };
+            self.domain = self.params.par_iter().map(|q| yaw_domain(n_dom, q)).collect();
+            self.domain_sizes = vec![0usize; n_dom];
+            self.domain.iter().for_each(|&d| self.domain_sizes[d] += 1);
+        }
+        let mut fits = vec![];
+        for (d, &size) in self.domain_sizes.iter().enumerate() {
+            // A domain too small for its own map shares the stage's global one.
+            let rows: Vec<usize> = if size >= p.min_domain_samples {
+                (0..self.params.len()).filter(|&r| self.domain[r] == d).collect()
+            } else {
+                (0..self.params.len()).collect()
+            };
+            let (map, lambda) = self.trainer.ridge(data.regression(), &self.owner, &rows)?;
+            let map = match &self.metrics[step] {
+                Some(metric) => metric.unwhiten(map)?,
+                None => map,
+            };
+            fits.push((map, lambda));
+        }
+        Ok(CoordinateStep { fits, report: None })
+    }
+
+    /// Moves every sample with the learned map, exactly as at detection time.
+    fn update(&mut self, step: usize, data: &StepData, fit: &CoordinateStep) {
+        let b = Block::ALL[step];
+        let (g, m) = (self.g, data.features);
+        let n = self.params[0].block_len(b);
+        let domain = &self.domain;
+        self.params
+            .par_iter_mut()
+            .zip(self.positions.par_iter_mut())
+            .enumerate()
+            .for_each(|(r, (q, pos))| {
+                let mut delta = vec![0.0f32; n];
+                fit.fits[domain[r]]
+                    .0
+                    .apply(&data.z[r * m..(r + 1) * m], &mut delta);
+                b.from_canonical(&mut delta, &data.to_canonical[r]);
+                q.apply(b, &delta);
+                if matches!(b, Block::Expression | Block::Identity) {
+                    *pos = g.positions(&g.person(&q.identity), &q.expression);
+                }
+            });
+    }
+
+    fn report(&mut self, stage: usize, step: usize, fit: &mut CoordinateStep, seconds: f64) {
+        let b = Block::ALL[step];
+        let n = self.params[0].block_len(b);
+        let residual_rms = {
+            let sse: f64 = self
+                .params
+                .par_iter()
+                .zip(self.owner.par_iter())
+                .map(|(q, &i)| {
+                    q.difference(&self.targets[i], b)
+                        .iter()
+                        .map(|v| (*v as f64).powi(2))
+                        .sum::<f64>()
+                })
+                .sum();
+            (sse / (self.params.len() * n) as f64).sqrt()
+        };
+        let report = StepReport {
+            stage: stage + 1,
+            block: b.name(),
+            nme: self.nme(),
+            residual_rms,
+            lambda: fit.fits[0].1,
+            domain_sizes: self.domain_sizes.clone(),
+            seconds,
+        };
+        if self.trainer.spec.params.verbose {
+            eprintln!(
+                "stage {} {:>12}: NME {:.4}; residual RMS {:.4}; lambda {:.3e}; domains {:?}; {:.1} s",
+                report.stage,
+                report.block,
+                report.nme,
+                report.residual_rms,
+                report.lambda,
+                report.domain_sizes,
+                report.seconds
+            );
+        }
+        fit.report = Some(report);
+    }
+
+    fn finish_stage(&mut self, projection: Option<Projection>, steps: Vec<CoordinateStep>) -> Result<()> {
+        let mut maps: Vec<Vec<LinearMap>> = vec![vec![]; self.domain_sizes.len()];
+        for step in steps {
+            self.steps.extend(step.report);
+            for (d, (map, _)) in step.fits.into_iter().enumerate() {
+                maps[d].push(map);
+            }
+        }
+        self.stages.push(ScdmStage {
+            projection: projection
+                .ok_or_else(|| Error::numerical("SCDM training", "every stage fits a feature basis"))?,
+            domains: maps,
+        });
+        Ok(())
     }
 }
 
@@ -526,65 +598,6 @@ fn mean_feature(hog: &ShapeIndexedHog, faces: &[CropFace]) -> Result<Vec<f32>> {
             },
         )?;
     Ok(sum.iter().map(|v| (v / faces.len() as f64) as f32).collect())
-}
-
-/// The stage's PCA basis of `Φ̄* - Φ` at the shapes entering its pose step, on a seeded subset.
-fn feature_basis(
-    hog: &ShapeIndexedHog,
-    faces: &[CropFace],
-    owner: &[usize],
-    shapes: &[Shape],
-    phi_star: &[f32],
-    p: &ScdmParams,
-    stage: usize,
-) -> Result<Projection> {
-    residual_basis(
-        owner.len(),
-        BasisSubset {
-            samples: p.pca_samples,
-            seed: p.seed,
-            salt: 0xBA515 + stage as u64,
-        },
-        p.feature_components,
-        phi_star,
-        |r, row| hog.extract(&faces[owner[r]].image, &shapes[r], row).map(|_| ()),
-    )
-}
-
-/// `z = B (Φ̄* - Φ)` for every sample, and the image -> mean-shape similarity of each.
-#[allow(clippy::too_many_arguments)]
-fn reduced_features(
-    hog: &ShapeIndexedHog,
-    faces: &[CropFace],
-    owner: &[usize],
-    shapes: &[Shape],
-    phi_star: &[f32],
-    basis: &Projection,
-    stage: usize,
-    block: Block,
-) -> Result<(Vec<f32>, Vec<Similarity2>)> {
-    let (d, m) = (hog.dim(), basis.rows);
-    let mut z = vec![0.0f32; owner.len() * m];
-    let mut frames = vec![Similarity2::identity(); owner.len()];
-    let bar = crate::progress::bar(
-        owner.len() as u64,
-        &format!("stage {} {} features", stage + 1, block.name()),
-    );
-    z.par_chunks_mut(m)
-        .zip(frames.par_iter_mut())
-        .enumerate()
-        .try_for_each_init(
-            || vec![0.0f32; d],
-            |buf, (r, (zr, t))| -> Result<()> {
-                *t = hog.extract(&faces[owner[r]].image, &shapes[r], buf)?;
-                buf.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
-                basis.apply(buf, zr);
-                bar.inc(1);
-                Ok(())
-            },
-        )?;
-    bar.finish_and_clear();
-    Ok((z, frames))
 }
 
 /// Initial parameters number `k` of face `image`: the mean, shifted, scaled and rolled about
@@ -834,10 +847,14 @@ mod tests {
         .unwrap();
         let trainer = ScdmTrainer::new(spec);
         let owner: Vec<usize> = (0..rows).collect();
-        let (plain, _) = trainer.ridge(&z, &y, &owner, &owner, m, n).unwrap();
+        let (plain, _) = trainer
+            .ridge(Regression { z: &z, m, y: &y, n }, &owner, &owner)
+            .unwrap();
         let mut yw = y.clone();
         metric.whiten(&mut yw, n);
-        let (white, _) = trainer.ridge(&z, &yw, &owner, &owner, m, n).unwrap();
+        let (white, _) = trainer
+            .ridge(Regression { z: &z, m, y: &yw, n }, &owner, &owner)
+            .unwrap();
         let back = metric.unwhiten(white).unwrap();
         for (p, q) in plain.w.iter().chain(&plain.b).zip(back.w.iter().chain(&back.b)) {
             assert!((p - q).abs() < 1e-4, "{p} vs {q}");

@@ -12,7 +12,7 @@
 use anyhow::{Context, Result};
 use facecap::eval::table::{Cell, Table};
 use facecap::io::{DatasetOptions, Sample};
-use facecap::model::cascade::DomainRule;
+use facecap::model::domain::DomainRule;
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::LandmarkScheme;
 use rayon::prelude::*;

@@ -1,7 +1,8 @@
 //! `facetrain sdm|gsdm --config FILE`: read and check the config, crop the faces, train, save.
 
 use anyhow::{Context, Result};
-use facecap::model::cascade::{write_model, FaceCrop};
+use facecap::features::FaceCrop;
+use facecap::model::cascade::write_model;
 use facecap::train::config::{ResolvedConfig, TrainConfig};
 use facecap::train::data::crop_faces;
 use facecap::train::partition::PartitionKind;
