@@ -29,7 +29,7 @@ fn shipped_configs_parse_and_resolve_once_the_dataset_exists() {
         } else {
             "sign-correlation"
         };
-        assert_eq!(cfg.partition, want, "{name}");
+        assert_eq!(cfg.partition.name(), want, "{name}");
         cfg.dataset.path = dir.path().to_path_buf();
         let resolved = cfg.resolve(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!(resolved.to_toml().contains("[perturbations]"));

@@ -12,6 +12,10 @@
 //! - subsets: the dataset's tags (`full`, `common`, `challenging` first), plus `all` when no
 //!   tag covers every image.
 //!
+//! Entry points: [`job::run_job`] (a dataset, prediction folders and model files -> a report
+//! folder; `faceeval ced` and `faceeval report`), [`mesh::evaluate_meshes`] (the Table 3.3
+//! analogue; `faceeval mesh`).
+//!
 //! Pipeline: [`MethodPredictions`] (from [`load_prediction_folder`] or a model run) ->
 //! [`evaluate`] -> [`Evaluation`] -> [`table`] / [`plot`] / [`report::write_report`].
 //! A report folder holds `summary.md`, `overview.{md,csv,json}` (method x subset mean NME %),
@@ -20,12 +24,15 @@
 
 pub mod benchmark;
 pub mod ced;
+pub mod job;
+pub mod mesh;
 pub mod metrics;
 pub mod plot;
 pub mod predictions;
 pub mod report;
 pub mod stats;
 pub mod table;
+pub mod yaw;
 
 pub use benchmark::{evaluate, EvalOptions, EvalSpec, Evaluation, MethodEval, MethodPredictions, Subset};
 pub use ced::Ced;

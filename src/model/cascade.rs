@@ -8,7 +8,7 @@
 //! the inverse of the similarity the feature extractor returned.
 
 use crate::features::{FaceCrop, HogParams};
-use crate::model::domain::DomainRule;
+use crate::model::domain::{DomainRule, PartitionKind};
 use crate::model::file::{ModelFile, ModelFileWriter};
 use crate::model::linear::{LinearMap, Projection};
 use crate::scheme::LandmarkScheme;
@@ -173,8 +173,7 @@ pub struct CascadeLayout {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StageLayout {
-    /// "none", "pca" or "sign-correlation".
-    pub rule: String,
+    pub rule: PartitionKind,
     pub components: usize,
     pub projected: bool,
     /// Which domains have their own map.
@@ -263,7 +262,7 @@ impl CascadeModel {
                 }
             };
             stages.push(StageLayout {
-                rule: st.rule.kind().into(),
+                rule: st.rule.kind(),
                 components,
                 projected: st.projection.is_some(),
                 domains: st.domains.iter().map(|m| m.is_some()).collect(),
@@ -299,8 +298,8 @@ impl CascadeModel {
             }
             Ok(v)
         };
-        let n = 2 * layout.scheme.n_points;
-        let mean = vector("mean_in_box", Some(n))?;
+        let coords = 2 * layout.scheme.n_points;
+        let mean = vector("mean_in_box", Some(coords))?;
         let phi_star = vector("phi_star", None)?;
         let d = phi_star.len();
         let mut stages = vec![];
@@ -320,11 +319,12 @@ impl CascadeModel {
             } else {
                 None
             };
-            let m = projection.as_ref().map_or(d, |p| p.rows);
+            // The dimension the rule and the maps act on.
+            let reduced = projection.as_ref().map_or(d, |p| p.rows);
             let mut map = |name: String| -> Result<LinearMap> {
-                let w = vector(&format!("{name}.w"), Some(n * m))?;
-                let b = vector(&format!("{name}.b"), Some(n))?;
-                LinearMap::new(m, n, w, b)
+                let w = vector(&format!("{name}.w"), Some(coords * reduced))?;
+                let b = vector(&format!("{name}.b"), Some(coords))?;
+                LinearMap::new(reduced, coords, w, b)
             };
             let global = map(format!("{pre}.global"))?;
             let mut domains = vec![];
@@ -335,30 +335,23 @@ impl CascadeModel {
                     None
                 });
             }
-            let rule = match sl.rule.as_str() {
-                "none" => DomainRule::Single,
-                "sign-correlation" => {
+            let rule = match sl.rule {
+                PartitionKind::None => DomainRule::Single,
+                PartitionKind::SignCorrelation => {
                     let r = sl.components;
                     DomainRule::SignCorrelation {
-                        mean: vector(&format!("{pre}.sc.mean"), Some(m))?,
-                        inv_std: vector(&format!("{pre}.sc.inv_std"), Some(m))?,
-                        p: vector(&format!("{pre}.sc.p"), Some(r * m))?,
+                        mean: vector(&format!("{pre}.sc.mean"), Some(reduced))?,
+                        inv_std: vector(&format!("{pre}.sc.inv_std"), Some(reduced))?,
+                        p: vector(&format!("{pre}.sc.p"), Some(r * reduced))?,
                         r,
                     }
                 }
-                "pca" => DomainRule::Pca {
-                    shape_mean: vector(&format!("{pre}.pca.shape_mean"), Some(n))?,
-                    shape_pcs: vector(&format!("{pre}.pca.shape_pcs"), Some(2 * n))?,
-                    feature_mean: vector(&format!("{pre}.pca.feature_mean"), Some(m))?,
-                    feature_pc: vector(&format!("{pre}.pca.feature_pc"), Some(m))?,
+                PartitionKind::Pca => DomainRule::Pca {
+                    shape_mean: vector(&format!("{pre}.pca.shape_mean"), Some(coords))?,
+                    shape_pcs: vector(&format!("{pre}.pca.shape_pcs"), Some(2 * coords))?,
+                    feature_mean: vector(&format!("{pre}.pca.feature_mean"), Some(reduced))?,
+                    feature_pc: vector(&format!("{pre}.pca.feature_pc"), Some(reduced))?,
                 },
-                other => {
-                    return Err(Error::invalid(
-                        "stage rule",
-                        other,
-                        "expected none, pca or sign-correlation",
-                    ));
-                }
             };
             if domains.len() != rule.domain_count() {
                 return Err(Error::Dimension {
@@ -411,7 +404,11 @@ pub fn write_model(model: &CascadeModel, path: &Path, full_precision: bool) -> R
 }
 
 /// The kinds of cascade model files.
-pub const CASCADE_KINDS: [&str; 3] = ["sdm", "gsdm-pca", "gsdm-sc"];
+pub const CASCADE_KINDS: [&str; 3] = [
+    PartitionKind::None.model_kind(),
+    PartitionKind::Pca.model_kind(),
+    PartitionKind::SignCorrelation.model_kind(),
+];
 
 /// Reads a model written by [`write_model`].
 pub fn read_model(path: &Path) -> Result<CascadeModel> {

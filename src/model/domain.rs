@@ -1,6 +1,58 @@
 //! The descent-domain rules a fitted (G)SDM stage applies (thesis Sec. 3.1.1): which domain's
 //! map moves a sample, decided from its features alone. `train::partition` fits them.
 
+use serde::{Deserialize, Serialize};
+
+/// The descent-domain partition of a (G)SDM: the one name a config's `partition`, a model
+/// file's stage layout and its kind all derive from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PartitionKind {
+    /// Plain SDM: one domain.
+    None,
+    /// GSDM-PCA (Xiong and De la Torre 2015).
+    Pca,
+    /// GSDM-SC (thesis Sec. 3.1.1).
+    SignCorrelation,
+}
+
+impl PartitionKind {
+    pub const ALL: [PartitionKind; 3] = [
+        PartitionKind::None,
+        PartitionKind::Pca,
+        PartitionKind::SignCorrelation,
+    ];
+
+    /// The name in configs and stage layouts (`none`, `pca`, `sign-correlation`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            PartitionKind::None => "none",
+            PartitionKind::Pca => "pca",
+            PartitionKind::SignCorrelation => "sign-correlation",
+        }
+    }
+
+    /// The kind of the model file a cascade with this partition is (`sdm`, `gsdm-pca`,
+    /// `gsdm-sc`).
+    pub const fn model_kind(self) -> &'static str {
+        match self {
+            PartitionKind::None => "sdm",
+            PartitionKind::Pca => "gsdm-pca",
+            PartitionKind::SignCorrelation => "gsdm-sc",
+        }
+    }
+
+    /// The partition of a configured name.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    /// The partition of a model file's kind.
+    pub fn of_model_kind(kind: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.model_kind() == kind)
+    }
+}
+
 /// How a stage picks the descent domain of a sample from its features.
 #[derive(Clone, Debug, PartialEq)]
 pub enum DomainRule {
@@ -36,11 +88,11 @@ impl DomainRule {
         }
     }
 
-    pub fn kind(&self) -> &'static str {
+    pub fn kind(&self) -> PartitionKind {
         match self {
-            DomainRule::Single => "none",
-            DomainRule::SignCorrelation { .. } => "sign-correlation",
-            DomainRule::Pca { .. } => "pca",
+            DomainRule::Single => PartitionKind::None,
+            DomainRule::SignCorrelation { .. } => PartitionKind::SignCorrelation,
+            DomainRule::Pca { .. } => PartitionKind::Pca,
         }
     }
 
@@ -100,6 +152,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn partition_names_round_trip_through_serde_and_model_kinds() {
+        for k in PartitionKind::ALL {
+            let json = serde_json::to_value(k).unwrap();
+            assert_eq!(json, serde_json::json!(k.name()));
+            assert_eq!(serde_json::from_value::<PartitionKind>(json).unwrap(), k);
+            assert_eq!(PartitionKind::parse(k.name()), Some(k));
+            assert_eq!(PartitionKind::of_model_kind(k.model_kind()), Some(k));
+        }
+        assert!(serde_json::from_value::<PartitionKind>(serde_json::json!("kmeans")).is_err());
+        assert_eq!(PartitionKind::parse("gsdm-sc"), None);
+        assert_eq!(PartitionKind::of_model_kind("scdm"), None);
+    }
+
+    #[test]
     fn sign_correlation_rule_sets_one_bit_per_component() {
         let rule = DomainRule::SignCorrelation {
             mean: vec![1.0, 0.0],
@@ -111,5 +177,6 @@ mod tests {
         assert_eq!(rule.domain_of(&[2.0, 1.0], &[]), 0b01);
         assert_eq!(rule.domain_of(&[0.0, -1.0], &[]), 0b10);
         assert_eq!(rule.domain_of(&[3.0, -1.0], &[]), 0b11);
+        assert_eq!(rule.kind(), PartitionKind::SignCorrelation);
     }
 }

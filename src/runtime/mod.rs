@@ -1,6 +1,15 @@
-//! Inference: fitted landmark models applied to images (the 3D fitter they share with training is `crate::fit`).
+//! Inference: fitted landmark models applied to images (the 3D fitter they share with training
+//! is `crate::fit`).
+//!
+//! * [`descent`]: the cascade at detection time, written once ([`descent::DescentModel`]).
+//! * [`detector`]: SDM / GSDM ([`detector::LandmarkDetector`]); [`scdm`]: SCDM
+//!   ([`scdm::ScdmDetector`]).
+//! * [`family`]: [`family::AnyDetector`], either family loaded by the kind its file records.
 
-pub mod any;
 pub mod descent;
 pub mod detector;
+pub mod family;
 pub mod scdm;
+
+/// The former path of [`family`], kept so callers of `runtime::any::AnyDetector` keep building.
+pub use family as any;

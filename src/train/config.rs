@@ -141,7 +141,7 @@ pub struct TrainConfig {
     pub dataset: DatasetConfig,
     /// "none" (SDM), "pca" (GSDM-PCA) or "sign-correlation" (GSDM-SC).
     #[serde(default = "default_partition")]
-    pub partition: String,
+    pub partition: PartitionKind,
     #[serde(default = "default_components")]
     pub components: usize,
     #[serde(default = "default_stages")]
@@ -174,8 +174,8 @@ pub struct TrainConfig {
     pub crop: FaceCrop,
 }
 
-fn default_partition() -> String {
-    "sign-correlation".into()
+fn default_partition() -> PartitionKind {
+    PartitionKind::SignCorrelation
 }
 fn default_components() -> usize {
     1
@@ -251,12 +251,7 @@ impl TrainConfig {
             other => cfg_err("?", other.to_string()),
         };
         self.dataset.check(source)?;
-        let kind = PartitionKind::parse(&self.partition).ok_or_else(|| {
-            cfg_err(
-                "partition",
-                format!("`{}`: expected none, pca or sign-correlation", self.partition),
-            )
-        })?;
+        let kind = self.partition;
         let lambda = match &self.lambda {
             LambdaConfig::Value(v) => Lambda::Fixed(*v),
             LambdaConfig::Word(w) if w == "auto" => Lambda::Auto,
@@ -323,11 +318,7 @@ impl ResolvedConfig {
 
     /// The model kind written to the file.
     pub fn kind(&self) -> &'static str {
-        match self.cascade.params.partition.kind {
-            PartitionKind::None => "sdm",
-            PartitionKind::Pca => "gsdm-pca",
-            PartitionKind::SignCorrelation => "gsdm-sc",
-        }
+        self.cascade.params.partition.kind.model_kind()
     }
 
     /// The resolved config as TOML (printed before training and stored in the model).
@@ -572,12 +563,12 @@ mod tests {
         bad.perturbations.rotation_std_deg = 90.0;
         let s = bad.resolve(Path::new("c.toml")).unwrap_err().to_string();
         assert!(s.contains("perturbations.rotation_std_deg"), "{s}");
-        let mut bad = good;
-        bad.partition = "kmeans".into();
-        assert!(bad
-            .resolve(Path::new("c.toml"))
-            .unwrap_err()
-            .to_string()
-            .contains("`partition`"));
+        let s = TrainConfig::parse(
+            "partition = \"kmeans\"\noutput = \"m.bin\"\n[dataset]\npath = \"d\"\n",
+            Path::new("c.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(s.contains("partition") && s.contains("kmeans"), "{s}");
     }
 }

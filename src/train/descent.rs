@@ -244,21 +244,21 @@ impl HeldOut {
 /// A regression problem `y ~ W z + b` over row-major samples.
 #[derive(Clone, Copy)]
 pub struct Regression<'a> {
-    /// `rows x m` inputs.
+    /// `rows x z_dim` inputs.
     pub z: &'a [f32],
-    pub m: usize,
-    /// `rows x n` targets.
+    pub z_dim: usize,
+    /// `rows x y_dim` targets.
     pub y: &'a [f32],
-    pub n: usize,
+    pub y_dim: usize,
 }
 
 impl StepData {
     pub fn regression(&self) -> Regression<'_> {
         Regression {
             z: &self.z,
-            m: self.features,
+            z_dim: self.features,
             y: &self.targets,
-            n: self.target_dim,
+            y_dim: self.target_dim,
         }
     }
 }
@@ -275,7 +275,12 @@ pub fn ridge_blocks(
     domain: impl Fn(usize) -> usize + Sync,
     held_out: HeldOut,
 ) -> Vec<RidgeTrainer> {
-    let Regression { z, m, y, n } = data;
+    let Regression {
+        z,
+        z_dim: m,
+        y,
+        y_dim: n,
+    } = data;
     let empty = || -> Vec<RidgeTrainer> { (0..domains).map(|_| RidgeTrainer::new(spec, m, n)).collect() };
     (0..rows.len().div_ceil(BLOCK))
         .into_par_iter()

@@ -15,36 +15,11 @@
 //! pose's, rather than the non-rigid (yaw) deformation.
 
 use crate::model::domain::DomainRule;
+pub use crate::model::domain::PartitionKind;
 use crate::shape::Shape;
 use crate::train::cca::{standardise, Cca, CcaParams};
 use crate::train::pca::Pca;
 use crate::{Error, Result};
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PartitionKind {
-    None,
-    Pca,
-    SignCorrelation,
-}
-
-impl PartitionKind {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "none" => Some(PartitionKind::None),
-            "pca" => Some(PartitionKind::Pca),
-            "sign-correlation" => Some(PartitionKind::SignCorrelation),
-            _ => None,
-        }
-    }
-
-    pub fn name(&self) -> &'static str {
-        match self {
-            PartitionKind::None => "none",
-            PartitionKind::Pca => "pca",
-            PartitionKind::SignCorrelation => "sign-correlation",
-        }
-    }
-}
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct PartitionParams {

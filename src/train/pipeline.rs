@@ -8,10 +8,13 @@ use crate::model::cascade::CascadeModel;
 use crate::scheme::LandmarkScheme;
 use crate::shape::Shape;
 use crate::train::cascade::{CascadeSpec, CascadeTrainer, TrainingReport, TrainingSample};
+use crate::train::config::ResolvedConfig;
+use crate::train::data::crop_faces;
 use crate::train::data::{CropFace, HogFeatures};
-use crate::train::partition::PartitionKind;
 use crate::train::perturb::{mean_shape_in_box, PerturbParams};
 use crate::Result;
+use std::path::PathBuf;
+use std::time::Instant;
 
 /// Everything needed besides the faces.
 #[derive(Clone, Debug)]
@@ -21,14 +24,6 @@ pub struct PipelineSpec {
     pub crop: FaceCrop,
     pub cascade: CascadeSpec,
     pub perturb: PerturbParams,
-}
-
-pub fn kind_name(kind: PartitionKind) -> &'static str {
-    match kind {
-        PartitionKind::None => "sdm",
-        PartitionKind::Pca => "gsdm-pca",
-        PartitionKind::SignCorrelation => "gsdm-sc",
-    }
 }
 
 /// Trains a detector on cropped faces; `info` is stored in the model beside the stage logs.
@@ -74,7 +69,7 @@ pub fn train_on_faces(
         "seconds": report.seconds,
     });
     let model = CascadeModel {
-        kind: kind_name(spec.cascade.params.partition.kind).into(),
+        kind: spec.cascade.params.partition.kind.model_kind().into(),
         scheme: spec.scheme.clone(),
         mean_in_box,
         hog: spec.hog.clone(),
@@ -83,4 +78,61 @@ pub fn train_on_faces(
         info,
     };
     Ok((model, report))
+}
+
+/// A cascade trained from a config, with what the run saw.
+pub struct TrainedCascade {
+    pub model: CascadeModel,
+    pub report: TrainingReport,
+    /// Training faces (mirrors included) and the images they came from.
+    pub faces: usize,
+    pub images: usize,
+    pub dataset: PathBuf,
+    /// Opening and cropping the training set, seconds.
+    pub load_seconds: f64,
+}
+
+/// Trains the (G)SDM a resolved config describes: opens the training set, crops (and mirrors)
+/// the faces, trains; the model's `info` records the config, its file and the data.
+pub fn train_from_config(resolved: &ResolvedConfig) -> Result<TrainedCascade> {
+    let t0 = Instant::now();
+    let cfg = &resolved.config;
+    let (ds, idx) = resolved.training_samples()?;
+    let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
+    let faces = crop_faces(&samples, &cfg.crop, cfg.dataset.mirror.then_some(&ds.scheme))?;
+    let load_seconds = t0.elapsed().as_secs_f64();
+    if resolved.cascade.params.verbose {
+        eprintln!(
+            "{} training faces ({} images{}) from {}; {} perturbations each; loaded in {:.1} s",
+            faces.len(),
+            samples.len(),
+            if cfg.dataset.mirror { " + mirrors" } else { "" },
+            ds.root.display(),
+            resolved.perturb.count,
+            load_seconds
+        );
+    }
+    let spec = PipelineSpec {
+        scheme: ds.scheme.clone(),
+        hog: cfg.features.clone(),
+        crop: cfg.crop,
+        cascade: resolved.cascade.clone(),
+        perturb: resolved.perturb.clone(),
+    };
+    let info = serde_json::json!({
+        "config": serde_json::to_value(cfg).unwrap_or_default(),
+        "config_file": resolved.source.display().to_string(),
+        "dataset": ds.root.display().to_string(),
+        "images": samples.len(),
+        "scheme": ds.scheme.name,
+    });
+    let (model, report) = train_on_faces(&faces, &spec, info)?;
+    Ok(TrainedCascade {
+        model,
+        report,
+        faces: faces.len(),
+        images: samples.len(),
+        dataset: ds.root.clone(),
+        load_seconds,
+    })
 }

@@ -12,6 +12,7 @@ use crate::face3d::Pose;
 use crate::features::FaceCrop;
 use crate::features::{HogParams, ShapeIndexedHog};
 use crate::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
+use crate::io::Sample;
 use crate::metrics::{normalised_error, normalising_distance};
 use crate::model::linear::{LinearMap, Projection};
 use crate::model::scdm::{
@@ -634,6 +635,33 @@ fn perturbed_start(mean: &FaceParams, face: &CropFace, k: usize, image: usize, p
     q
 }
 
+/// The nominal focal length in crop pixels: `focal_box` face-box sides when given, else the
+/// median of the synthetic cameras (sidecar `params.camera.fx`) seen through the crop, else 3
+/// box sides.
+pub fn nominal_focal(focal_box: Option<f64>, crop: &FaceCrop, samples: &[&Sample]) -> f32 {
+    if let Some(f) = focal_box {
+        return (f * crop.face_size as f64) as f32;
+    }
+    let mut f: Vec<f32> = samples
+        .iter()
+        .filter_map(|s| {
+            let fx = s
+                .meta
+                .as_ref()?
+                .get("params")?
+                .get("camera")?
+                .get("fx")?
+                .as_f64()? as f32;
+            Some(fx * crop.image_to_crop(&s.bbox).scale())
+        })
+        .collect();
+    if f.is_empty() {
+        return 3.0 * crop.face_size;
+    }
+    f.sort_by(f32::total_cmp);
+    f[f.len() / 2]
+}
+
 /// The 3D ground truth in a facesynth sidecar's `params`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SyntheticTruth {
@@ -848,12 +876,30 @@ mod tests {
         let trainer = ScdmTrainer::new(spec);
         let owner: Vec<usize> = (0..rows).collect();
         let (plain, _) = trainer
-            .ridge(Regression { z: &z, m, y: &y, n }, &owner, &owner)
+            .ridge(
+                Regression {
+                    z: &z,
+                    z_dim: m,
+                    y: &y,
+                    y_dim: n,
+                },
+                &owner,
+                &owner,
+            )
             .unwrap();
         let mut yw = y.clone();
         metric.whiten(&mut yw, n);
         let (white, _) = trainer
-            .ridge(Regression { z: &z, m, y: &yw, n }, &owner, &owner)
+            .ridge(
+                Regression {
+                    z: &z,
+                    z_dim: m,
+                    y: &yw,
+                    y_dim: n,
+                },
+                &owner,
+                &owner,
+            )
             .unwrap();
         let back = metric.unwhiten(white).unwrap();
         for (p, q) in plain.w.iter().chain(&plain.b).zip(back.w.iter().chain(&back.b)) {

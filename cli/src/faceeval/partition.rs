@@ -11,10 +11,10 @@
 
 use anyhow::{Context, Result};
 use facecap::eval::table::{Cell, Table};
-use facecap::io::{DatasetOptions, Sample};
+use facecap::eval::yaw::yaw_sign;
+use facecap::io::DatasetOptions;
 use facecap::model::domain::DomainRule;
 use facecap::runtime::detector::LandmarkDetector;
-use facecap::LandmarkScheme;
 use rayon::prelude::*;
 use std::path::PathBuf;
 
@@ -31,27 +31,6 @@ pub struct PartitionArgs {
     /// Folder for partition.md and partition.csv (printed to stdout when absent).
     #[arg(long)]
     pub out: Option<PathBuf>,
-}
-
-/// The yaw sign of a sample: `Some(true)` when it faces image-right.
-pub fn yaw_sign(sample: &Sample, scheme: &LandmarkScheme) -> Option<bool> {
-    if let Some(meta) = &sample.meta {
-        let yaw = meta
-            .get("yaw")
-            .or_else(|| meta.get("pose").and_then(|p| p.get("yaw")));
-        if let Some(v) = yaw.and_then(|v| v.as_f64()) {
-            return (v != 0.0).then_some(v > 0.0);
-        }
-    }
-    let s = &sample.shape;
-    let (nose, a, b) = match (scheme.name.as_str(), s.len()) {
-        ("ibug68", 68) => (30, 0, 16),
-        ("five", 5) => (2, 0, 1),
-        _ => return None,
-    };
-    let mid = 0.5 * (s.point(a)[0] + s.point(b)[0]);
-    let off = s.point(nose)[0] - mid;
-    (off != 0.0).then_some(off > 0.0)
 }
 
 /// The bit of a domain index that a features-only two-way split uses.

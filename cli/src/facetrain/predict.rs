@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use facecap::io::{Dataset, DatasetOptions};
-use facecap::runtime::any::AnyDetector;
+use facecap::runtime::family::AnyDetector;
 use rayon::prelude::*;
 use std::path::PathBuf;
 use std::time::Instant;

@@ -6,11 +6,10 @@
 use anyhow::{bail, Context, Result};
 use facecap::face3d::{FaceModel, LandmarkModel};
 use facecap::fit::{FitParams, LandmarkFitter};
-use facecap::io::Dataset;
 use facecap::model::scdm::{FaceParams, ScdmGeometry};
 use facecap::train::config::{ResolvedScdm, ScdmConfig, ScdmTargets};
 use facecap::train::data::crop_faces;
-use facecap::train::scdm::{targets_by_fitting, targets_from_truth, ScdmTrainer};
+use facecap::train::scdm::{nominal_focal, targets_by_fitting, targets_from_truth, ScdmTrainer};
 use facecap_synth::config::{FaceKind, SynthConfig};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -77,34 +76,6 @@ pub fn face_model_for(explicit: Option<&Path>, dataset_root: &Path) -> Result<Fa
         .with_context(|| format!("building the procedural face model (seed {seed})"))
 }
 
-/// The nominal focal length in crop pixels: from the config (box sides), else the median of
-/// the synthetic cameras seen through the crop, else 3 box sides.
-pub fn nominal_focal(resolved: &ResolvedScdm, ds: &Dataset, idx: &[usize]) -> f32 {
-    let crop = &resolved.config.crop;
-    if let Some(f) = resolved.focal {
-        return (f * crop.face_size as f64) as f32;
-    }
-    let mut f: Vec<f32> = idx
-        .iter()
-        .filter_map(|&i| {
-            let s = &ds.samples[i];
-            let fx = s
-                .meta
-                .as_ref()?
-                .get("params")?
-                .get("camera")?
-                .get("fx")?
-                .as_f64()? as f32;
-            Some(fx * crop.image_to_crop(&s.bbox).scale())
-        })
-        .collect();
-    if f.is_empty() {
-        return 3.0 * crop.face_size;
-    }
-    f.sort_by(f32::total_cmp);
-    f[f.len() / 2]
-}
-
 fn train(resolved: &ResolvedScdm) -> Result<()> {
     let t0 = Instant::now();
     let cfg = &resolved.config;
@@ -133,7 +104,7 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
     let faces = crop_faces(&samples, &crop, None).context("cropping faces")?;
     let geometry = ScdmGeometry {
         landmarks: LandmarkModel::with_row_stride(&face, CONTOUR_ROW_STRIDE),
-        focal: nominal_focal(resolved, &ds, &idx),
+        focal: nominal_focal(resolved.focal, &crop, &samples),
         side: crop.side(),
     };
     if geometry.n_landmarks() != ds.scheme.n_points {

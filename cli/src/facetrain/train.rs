@@ -1,12 +1,10 @@
 //! `facetrain sdm|gsdm --config FILE`: read and check the config, crop the faces, train, save.
 
 use anyhow::{Context, Result};
-use facecap::features::FaceCrop;
 use facecap::model::cascade::write_model;
 use facecap::train::config::{ResolvedConfig, TrainConfig};
-use facecap::train::data::crop_faces;
 use facecap::train::partition::PartitionKind;
-use facecap::train::pipeline::{train_on_faces, PipelineSpec};
+use facecap::train::pipeline::{train_from_config, TrainedCascade};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -38,10 +36,11 @@ pub fn run(args: &TrainArgs, sdm: bool) -> Result<()> {
         cfg.output = o.clone();
     }
     if let Some(p) = &args.partition {
-        cfg.partition = p.clone();
+        cfg.partition = PartitionKind::parse(p)
+            .with_context(|| format!("--partition `{p}`: expected pca or sign-correlation"))?;
     }
     if sdm {
-        cfg.partition = "none".into();
+        cfg.partition = PartitionKind::None;
     }
     let resolved = cfg.resolve(&args.config)?;
     if !sdm && resolved.cascade.params.partition.kind == PartitionKind::None {
@@ -54,35 +53,8 @@ pub fn run(args: &TrainArgs, sdm: bool) -> Result<()> {
 fn train(resolved: &ResolvedConfig) -> Result<()> {
     let t0 = Instant::now();
     let cfg = &resolved.config;
-    let (ds, idx) = resolved.training_samples().context("opening the training set")?;
-    let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
-    let crop: FaceCrop = cfg.crop;
-    let faces =
-        crop_faces(&samples, &crop, cfg.dataset.mirror.then_some(&ds.scheme)).context("cropping faces")?;
-    eprintln!(
-        "{} training faces ({} images{}) from {}; {} perturbations each; loaded in {:.1} s",
-        faces.len(),
-        samples.len(),
-        if cfg.dataset.mirror { " + mirrors" } else { "" },
-        ds.root.display(),
-        resolved.perturb.count,
-        t0.elapsed().as_secs_f64()
-    );
-    let spec = PipelineSpec {
-        scheme: ds.scheme.clone(),
-        hog: cfg.features.clone(),
-        crop,
-        cascade: resolved.cascade.clone(),
-        perturb: resolved.perturb.clone(),
-    };
-    let info = serde_json::json!({
-        "config": serde_json::to_value(cfg).unwrap_or_default(),
-        "config_file": resolved.source.display().to_string(),
-        "dataset": ds.root.display().to_string(),
-        "images": samples.len(),
-        "scheme": ds.scheme.name,
-    });
-    let (model, report) = train_on_faces(&faces, &spec, info)?;
+    let TrainedCascade { model, report, .. } = train_from_config(resolved)
+        .with_context(|| format!("training from {}", resolved.source.display()))?;
     if let Some(dir) = cfg.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         facecap::io::create_dir_all(dir)?;
     }
