@@ -301,7 +301,7 @@ const TIMED_FACES: usize = 100;
 /// first faces of `dataset`.
 pub fn model_facts(name: &str, path: &Path, detector: &AnyDetector, dataset: &Dataset) -> Result<ModelFacts> {
     let bytes = std::fs::metadata(path).map_err(|e| Error::io(path, e))?.len();
-    let training_seconds = detector.info().get("seconds").and_then(|v| v.as_f64());
+    let training_seconds = crate::model::run_facts::training_seconds(path, detector.info());
     // Decode first, then time detection alone on one thread: what a per-face budget means.
     let faces: Vec<_> = dataset
         .samples

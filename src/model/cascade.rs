@@ -132,6 +132,8 @@ pub struct StageSummary {
     pub train_nme_mean: f64,
     pub train_nme_median: f64,
     pub train_nme_std: f64,
+    /// A run fact, not stored in the model (so a retrain reproduces its bytes).
+    #[serde(skip)]
     pub seconds: f64,
 }
 

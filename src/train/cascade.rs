@@ -8,7 +8,9 @@ use crate::model::cascade::{apply_canonical_increment, Cascade, CascadeStage, St
 use crate::model::linear::{LinearMap, Projection};
 use crate::shape::{Shape, Similarity2};
 pub use crate::train::descent::ShapeFeatures;
-use crate::train::descent::{ridge_blocks, train_stages, BasisSubset, DescentVariant, HeldOut, StepData};
+use crate::train::descent::{
+    mean_feature, ridge_blocks, train_stages, BasisSubset, DescentVariant, HeldOut, StepData,
+};
 use crate::train::partition::{fit_pca, fit_sign_correlation, PartitionFit, PartitionKind, PartitionParams};
 use crate::train::ridge::{RidgeParams, RidgeSpec, RidgeTrainer};
 use crate::{Error, Result};
@@ -468,28 +470,13 @@ impl ShapeIncrements<'_> {
 
 /// `phi_mean*`: the mean feature at the ground-truth shapes, one vote per image.
 fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample]) -> Result<Vec<f32>> {
-    let d = features.dim();
-    let mut firsts: Vec<usize> = vec![];
     let mut seen = std::collections::HashSet::new();
-    for (i, s) in samples.iter().enumerate() {
-        if seen.insert(s.image) {
-            firsts.push(i);
-        }
-    }
-    let mut all = vec![0.0f32; firsts.len() * d];
-    all.par_chunks_mut(d)
-        .zip(firsts.par_iter())
-        .try_for_each(|(row, &i)| {
-            features
-                .extract(samples[i].image, &samples[i].truth, row)
-                .map(|_| ())
-        })?;
-    let mut sum = vec![0.0f64; d];
-    for row in all.chunks_exact(d) {
-        sum.iter_mut().zip(row).for_each(|(a, b)| *a += *b as f64);
-    }
-    let k = firsts.len().max(1) as f64;
-    Ok(sum.iter().map(|v| (v / k) as f32).collect())
+    let firsts: Vec<(usize, &Shape)> = samples
+        .iter()
+        .filter(|s| seen.insert(s.image))
+        .map(|s| (s.image, &s.truth))
+        .collect();
+    mean_feature(features, &firsts)
 }
 
 #[cfg(test)]

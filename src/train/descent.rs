@@ -86,6 +86,38 @@ pub trait DescentVariant: Sync {
     fn finish_stage(&mut self, projection: Option<Projection>, steps: Vec<Self::Step>) -> Result<()>;
 }
 
+/// While one lives, faer's decompositions and products run on one thread: left to the global
+/// `Par::rayon(0)` they split their sums by the thread count, and the PCA and CCA bases (hence
+/// every prediction) would change with it. The loop around them stays parallel. Counted, so
+/// trainings running side by side (tests) keep the setting until the last one ends.
+struct SequentialFaer;
+
+static SEQUENTIAL_FAER: std::sync::Mutex<(usize, Option<faer::Par>)> = std::sync::Mutex::new((0, None));
+
+impl SequentialFaer {
+    fn new() -> SequentialFaer {
+        let mut g = SEQUENTIAL_FAER.lock().unwrap_or_else(|e| e.into_inner());
+        if g.0 == 0 {
+            g.1 = Some(faer::get_global_parallelism());
+            faer::set_global_parallelism(faer::Par::Seq);
+        }
+        g.0 += 1;
+        SequentialFaer
+    }
+}
+
+impl Drop for SequentialFaer {
+    fn drop(&mut self) {
+        let mut g = SEQUENTIAL_FAER.lock().unwrap_or_else(|e| e.into_inner());
+        g.0 -= 1;
+        if g.0 == 0 {
+            if let Some(prev) = g.1.take() {
+                faer::set_global_parallelism(prev);
+            }
+        }
+    }
+}
+
 /// Runs `stages` stages of `variant` over `features` (`phi_star` is `Φ̄*`).
 pub fn train_stages<V: DescentVariant, F: ShapeFeatures>(
     variant: &mut V,
@@ -93,6 +125,7 @@ pub fn train_stages<V: DescentVariant, F: ShapeFeatures>(
     phi_star: &[f32],
     stages: usize,
 ) -> Result<()> {
+    let _sequential = SequentialFaer::new();
     for k in 0..stages {
         let mut projection: Option<Projection> = None;
         let mut fits = Vec::with_capacity(variant.steps());
@@ -282,39 +315,72 @@ pub fn ridge_blocks(
         y_dim: n,
     } = data;
     let empty = || -> Vec<RidgeTrainer> { (0..domains).map(|_| RidgeTrainer::new(spec, m, n)).collect() };
-    (0..rows.len().div_ceil(BLOCK))
-        .into_par_iter()
-        .fold(empty, |mut acc, b| {
-            let block = &rows[b * BLOCK..((b + 1) * BLOCK).min(rows.len())];
-            for (dom, trainer) in acc.iter_mut().enumerate() {
-                for held in [false, true] {
-                    let idx: Vec<usize> = block
-                        .iter()
-                        .copied()
-                        .filter(|&r| domain(r) == dom && held_out.contains(images[r]) == held)
-                        .collect();
-                    if idx.is_empty() {
-                        continue;
-                    }
-                    let x: Vec<f32> = idx
-                        .iter()
-                        .flat_map(|&r| z[r * m..(r + 1) * m].iter().copied())
-                        .collect();
-                    let t: Vec<f32> = idx
-                        .iter()
-                        .flat_map(|&r| y[r * n..(r + 1) * n].iter().copied())
-                        .collect();
-                    trainer.add_rows(&x, &t, idx.len(), held);
+    let add_block = |acc: &mut [RidgeTrainer], b: usize| {
+        let block = &rows[b * BLOCK..((b + 1) * BLOCK).min(rows.len())];
+        for (dom, trainer) in acc.iter_mut().enumerate() {
+            for held in [false, true] {
+                let idx: Vec<usize> = block
+                    .iter()
+                    .copied()
+                    .filter(|&r| domain(r) == dom && held_out.contains(images[r]) == held)
+                    .collect();
+                if idx.is_empty() {
+                    continue;
                 }
+                let x: Vec<f32> = idx
+                    .iter()
+                    .flat_map(|&r| z[r * m..(r + 1) * m].iter().copied())
+                    .collect();
+                let t: Vec<f32> = idx
+                    .iter()
+                    .flat_map(|&r| y[r * n..(r + 1) * n].iter().copied())
+                    .collect();
+                trainer.add_rows(&x, &t, idx.len(), held);
             }
-            acc
-        })
-        .reduce(empty, |mut a, b| {
-            for (x, y) in a.iter_mut().zip(&b) {
-                x.merge(y);
-            }
-            a
-        })
+        }
+    };
+    // A binary tree of blocks fixed by the row count alone: f64 sums are not associative, so the
+    // order of the merges must not depend on how many threads run or which one steals what.
+    fn tree(
+        lo: usize,
+        hi: usize,
+        empty: &(impl Fn() -> Vec<RidgeTrainer> + Sync),
+        add_block: &(impl Fn(&mut [RidgeTrainer], usize) + Sync),
+    ) -> Vec<RidgeTrainer> {
+        if hi - lo <= 1 {
+            let mut acc = empty();
+            (lo..hi).for_each(|b| add_block(&mut acc, b));
+            return acc;
+        }
+        let mid = lo + (hi - lo) / 2;
+        let (mut a, b) = rayon::join(
+            || tree(lo, mid, empty, add_block),
+            || tree(mid, hi, empty, add_block),
+        );
+        for (x, y) in a.iter_mut().zip(&b) {
+            x.merge(y);
+        }
+        a
+    }
+    tree(0, rows.len().div_ceil(BLOCK), &empty, &add_block)
+}
+
+/// `Φ̄*`: the mean feature at `(image, shape)` pairs (the ground truths), extracted in parallel
+/// and summed in f64 in the pairs' order, so the sum does not depend on the thread count.
+pub fn mean_feature<F: ShapeFeatures>(features: &F, at: &[(usize, &Shape)]) -> Result<Vec<f32>> {
+    let d = features.dim();
+    let mut sum = vec![0.0f64; d];
+    let mut rows = vec![0.0f32; BLOCK.min(at.len()) * d];
+    for chunk in at.chunks(BLOCK) {
+        rows.par_chunks_mut(d)
+            .zip(chunk.par_iter())
+            .try_for_each(|(row, &(image, shape))| features.extract(image, shape, row).map(|_| ()))?;
+        for row in rows.chunks_exact(d).take(chunk.len()) {
+            sum.iter_mut().zip(row).for_each(|(a, b)| *a += *b as f64);
+        }
+    }
+    let k = at.len().max(1) as f64;
+    Ok(sum.iter().map(|v| (v / k) as f32).collect())
 }
 
 #[cfg(test)]

@@ -66,7 +66,6 @@ pub fn train_on_faces(
         "samples": samples.len(),
         "initial_nme": report.initial_nme.mean,
         "stages": stages,
-        "seconds": report.seconds,
     });
     let model = CascadeModel {
         kind: spec.cascade.params.partition.kind.model_kind().into(),
@@ -120,8 +119,7 @@ pub fn train_from_config(resolved: &ResolvedConfig) -> Result<TrainedCascade> {
         perturb: resolved.perturb.clone(),
     };
     let info = serde_json::json!({
-        "config": serde_json::to_value(cfg).unwrap_or_default(),
-        "config_file": resolved.source.display().to_string(),
+        "config": reproducible_config(cfg),
         "dataset": ds.root.display().to_string(),
         "images": samples.len(),
         "scheme": ds.scheme.name,
@@ -135,4 +133,14 @@ pub fn train_from_config(resolved: &ResolvedConfig) -> Result<TrainedCascade> {
         dataset: ds.root.clone(),
         load_seconds,
     })
+}
+
+/// A config as the model stores it: without `output`, a run fact (where the model went), so
+/// the model's bytes do not depend on it.
+pub fn reproducible_config(cfg: &impl serde::Serialize) -> serde_json::Value {
+    let mut v = serde_json::to_value(cfg).unwrap_or_default();
+    if let Some(o) = v.as_object_mut() {
+        o.remove("output");
+    }
+    v
 }

@@ -23,7 +23,7 @@ use crate::shape::{Shape, Similarity2};
 use crate::train::cascade::{check_sampling, ErrorStats};
 use crate::train::data::{CropFace, HogFeatures};
 use crate::train::descent::{
-    ridge_blocks, train_stages, BasisSubset, DescentVariant, HeldOut, Regression, StepData,
+    mean_feature, ridge_blocks, train_stages, BasisSubset, DescentVariant, HeldOut, Regression, StepData,
 };
 use crate::train::ridge::{RidgeParams, RidgeSpec};
 use crate::{Error, Result};
@@ -159,6 +159,8 @@ pub struct StepReport {
     pub lambda: f64,
     /// Training samples per descent domain.
     pub domain_sizes: Vec<usize>,
+    /// A run fact, not stored in the model (so a retrain reproduces its bytes).
+    #[serde(skip)]
     pub seconds: f64,
 }
 
@@ -166,6 +168,8 @@ pub struct StepReport {
 pub struct ScdmReport {
     pub initial_nme: f64,
     pub steps: Vec<StepReport>,
+    /// A run fact, not stored in the model.
+    #[serde(skip)]
     pub seconds: f64,
 }
 
@@ -287,7 +291,9 @@ impl ScdmTrainer {
         let hog = ShapeIndexedHog::new(hog_params.check()?, &mean_shape)?;
         let d = hog.dim();
         // Φ̄*: the mean feature at the annotations, which `s(P*)` reproduces.
-        let phi_star = mean_feature(&hog, faces)?;
+        let features = HogFeatures { hog: &hog, faces };
+        let truths: Vec<(usize, &Shape)> = faces.iter().enumerate().map(|(i, f)| (i, &f.truth)).collect();
+        let phi_star = mean_feature(&features, &truths)?;
         let norms: Vec<f64> = faces
             .iter()
             .map(|f| normalising_distance(scheme, &f.truth))
@@ -336,7 +342,6 @@ impl ScdmTrainer {
                 initial_nme
             );
         }
-        let features = HogFeatures { hog: &hog, faces };
         train_stages(&mut variant, &features, &phi_star, p.stages)?;
         let CoordinateSteps { stages, steps, .. } = variant;
         let report = ScdmReport {
@@ -524,7 +529,8 @@ impl DescentVariant for CoordinateSteps<'_> {
         let b = Block::ALL[step];
         let n = self.params[0].block_len(b);
         let residual_rms = {
-            let sse: f64 = self
+            // Per sample in parallel, summed in order: independent of the thread count.
+            let per_sample: Vec<f64> = self
                 .params
                 .par_iter()
                 .zip(self.owner.par_iter())
@@ -534,7 +540,8 @@ impl DescentVariant for CoordinateSteps<'_> {
                         .map(|v| (*v as f64).powi(2))
                         .sum::<f64>()
                 })
-                .sum();
+                .collect();
+            let sse: f64 = per_sample.iter().sum();
             (sse / (self.params.len() * n) as f64).sqrt()
         };
         let report = StepReport {
@@ -576,29 +583,6 @@ impl DescentVariant for CoordinateSteps<'_> {
         });
         Ok(())
     }
-}
-
-fn mean_feature(hog: &ShapeIndexedHog, faces: &[CropFace]) -> Result<Vec<f32>> {
-    let d = hog.dim();
-    let sum = faces
-        .par_iter()
-        .try_fold(
-            || vec![0.0f64; d],
-            |mut acc, f| -> Result<Vec<f64>> {
-                let mut buf = vec![0.0f32; d];
-                hog.extract(&f.image, &f.truth, &mut buf)?;
-                acc.iter_mut().zip(&buf).for_each(|(a, &v)| *a += v as f64);
-                Ok(acc)
-            },
-        )
-        .try_reduce(
-            || vec![0.0f64; d],
-            |mut a, b| {
-                a.iter_mut().zip(&b).for_each(|(x, y)| *x += y);
-                Ok(a)
-            },
-        )?;
-    Ok(sum.iter().map(|v| (v / faces.len() as f64) as f32).collect())
 }
 
 /// Initial parameters number `k` of face `image`: the mean, shifted, scaled and rolled about

@@ -168,8 +168,7 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
     let (mut model, report) = trainer.fit(&faces, &targets, geometry, &ds.scheme, &cfg.features, crop)?;
     model.info = serde_json::json!({
         "training": {
-            "config": serde_json::to_value(cfg).unwrap_or_default(),
-            "config_file": resolved.source.display().to_string(),
+            "config": facecap::train::pipeline::reproducible_config(cfg),
             "dataset": ds.root.display().to_string(),
             "images": samples.len(),
             "scheme": ds.scheme.name,
@@ -178,12 +177,21 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
         },
         "faces": faces.len(),
         "report": serde_json::to_value(&report).unwrap_or_default(),
-        "seconds": report.seconds,
     });
     if let Some(dir) = cfg.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         facecap::io::create_dir_all(dir)?;
     }
     let bytes = model.write(&cfg.output, cfg.full_precision)?;
+    facecap::model::run_facts::write(
+        &cfg.output,
+        &serde_json::json!({
+            "seconds": report.seconds,
+            "step_seconds": report.steps.iter().map(|s| s.seconds).collect::<Vec<_>>(),
+            "total_seconds": t0.elapsed().as_secs_f64(),
+            "output": cfg.output.display().to_string(),
+            "config_file": resolved.source.display().to_string(),
+        }),
+    )?;
     println!(
         "wrote {} (scdm, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.4}",
         cfg.output.display(),

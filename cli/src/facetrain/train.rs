@@ -59,6 +59,16 @@ fn train(resolved: &ResolvedConfig) -> Result<()> {
         facecap::io::create_dir_all(dir)?;
     }
     let bytes = write_model(&model, &cfg.output, cfg.full_precision)?;
+    facecap::model::run_facts::write(
+        &cfg.output,
+        &serde_json::json!({
+            "seconds": report.seconds,
+            "stage_seconds": report.stages.iter().map(|s| s.seconds).collect::<Vec<_>>(),
+            "total_seconds": t0.elapsed().as_secs_f64(),
+            "output": cfg.output.display().to_string(),
+            "config_file": resolved.source.display().to_string(),
+        }),
+    )?;
     println!(
         "wrote {} ({}, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.4}",
         cfg.output.display(),
