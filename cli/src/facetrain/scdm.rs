@@ -6,11 +6,10 @@
 use anyhow::{bail, Context, Result};
 use facecap::face3d::{FaceModel, LandmarkModel};
 use facecap::fit::{FitParams, LandmarkFitter};
-use facecap::io::Dataset;
 use facecap::model::scdm::{FaceParams, ScdmGeometry};
 use facecap::train::config::{ResolvedScdm, ScdmConfig, ScdmTargets};
 use facecap::train::data::crop_faces;
-use facecap::train::scdm::{targets_by_fitting, targets_from_truth, ScdmTrainer};
+use facecap::train::scdm::{nominal_focal, targets_by_fitting, targets_from_truth, ScdmTrainer};
 use facecap_synth::config::{FaceKind, SynthConfig};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -83,34 +82,6 @@ pub fn face_model_for(explicit: Option<&Path>, dataset_root: &Path) -> Result<Fa
         .with_context(|| format!("building the procedural face model (seed {seed})"))
 }
 
-/// The nominal focal length in crop pixels: from the config (box sides), else the median of
-/// the synthetic cameras seen through the crop, else 3 box sides.
-pub fn nominal_focal(resolved: &ResolvedScdm, ds: &Dataset, idx: &[usize]) -> f32 {
-    let crop = &resolved.config.crop;
-    if let Some(f) = resolved.focal {
-        return (f * crop.face_size as f64) as f32;
-    }
-    let mut f: Vec<f32> = idx
-        .iter()
-        .filter_map(|&i| {
-            let s = &ds.samples[i];
-            let fx = s
-                .meta
-                .as_ref()?
-                .get("params")?
-                .get("camera")?
-                .get("fx")?
-                .as_f64()? as f32;
-            Some(fx * crop.image_to_crop(&s.bbox).scale())
-        })
-        .collect();
-    if f.is_empty() {
-        return 3.0 * crop.face_size;
-    }
-    f.sort_by(f32::total_cmp);
-    f[f.len() / 2]
-}
-
 fn train(resolved: &ResolvedScdm) -> Result<()> {
     let t0 = Instant::now();
     let cfg = &resolved.config;
@@ -139,7 +110,7 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
     let faces = crop_faces(&samples, &crop, None).context("cropping faces")?;
     let geometry = ScdmGeometry {
         landmarks: LandmarkModel::with_row_stride(&face, CONTOUR_ROW_STRIDE),
-        focal: nominal_focal(resolved, &ds, &idx),
+        focal: nominal_focal(resolved.focal, &crop, &samples),
         side: crop.side(),
     };
     if geometry.n_landmarks() != ds.scheme.n_points {
@@ -203,8 +174,7 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
     let (mut model, report) = trainer.fit(&faces, &targets, geometry, &ds.scheme, &cfg.features, crop)?;
     model.info = serde_json::json!({
         "training": {
-            "config": serde_json::to_value(cfg).unwrap_or_default(),
-            "config_file": resolved.source.display().to_string(),
+            "config": facecap::train::pipeline::reproducible_config(cfg),
             "dataset": ds.root.display().to_string(),
             "images": samples.len(),
             "scheme": ds.scheme.name,
@@ -213,12 +183,21 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
         },
         "faces": faces.len(),
         "report": serde_json::to_value(&report).unwrap_or_default(),
-        "seconds": report.seconds,
     });
     if let Some(dir) = cfg.output.parent().filter(|d| !d.as_os_str().is_empty()) {
         facecap::io::create_dir_all(dir)?;
     }
     let bytes = model.write(&cfg.output, cfg.full_precision)?;
+    facecap::model::run_facts::write(
+        &cfg.output,
+        &serde_json::json!({
+            "seconds": report.seconds,
+            "step_seconds": report.steps.iter().map(|s| s.seconds).collect::<Vec<_>>(),
+            "total_seconds": t0.elapsed().as_secs_f64(),
+            "output": cfg.output.display().to_string(),
+            "config_file": resolved.source.display().to_string(),
+        }),
+    )?;
     println!(
         "wrote {} (scdm, {:.2} MB); trained in {:.1} s (total {:.1} s); final training NME mean {:.2} %",
         cfg.output.display(),
