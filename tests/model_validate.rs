@@ -7,7 +7,8 @@
 
 mod drawn_faces;
 
-use facecap::model::cascade::{read_model, write_model, FaceCrop};
+use facecap::features::FaceCrop;
+use facecap::model::cascade::{read_model, write_model};
 use facecap::model::file::{DType, ModelFile, ModelFileWriter};
 use facecap::runtime::detector::LandmarkDetector;
 use serde_json::{json, Value};
@@ -40,7 +41,7 @@ fn regenerate_corpus_model() {
             CropFace {
                 image: PreparedImage::from_gray(crop.side(), crop.side(), data).unwrap(),
                 truth: f.truth.transformed(&t),
-                bbox: facecap::model::cascade::transform_box(&f.bbox, &t),
+                bbox: facecap::features::transform_box(&f.bbox, &t),
                 mirrored: false,
                 source: i,
             }

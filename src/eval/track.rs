@@ -362,7 +362,7 @@ pub fn score_track(
         }
         previous = Some((i, p, &t.shape, e.norm_distance));
         if let (Some(m), Some(tp), Some(r), Some((le, re))) = (model, &t.params, record, &eyes) {
-            if options.mesh_every > 0 && i % options.mesh_every == 0 {
+            if options.mesh_every > 0 && i.is_multiple_of(options.mesh_every) {
                 if let (Some(w), Some(tr), Some(ex)) = (r.rotation, r.translation, &r.expression) {
                     let rot = crate::fit::rigid::exp_so3(&nalgebra::Vector3::new(w[0], w[1], w[2]));
                     let rr = [0, 1, 2].map(|a| [0, 1, 2].map(|b| rot[(a, b)] as f32));

@@ -11,9 +11,11 @@
 //!
 //! Every error is an [`Error::ModelFile`] naming the file.
 
-use super::cascade::{CascadeModel, DomainRule, FaceCrop};
+use super::cascade::CascadeModel;
+use super::domain::DomainRule;
 use super::file::ModelFile;
 use super::scdm::{Block, ScdmModel, SCDM_KIND};
+use crate::features::FaceCrop;
 use crate::features::HogParams;
 use crate::scheme::LandmarkScheme;
 use crate::{Error, Result};
@@ -103,10 +105,10 @@ impl ModelContent for CascadeModel {
             other => return Some(format!("`{other}` is not a landmark cascade")),
         };
         for (k, st) in self.cascade.stages.iter().enumerate() {
-            if st.rule.kind() != rule {
+            if st.rule.kind().name() != rule {
                 return Some(format!(
                     "stage {k} uses the `{}` rule, a `{kind}` model uses `{rule}`",
-                    st.rule.kind()
+                    st.rule.kind().name()
                 ));
             }
             // The bound of the config's `components` (CcaParams::check): 2^r domains.

@@ -627,7 +627,7 @@ impl SynthConfig {
             fringe: v.fringe,
             hair_volume: v.hair_volume,
             depth: v.depth,
-            talking: t.enabled.then(|| TalkingSpec {
+            talking: t.enabled.then_some(TalkingSpec {
                 seed: t.seed,
                 syllable_hz: t.syllable_hz,
                 phrase_s: t.phrase_s,

@@ -119,7 +119,7 @@ mod tests {
 
     fn checker(size: u32, cell: u32) -> GrayImage {
         GrayImage::from_fn(size, size, |x, y| {
-            image::Luma([if ((x / cell) + (y / cell)) % 2 == 0 {
+            image::Luma([if ((x / cell) + (y / cell)).is_multiple_of(2) {
                 40
             } else {
                 200

@@ -76,14 +76,15 @@ mod tests {
     #[test]
     fn smoothing_removes_jitter_and_keeps_a_constant_track() {
         // yaw alternating +-1 degree about 20 degrees, expression alternating about 0.4
-        let poses: Vec<Rigid> = (0..10)
+        let poses: Vec<Rigid> = (0..10usize)
             .map(|i| {
-                let yaw = (20.0 + if i % 2 == 0 { 1.0 } else { -1.0 }) * std::f64::consts::PI / 180.0;
+                let yaw =
+                    (20.0 + if i.is_multiple_of(2) { 1.0 } else { -1.0 }) * std::f64::consts::PI / 180.0;
                 Rigid::from_euler(0.0, yaw, 0.0, Vector3::new(0.0, 0.0, 500.0))
             })
             .collect();
-        let exps: Vec<Vec<f64>> = (0..10)
-            .map(|i| vec![0.4 + if i % 2 == 0 { 0.1 } else { -0.1 }])
+        let exps: Vec<Vec<f64>> = (0..10usize)
+            .map(|i| vec![0.4 + if i.is_multiple_of(2) { 0.1 } else { -0.1 }])
             .collect();
         let frames: Vec<(&Rigid, &[f64])> = poses.iter().zip(&exps).map(|(p, e)| (p, e.as_slice())).collect();
         let (p, e) = smooth_at(&frames, 5, 5.0, &[0.0], &[1.0]).unwrap();

@@ -94,7 +94,7 @@ pub struct TrackedFrame {
     pub timings: StepTimes,
 }
 
-/// The mean shape of a landmark model in its box frame (`model::cascade::box_frame`): the
+/// The mean shape of a landmark model in its box frame (`features::box_frame`): the
 /// shape the model starts from inside a box, used to turn a tracked shape back into a box.
 pub fn mean_in_box(detector: &AnyDetector) -> Shape {
     match detector {

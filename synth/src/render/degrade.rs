@@ -49,7 +49,7 @@ pub fn gaussian_blur(canvas: &mut Canvas, sigma: f32) {
 /// pixels centred on it at `angle` (radians, 0 = +x), sampled bilinearly about one pixel apart
 /// with the borders clamped, as a camera or head moving during the exposure smears it.
 pub fn motion_blur(canvas: &mut Canvas, length: f32, angle: f32) {
-    if !(length > 1.0) {
+    if length.is_nan() || length <= 1.0 {
         return;
     }
     let n = length.ceil() as usize + 1;

@@ -200,11 +200,11 @@ mod tests {
             (2.5..=6.5).contains(&rate),
             "{rate} openings per second of speech"
         );
-        for f in 0..frames {
+        for (f, &o) in open.iter().enumerate().take(frames) {
             if !t.speaking(f as f32) {
-                assert_eq!(open[f], 0.0, "frame {f} is a pause");
+                assert_eq!(o, 0.0, "frame {f} is a pause");
             }
-            assert!((0.0..=1.0).contains(&open[f]));
+            assert!((0.0..=1.0).contains(&o));
         }
         let paused = frames - speaking;
         assert!(
