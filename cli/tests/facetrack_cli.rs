@@ -119,7 +119,9 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
         assert_eq!(pts.is_file(), *s != "lost", "{}", pts.display());
     }
     assert!(r.join("tracked/overlay/frame_00000.png").is_file());
-    assert!(r.join("tracked/mesh/frame_00020.obj").is_file());
+    // frame 20 is out of the frame: lost, so no mesh for it
+    assert!(r.join("tracked/mesh/frame_00000.obj").is_file());
+    assert!(!r.join("tracked/mesh/frame_00020.obj").exists());
     assert!(!r.join("tracked/track.jsonl.partial").exists());
 
     // scored like any prediction: tracking is smoother than per-frame detection and no worse

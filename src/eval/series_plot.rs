@@ -72,7 +72,6 @@ impl SeriesPlot {
                 .margin(12)
                 .x_label_area_size(40)
                 .y_label_area_size(60)
-                .right_y_label_area_size(10)
                 .build_cartesian_2d(x0..x1, y0..y1)
                 .map_err(|e| err(&e))?;
             chart

@@ -147,11 +147,19 @@ mod tests {
 
     #[test]
     fn blur_measure_compares_across_face_sizes() {
-        // the same pattern at two scales measures about the same after resampling
-        let small = checker(96, 8);
-        let large = image::imageops::resize(&small, 384, 384, image::imageops::FilterType::Nearest);
-        let (a, b) = (laplacian_std(&small, None), laplacian_std(&large, None));
-        assert!((a - b).abs() < 0.35 * a, "{a} vs {b}");
+        // the same smooth pattern drawn at two sizes measures about the same after resampling
+        let pattern = |n: u32| {
+            GrayImage::from_fn(n, n, |x, y| {
+                let (u, v) = (x as f64 / n as f64, y as f64 / n as f64);
+                let t = std::f64::consts::TAU * 6.0;
+                image::Luma([(128.0 + 80.0 * (t * u).sin() * (t * v).sin()).round() as u8])
+            })
+        };
+        let (a, b) = (
+            laplacian_std(&pattern(96), None),
+            laplacian_std(&pattern(384), None),
+        );
+        assert!(a > 0.0 && (a - b).abs() < 0.2 * a, "{a} vs {b}");
     }
 
     #[test]
