@@ -3,7 +3,7 @@
 //! Data flows one way through the modules:
 //! dataset (`io`) -> features (`features`) -> trainer (`train`) -> model file (`model`)
 //! -> runtime (`runtime`) -> predictions -> evaluator (`eval`) -> report.
-//! `shape`, `scheme`, `metrics` (the landmark error), `face3d` and `error` are the shared
+//! `shape`, `scheme`, `metrics` (the landmark error), `stats`, `face3d` and `error` are the shared
 //! vocabulary below all of them; `fit`
 //! (the 3D bilinear-model fitter) sits beside `face3d` and serves both training and the runtime.
 
@@ -19,6 +19,7 @@ pub mod progress;
 pub mod runtime;
 pub mod scheme;
 pub mod shape;
+pub mod stats;
 pub mod train;
 
 pub use error::{Error, Result};

@@ -20,6 +20,7 @@ use crate::eval::table::{Cell, Table};
 use crate::io::{load_gray, Dataset, Sample};
 use crate::runtime::any::AnyDetector;
 use crate::runtime::face_detect::{iou, BoxMapping, FaceCandidate, FaceDetector};
+use crate::stats::median;
 use crate::{BBox, Error, Result};
 
 /// The box convention the detector's boxes are mapped to.
@@ -308,19 +309,6 @@ pub fn evaluate_detector(
 /// Reads one head angle of a face row.
 type HeadAngle = fn(&FaceRow) -> Option<f64>;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         f64::NAN
@@ -404,18 +392,24 @@ impl DetectEvaluation {
                 pct(paired.len() as f64 / n as f64),
                 pct(detected as f64 / n as f64),
                 Cell::Number {
-                    value: median(paired.iter().filter_map(|r| r.iou).collect()),
+                    value: median(paired.iter().filter_map(|r| r.iou).collect::<Vec<f64>>())
+                        .unwrap_or(f64::NAN),
                     decimals: 3,
                 },
-                pct(median(paired.iter().filter_map(|r| r.centre_error).collect())),
+                pct(
+                    median(paired.iter().filter_map(|r| r.centre_error).collect::<Vec<f64>>())
+                        .unwrap_or(f64::NAN),
+                ),
                 pct(median(
                     paired
                         .iter()
                         .filter_map(|r| r.scale_error.map(f64::abs))
-                        .collect(),
-                )),
+                        .collect::<Vec<f64>>(),
+                )
+                .unwrap_or(f64::NAN)),
                 Cell::Number {
-                    value: median(paired.iter().filter_map(|r| r.raw_iou).collect()),
+                    value: median(paired.iter().filter_map(|r| r.raw_iou).collect::<Vec<f64>>())
+                        .unwrap_or(f64::NAN),
                     decimals: 3,
                 },
             ]);
@@ -444,7 +438,7 @@ impl DetectEvaluation {
                 Cell::Text(name.into()),
                 Cell::Count(v.len()),
                 pct(mean(&v)),
-                pct(median(v)),
+                pct(median(v).unwrap_or(f64::NAN)),
             ]
         };
         t.push(line(
@@ -465,7 +459,7 @@ impl DetectEvaluation {
     /// Median and mean milliseconds of one `detect` call over all images.
     pub fn detect_ms(&self) -> (f64, f64) {
         let v: Vec<f64> = self.rows.iter().map(|r| r.detect_ms).collect();
-        (median(v.clone()), mean(&v))
+        (median(v.clone()).unwrap_or(f64::NAN), mean(&v))
     }
 
     /// One CSV row per face.

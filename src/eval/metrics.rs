@@ -110,8 +110,26 @@ pub fn centred_mesh_error(
             "the eyes of the ground-truth mesh coincide",
         ));
     }
-    let ct = mean(truth, &mut (0..truth.len())).expect("non-empty");
-    let cp = mean(pred, &mut (0..pred.len())).expect("non-empty");
+    Ok(centred_distance(truth, pred)? / ipd)
+}
+
+/// The mean distance between corresponding vertices once both meshes are centred, in the
+/// meshes' units (the numerator of [`centred_mesh_error`]).
+pub fn centred_distance(truth: &[[f32; 3]], pred: &[[f32; 3]]) -> Result<f64> {
+    if truth.len() != pred.len() || truth.is_empty() {
+        return Err(Error::Dimension {
+            context: "mesh vertices, prediction vs truth".into(),
+            expected: truth.len(),
+            got: pred.len(),
+        });
+    }
+    let centre = |m: &[[f32; 3]]| {
+        let mut c = [0.0f64; 3];
+        m.iter()
+            .for_each(|p| (0..3).for_each(|k| c[k] += p[k] as f64 / m.len() as f64));
+        c
+    };
+    let (ct, cp) = (centre(truth), centre(pred));
     let sum: f64 = truth
         .iter()
         .zip(pred)
@@ -122,7 +140,7 @@ pub fn centred_mesh_error(
                 .sqrt()
         })
         .sum();
-    Ok(sum / truth.len() as f64 / ipd)
+    Ok(sum / truth.len() as f64)
 }
 
 /// Geodesic angle between two rotations given as row-major 3x3 matrices, in degrees:

@@ -232,12 +232,7 @@ impl CedPlot {
             let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
             self.draw(root)?;
         }
-        let img = image::RgbImage::from_raw(SIZE.0, SIZE.1, rgb)
-            .ok_or_else(|| Error::numerical("plot", "bitmap buffer has the wrong size"))?;
-        let mut png = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|e| Error::numerical("plot", e.to_string()))?;
-        Ok(png)
+        encode_png(SIZE, rgb)
     }
 
     /// Writes `<stem>.png` and `<stem>.svg` atomically.
@@ -245,6 +240,16 @@ impl CedPlot {
         write_atomic_bytes(dir.join(format!("{stem}.png")), &self.to_png()?)?;
         write_atomic_bytes(dir.join(format!("{stem}.svg")), self.to_svg()?.as_bytes())
     }
+}
+
+/// A plotters RGB bitmap buffer of `size` encoded as PNG.
+pub(crate) fn encode_png(size: (u32, u32), rgb: Vec<u8>) -> Result<Vec<u8>> {
+    let img = image::RgbImage::from_raw(size.0, size.1, rgb)
+        .ok_or_else(|| Error::numerical("plot", "bitmap buffer has the wrong size"))?;
+    let mut png = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| Error::numerical("plot", e.to_string()))?;
+    Ok(png)
 }
 
 #[cfg(test)]

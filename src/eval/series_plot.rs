@@ -1,6 +1,7 @@
 //! Line plots of per-frame series (error per frame, expression coefficients over time,
 //! latency), as PNG, with the same font as the CED plots.
 
+use super::plot::encode_png;
 use super::plot::register_font;
 use crate::io::write_atomic_bytes;
 use crate::{Error, Result};
@@ -111,12 +112,7 @@ impl SeriesPlot {
                 .map_err(|e| err(&e))?;
             root.present().map_err(|e| err(&e))?;
         }
-        let img = image::RgbImage::from_raw(SIZE.0, SIZE.1, rgb)
-            .ok_or_else(|| Error::numerical("plot", "bitmap buffer has the wrong size"))?;
-        let mut png = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|e| Error::numerical("plot", e.to_string()))?;
-        Ok(png)
+        encode_png(SIZE, rgb)
     }
 
     /// Writes `<stem>.png` atomically.

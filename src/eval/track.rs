@@ -2,10 +2,11 @@
 //! expression smoothness (Fig. 4.14), the mesh error where the video carries its 3D truth, the
 //! frames needed to recover after the face comes back, and the share of frames lost.
 
-use super::metrics::{centred_mesh_error, LandmarkNme, Normalisation};
+use super::metrics::{centred_distance, centred_mesh_error, LandmarkNme, Normalisation};
 use crate::face3d::FaceModel;
 use crate::io::dataset::Dataset;
 use crate::runtime::track::output::{read_track, FrameRecord};
+use crate::stats::median;
 use crate::{Error, Result, Shape};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -178,15 +179,6 @@ fn mean(v: &[f64]) -> f64 {
     }
 }
 
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    s.sort_by(f64::total_cmp);
-    s[s.len() / 2]
-}
-
 fn mean_motion(a: &Shape, b: &Shape) -> f64 {
     a.points()
         .zip(b.points())
@@ -207,27 +199,6 @@ fn motion_difference(p0: &Shape, p1: &Shape, g0: &Shape, g1: &Shape) -> f64 {
 }
 
 /// Mean distance between corresponding vertices once both meshes are centred, mesh units.
-fn centred_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
-    let n = a.len().max(1) as f64;
-    let centre = |m: &[[f32; 3]]| {
-        let mut c = [0.0f64; 3];
-        m.iter()
-            .for_each(|p| (0..3).for_each(|k| c[k] += p[k] as f64 / n));
-        c
-    };
-    let (ca, cb) = (centre(a), centre(b));
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| {
-            (0..3)
-                .map(|k| ((p[k] as f64 - ca[k]) - (q[k] as f64 - cb[k])).powi(2))
-                .sum::<f64>()
-                .sqrt()
-        })
-        .sum::<f64>()
-        / n
-}
-
 /// Mean vertex distance of two meshes after the best uniform scale and translation of `b`.
 fn aligned_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
     let n = a.len().max(1) as f64;
@@ -257,21 +228,6 @@ fn aligned_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
         })
         .sum::<f64>()
         / n
-}
-
-fn camera_mesh(model: &FaceModel, u: &[f32], e: &[f32], r: &[[f32; 3]; 3], t: &[f32; 3]) -> Vec<[f32; 3]> {
-    model
-        .core
-        .mesh(u, e)
-        .into_iter()
-        .map(|p| {
-            let mut q = [0.0f32; 3];
-            for i in 0..3 {
-                q[i] = r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2] + t[i];
-            }
-            q
-        })
-        .collect()
 }
 
 /// The eye vertices of the model's landmark map (iBUG 36-41 and 42-47), for the mesh error's
@@ -365,20 +321,23 @@ pub fn score_track(
             if options.mesh_every > 0 && i.is_multiple_of(options.mesh_every) {
                 if let (Some(w), Some(tr), Some(ex)) = (r.rotation, r.translation, &r.expression) {
                     let rot = crate::fit::rigid::exp_so3(&nalgebra::Vector3::new(w[0], w[1], w[2]));
-                    let rr = [0, 1, 2].map(|a| [0, 1, 2].map(|b| rot[(a, b)] as f32));
                     let u: Vec<f32> = r.identity.iter().map(|&v| v as f32).collect();
                     let ex: Vec<f32> = ex.iter().map(|&v| v as f32).collect();
-                    let pm = camera_mesh(m, &u, &ex, &rr, &tr.map(|v| v as f32));
-                    let tm = camera_mesh(m, &tp.identity, &tp.expression, &tp.rotation, &tp.translation);
+                    let pm = m.core.posed_mesh(&u, &ex, &rot, &nalgebra::Vector3::from(tr));
+                    let truth_r = nalgebra::Matrix3::from_fn(|a, b| tp.rotation[a][b] as f64);
+                    let truth_t = nalgebra::Vector3::from(tp.translation.map(|v| v as f64));
+                    let tm = m
+                        .core
+                        .posed_mesh(&tp.identity, &tp.expression, &truth_r, &truth_t);
                     mesh.push(centred_mesh_error(&tm, &pm, le, re)?);
-                    mesh_mm.push(centred_distance(&tm, &pm));
+                    mesh_mm.push(centred_distance(&tm, &pm)?);
                 }
             }
         }
     }
     s.lost_share = 1.0 - s.predicted as f64 / s.face_frames.max(1) as f64;
     s.nme_mean = mean(&errors);
-    s.nme_median = median(&errors);
+    s.nme_median = median(errors.iter().copied()).unwrap_or(f64::NAN);
     s.failure_share = errors.iter().filter(|&&e| e > FAILURE_NME).count() as f64 / errors.len().max(1) as f64;
     s.jitter = 100.0 * mean(&jitter);
     s.motion_error = 100.0 * mean(&motion);

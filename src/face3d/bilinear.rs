@@ -178,6 +178,24 @@ impl BilinearCore {
         self.identity_blendshapes(e).apply(u)
     }
 
+    /// The mesh `C ×2 u ×3 e` in camera space, `x -> R x + t` (the posed face of Eq. 4.1).
+    pub fn posed_mesh(
+        &self,
+        u: &[f32],
+        e: &[f32],
+        rotation: &nalgebra::Matrix3<f64>,
+        translation: &nalgebra::Vector3<f64>,
+    ) -> Vec<[f32; 3]> {
+        self.mesh(u, e)
+            .into_iter()
+            .map(|p| {
+                let q =
+                    rotation * nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) + translation;
+                [q.x as f32, q.y as f32, q.z as f32]
+            })
+            .collect()
+    }
+
     /// One vertex of `C ×2 u ×3 e`, without building the whole mesh.
     pub fn vertex(&self, v: usize, u: &[f32], e: &[f32]) -> [f32; 3] {
         self.check_coeffs(u, e);

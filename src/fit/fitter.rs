@@ -15,6 +15,7 @@ use super::pose::refine_pose;
 use super::rigid::{exp_so3, Rigid};
 use super::smooth::dct_smooth;
 use crate::face3d::{sample_contour, FaceModel, Pose};
+use crate::stats::median;
 use crate::{Error, Result, Shape};
 use nalgebra::{DVector, Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
@@ -894,10 +895,10 @@ impl LandmarkFitter {
         if fitted.is_empty() {
             return Vec::new();
         }
-        let mut rms: Vec<f64> = fitted.iter().map(|f| f.1).collect();
-        let mid = median(&mut rms);
-        let mut dev: Vec<f64> = fitted.iter().map(|f| (f.1 - mid).abs()).collect();
-        let mad = median(&mut dev);
+        let rms: Vec<f64> = fitted.iter().map(|f| f.1).collect();
+        let mid = median(rms.iter().copied()).unwrap_or(0.0);
+        let dev: Vec<f64> = fitted.iter().map(|f| (f.1 - mid).abs()).collect();
+        let mad = median(dev.iter().copied()).unwrap_or(0.0);
         let threshold = mid + p.outlier_mad_factor * 1.4826 * mad.max(1e-6 * mid.max(1e-12));
         let good: Vec<usize> = fitted.iter().filter(|f| f.1 <= threshold).map(|f| f.0).collect();
         if good.len() <= p.max_identity_frames {
@@ -992,19 +993,6 @@ fn landmark_points(person: &PersonBlendshapes, e: &[f64], locals: &[usize]) -> V
         .iter()
         .map(|&l| Vector3::new(all[3 * l], all[3 * l + 1], all[3 * l + 2]))
         .collect()
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {

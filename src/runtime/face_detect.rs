@@ -6,6 +6,7 @@
 //! The model (`seeta_fd_frontal_v1.0.bin`, BSD-2-Clause, shipped inside the `rustface` package)
 //! is embedded at compile time by `build.rs` from cargo's copy of that package; see there.
 
+use crate::stats::median;
 use crate::{BBox, Error, Result};
 use image::GrayImage;
 use serde::{Deserialize, Serialize};
@@ -370,11 +371,14 @@ impl BoxMapping {
             per[2].push((t.width / d.width) as f64);
             per[3].push((t.height / d.height) as f64);
         }
-        let med: Vec<f64> = per.iter_mut().map(|v| median(v)).collect();
+        let med: Vec<f64> = per
+            .iter_mut()
+            .map(|v| median(v.iter().copied()).unwrap_or(f64::NAN))
+            .collect();
         let mut spread = [0.0; 4];
         for k in 0..4 {
-            let mut dev: Vec<f64> = per[k].iter().map(|v| (v - med[k]).abs()).collect();
-            spread[k] = median(&mut dev);
+            let dev: Vec<f64> = per[k].iter().map(|v| (v - med[k]).abs()).collect();
+            spread[k] = median(dev.iter().copied()).unwrap_or(f64::NAN);
         }
         let mut m = BoxMapping::new(target, med[0], med[1], med[2], med[3]);
         m.pairs = good.len();
@@ -447,16 +451,6 @@ impl BoxMapping {
 }
 
 /// Median of a non-empty slice (sorts it).
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -285,13 +285,7 @@ pub fn camera_mesh(
     fitter
         .model()
         .core
-        .mesh(&u, &e)
-        .into_iter()
-        .map(|p| {
-            let q = pose.apply(&nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64));
-            [q.x as f32, q.y as f32, q.z as f32]
-        })
-        .collect()
+        .posed_mesh(&u, &e, &pose.rotation, &pose.translation)
 }
 
 /// The frame with the fitted mesh's front-facing edges, the head's axes and the landmarks.

@@ -9,6 +9,7 @@ use super::smooth::{smooth_at, window};
 use crate::fit::core::PersonBlendshapes;
 use crate::fit::{FitResult, LandmarkFitter, PinholeCamera, Rigid};
 use crate::runtime::any::AnyDetector;
+use crate::stats::median;
 use crate::{BBox, Error, Result, Shape};
 use image::GrayImage;
 use serde::Serialize;
@@ -172,15 +173,6 @@ pub struct Tracker {
 
 fn millis(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
-}
-
-fn median(v: &VecDeque<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let mut s: Vec<f64> = v.iter().copied().collect();
-    s.sort_by(f64::total_cmp);
-    Some(s[s.len() / 2])
 }
 
 impl Tracker {
@@ -349,7 +341,7 @@ impl Tracker {
             .as_ref()
             .and_then(|(_, s, _)| box_from_shape(&self.mean_in_box, s));
         let blur = laplacian_std(image, region.as_ref());
-        let blurry = median(&self.blur_history).is_some_and(|m| blur < p.blur_ratio * m);
+        let blurry = median(self.blur_history.iter().copied()).is_some_and(|m| blur < p.blur_ratio * m);
         times.blur_ms = millis(t0);
 
         let tracking = p.mode == TrackMode::Track;

@@ -4,6 +4,7 @@
 use super::output::{FrameRecord, OutputOptions, TrackWriter};
 use super::tracker::{FrameStatus, TrackedFrame, Tracker};
 use crate::io::video::{Frame, FrameSource};
+use crate::stats::median;
 use crate::Result;
 use serde::Serialize;
 use std::collections::HashMap;
@@ -32,14 +33,6 @@ pub struct TrackSummary {
     pub median_detection_frame_ms: f64,
     pub adapt_total_ms: f64,
     pub wall_s: f64,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
 }
 
 /// Tracks every frame of `source` into `out`; unreadable frames and frames of another size are
@@ -128,7 +121,7 @@ pub fn track_video(
     summary.identity_versions = tracker.adaptation_events().len() as u32;
     summary.identity_frozen = tracker.identity_frozen();
     summary.final_focal = tracker.camera().fx;
-    summary.median_decode_ms = median(decode_ms);
+    summary.median_decode_ms = median(decode_ms).unwrap_or(f64::NAN);
     summary.adapt_total_ms = tracker.adaptation_events().iter().map(|e| e.millis).sum();
     summary.wall_s = started.elapsed().as_secs_f64();
     let records_view: Vec<&FrameRecord> = writer
@@ -139,23 +132,23 @@ pub fn track_video(
     summary.median_track_ms = median(
         records_view
             .iter()
-            .map(|r| r.timings.total_ms - r.timings.adapt_ms)
-            .collect(),
-    );
+            .map(|r| r.timings.total_ms - r.timings.adapt_ms),
+    )
+    .unwrap_or(f64::NAN);
     summary.median_tracked_frame_ms = median(
         records_view
             .iter()
             .filter(|r| r.status == "tracked")
-            .map(|r| r.timings.total_ms - r.timings.adapt_ms)
-            .collect(),
-    );
+            .map(|r| r.timings.total_ms - r.timings.adapt_ms),
+    )
+    .unwrap_or(f64::NAN);
     summary.median_detection_frame_ms = median(
         records_view
             .iter()
             .filter(|r| r.status != "tracked")
-            .map(|r| r.timings.total_ms - r.timings.adapt_ms)
-            .collect(),
-    );
+            .map(|r| r.timings.total_ms - r.timings.adapt_ms),
+    )
+    .unwrap_or(f64::NAN);
     let value = serde_json::to_value(&summary).unwrap_or(serde_json::Value::Null);
     let events = tracker.adaptation_events().to_vec();
     let records = writer.finish(&events, value)?;
