@@ -14,9 +14,9 @@ pub mod video;
 
 pub use adapt::{AdaptEvent, UserAdaptation};
 pub use output::{read_track, FrameRecord, OutputOptions, TrackWriter};
-pub use params::{AdaptParams, LandmarkOutput, SmoothingMode, TrackMode, TrackParams, TrackSpec};
+pub use params::{AdaptParams, LandmarkOutput, SmoothingMode, TrackBox, TrackMode, TrackParams, TrackSpec};
 pub use tracker::{
-    box_from_shape, mean_in_box, DetectorFinder, FaceFinder, FrameStatus, GivenBoxes, StepTimes,
-    TrackedFrame, Tracker,
+    box_from_shape, landmark_box, mean_in_box, DetectorFinder, FaceFinder, FrameStatus, GivenBoxes,
+    StepTimes, TrackedFrame, Tracker,
 };
 pub use video::{track_video, TrackSummary};

@@ -36,6 +36,18 @@ pub enum LandmarkOutput {
     Fit,
 }
 
+/// How the box of the next frame is made from the last tracked landmarks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrackBox {
+    /// The training boxes' rule: a square of `box_scale` times the landmark box's longer side
+    /// on its centre. The model sees boxes made the way its training boxes were.
+    LandmarkBox,
+    /// The box whose frame best places the model's mean shape on the landmarks (least squares
+    /// over scale and translation).
+    MeanShape,
+}
+
 /// Online user adaptation (Algorithm 1): identity and focal length from distinctive frames.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -98,9 +110,23 @@ pub struct TrackParams {
     /// After a lost frame, retry from the last good box for this many frames when the face
     /// detector finds nothing (re-detection from the last good pose).
     pub retry_last_box: usize,
-    /// Run the face detector every this many frames even while tracking (0: only when lost),
-    /// to catch a second start.
+    /// Run the face detector every this many frames even while tracking (0: only when lost):
+    /// when its box and the tracked box overlap by less than `reanchor_iou`, the frame is also
+    /// fitted from the detector's box and the better of the two (failure score) is kept. This
+    /// ends drift that the failure score does not see.
     pub redetect_every: usize,
+    /// Intersection over union below which a detection re-anchors the track.
+    pub reanchor_iou: f64,
+    pub track_box: TrackBox,
+    /// Move the next box by the last frame-to-frame motion of the landmarks (constant velocity).
+    pub predict_motion: bool,
+    /// After a detection or re-detection, run the face detector on this many more frames (the
+    /// re-anchoring test of `redetect_every`) until the motion is known.
+    pub check_after_detection: usize,
+    /// The landmark-box rule's scale. Training boxes use 1.1 (facesynth, the peers' rule on
+    /// 300-W), but the landmark box of detected landmarks is larger than the true one (noise
+    /// pushes the extremes out), and 1.05 measured best on the benchmark videos.
+    pub box_scale: f64,
     pub smoothing: SmoothingMode,
     /// DCT smoothing strength (Eq. 5.7) over the window.
     pub smoothing_strength: f64,
@@ -121,7 +147,12 @@ impl Default for TrackParams {
             appearance_threshold: 0.65,
             min_inside_share: 0.5,
             retry_last_box: 3,
-            redetect_every: 0,
+            redetect_every: 10,
+            reanchor_iou: 0.8,
+            track_box: TrackBox::LandmarkBox,
+            box_scale: 1.05,
+            predict_motion: true,
+            check_after_detection: 2,
             smoothing: SmoothingMode::Causal,
             smoothing_strength: 2.0,
             smoothing_window: 10,
@@ -186,6 +217,14 @@ impl TrackParams {
             ));
         }
         check_share("min_inside_share", self.min_inside_share, true)?;
+        check_share("reanchor_iou", self.reanchor_iou, false)?;
+        if !(self.box_scale.is_finite() && (0.5..=3.0).contains(&self.box_scale)) {
+            return Err(Error::invalid(
+                "box_scale",
+                self.box_scale,
+                "must be between 0.5 and 3 (the box side over the landmark box's longer side)",
+            ));
+        }
         if !(self.smoothing_strength.is_finite() && self.smoothing_strength >= 0.0) {
             return Err(Error::invalid(
                 "smoothing_strength",

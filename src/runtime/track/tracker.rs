@@ -3,12 +3,13 @@
 //! (Algorithm 1, Sec. 4.2.2, 5.2.1).
 
 use super::adapt::{AdaptEvent, UserAdaptation};
-use super::params::{LandmarkOutput, SmoothingMode, TrackMode, TrackSpec};
+use super::params::{LandmarkOutput, SmoothingMode, TrackBox, TrackMode, TrackSpec};
 use super::quality::{appearance_score, failure_score, inside_share, laplacian_std};
 use super::smooth::{smooth_at, window};
 use crate::fit::core::PersonBlendshapes;
 use crate::fit::{FitResult, LandmarkFitter, PinholeCamera, Rigid};
 use crate::runtime::any::AnyDetector;
+use crate::runtime::face_detect::iou;
 use crate::stats::median;
 use crate::{BBox, Error, Result, Shape};
 use image::GrayImage;
@@ -135,6 +136,25 @@ pub fn box_from_shape(mean_in_box: &Shape, shape: &Shape) -> Option<BBox> {
     Some(BBox::new(c[0] - 0.5 * s, c[1] - 0.5 * s, s, s))
 }
 
+/// The training boxes' rule applied to `shape`: the square of side `scale` times the landmark
+/// box's longer side on the landmark box's centre (facesynth's boxes and the peers' 1.10 rule).
+pub fn landmark_box(shape: &Shape, scale: f64) -> Option<BBox> {
+    if shape.is_empty() || !shape.is_finite() {
+        return None;
+    }
+    let t = shape.bbox();
+    let side = t.width.max(t.height) * scale as f32;
+    if !(side.is_finite() && side > 1.0) {
+        return None;
+    }
+    let c = t.centre();
+    Some(BBox::new(c[0] - 0.5 * side, c[1] - 0.5 * side, side, side))
+}
+
+/// Boxes overlapping less than this are different places (the face detector's own rule for
+/// separate faces).
+const DISJOINT_IOU: f64 = 0.3;
+
 /// The frames of the current run of consecutive fitted frames (for smoothing).
 #[derive(Default)]
 struct Run {
@@ -164,6 +184,8 @@ pub struct Tracker {
     adapt: UserAdaptation,
     person: PersonBlendshapes,
     last_good: Option<(usize, Shape, FitResult)>,
+    /// Landmark-box centre motion between the last two consecutive tracked frames, pixels.
+    velocity: Option<[f32; 2]>,
     ever_found: bool,
     blur_history: VecDeque<f64>,
     run: Run,
@@ -227,6 +249,7 @@ impl Tracker {
             adapt,
             person,
             last_good: None,
+            velocity: None,
             ever_found: false,
             blur_history: VecDeque::new(),
             run: Run::default(),
@@ -262,6 +285,14 @@ impl Tracker {
     /// The index the next pushed frame gets.
     pub fn next_index(&self) -> usize {
         self.next_index
+    }
+
+    /// The box the next frame is searched in, from this frame's landmarks.
+    fn next_box(&self, shape: &Shape) -> Option<BBox> {
+        match self.spec.params.track_box {
+            TrackBox::LandmarkBox => landmark_box(shape, self.spec.params.box_scale),
+            TrackBox::MeanShape => box_from_shape(&self.mean_in_box, shape),
+        }
     }
 
     /// Counts a frame that could not be read, so frame indices stay those of the video; the
@@ -336,10 +367,7 @@ impl Tracker {
         let mut times = StepTimes::default();
 
         let t0 = Instant::now();
-        let region = self
-            .last_good
-            .as_ref()
-            .and_then(|(_, s, _)| box_from_shape(&self.mean_in_box, s));
+        let region = self.last_good.as_ref().and_then(|(_, s, _)| self.next_box(s));
         let blur = laplacian_std(image, region.as_ref());
         let blurry = median(self.blur_history.iter().copied()).is_some_and(|m| blur < p.blur_ratio * m);
         times.blur_ms = millis(t0);
@@ -353,7 +381,13 @@ impl Tracker {
             .filter(|(i, _, _)| index - i == 1)
             .cloned();
         if let (true, Some((_, shape, fit))) = (tracking, recent.as_ref()) {
-            if let Some(bbox) = box_from_shape(&self.mean_in_box, shape) {
+            // constant velocity: a face that moves a third of its box per frame is otherwise
+            // searched where it was
+            let v = self.velocity.filter(|_| p.predict_motion).unwrap_or([0.0; 2]);
+            if let Some(bbox) = self
+                .next_box(shape)
+                .map(|b| BBox::new(b.x + v[0], b.y + v[1], b.width, b.height))
+            {
                 let a = self.attempt(image, bbox, Some(fit), &mut times);
                 if let Some(a) = a {
                     if a.ok {
@@ -363,16 +397,39 @@ impl Tracker {
                 }
             }
         }
-        let periodic = p.redetect_every > 0 && index.is_multiple_of(p.redetect_every);
-        if status == FrameStatus::Lost || (tracking && periodic && recent.is_none()) {
+        // right after a (re)detection the motion is not known yet: check the next frames too
+        let young = self.run.len > 0 && self.run.len < p.check_after_detection + 1 && self.velocity.is_none();
+        let periodic =
+            tracking && ((p.redetect_every > 0 && index.is_multiple_of(p.redetect_every)) || young);
+        if status == FrameStatus::Lost || periodic {
             let t1 = Instant::now();
             let boxes = match self.finder.as_mut() {
                 Some(f) => f.find(image, index)?,
                 None => Vec::new(),
             };
             times.face_detect_ms += millis(t1);
-            for bbox in boxes.into_iter().take(3) {
-                if let Some(a) = self.attempt(image, bbox, None, &mut times) {
+            // a tracked frame is re-fitted from a detection only when the two boxes disagree
+            let tracked_box = best
+                .as_ref()
+                .filter(|_| status != FrameStatus::Lost)
+                .map(|a| a.bbox);
+            let agrees = |b: &BBox| tracked_box.is_some_and(|t| iou(&t, b) >= p.reanchor_iou);
+            if !boxes.iter().any(agrees) {
+                for bbox in boxes.into_iter().take(3) {
+                    let Some(a) = self.attempt(image, bbox, None, &mut times) else {
+                        continue;
+                    };
+                    if status != FrameStatus::Lost {
+                        // re-anchoring: the detection wins by a lower failure score, or outright
+                        // when the track is somewhere else entirely (the face moved faster than
+                        // the track followed, and the failure score did not see it)
+                        let elsewhere = tracked_box.is_some_and(|t| iou(&t, &bbox) < DISJOINT_IOU);
+                        if a.ok && (elsewhere || best.as_ref().is_none_or(|b| a.score < b.score)) {
+                            status = FrameStatus::Redetected;
+                            best = Some(a);
+                        }
+                        continue;
+                    }
                     let better = best.as_ref().is_none_or(|b| !b.ok && a.score < b.score);
                     if a.ok {
                         status = if self.ever_found {
@@ -397,7 +454,7 @@ impl Tracker {
                 .filter(|(i, _, _)| index - i <= p.retry_last_box + 1 && recent.is_none())
                 .cloned();
             if let Some((_, shape, fit)) = last {
-                if let Some(bbox) = box_from_shape(&self.mean_in_box, &shape) {
+                if let Some(bbox) = self.next_box(&shape) {
                     if let Some(a) = self.attempt(image, bbox, Some(&fit), &mut times) {
                         if a.ok {
                             status = FrameStatus::Redetected;
@@ -435,7 +492,13 @@ impl Tracker {
                 frame.timings.total_ms = millis(started);
                 out.push(frame);
             }
-            (_, Some(a)) => {
+            (status, Some(a)) => {
+                if status != FrameStatus::Tracked {
+                    // a fit from a new box starts a new run: smoothing across the jump would
+                    // blend two unrelated poses
+                    self.flush(&mut out)?;
+                    self.run = Run::default();
+                }
                 // the baseline has no track to lose: every frame is a detection
                 self.ever_found = tracking;
                 if !blurry {
@@ -451,6 +514,13 @@ impl Tracker {
                     }
                     frame.timings.adapt_ms = millis(t2);
                 }
+                self.velocity = match (&self.last_good, status) {
+                    (Some((i, prev, _)), FrameStatus::Tracked) if i + 1 == index => {
+                        let (c0, c1) = (prev.bbox().centre(), a.shape.bbox().centre());
+                        Some([c1[0] - c0[0], c1[1] - c0[1]])
+                    }
+                    _ => None,
+                };
                 self.last_good = Some((index, a.shape.clone(), a.fit.clone()));
                 if !tracking {
                     // the baseline starts every frame afresh
@@ -556,5 +626,57 @@ impl FaceFinder for DetectorFinder {
             .into_iter()
             .map(|c| self.mapping.apply(&c.bbox))
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::features::initial_shape;
+    use crate::Similarity2;
+
+    fn mean() -> Shape {
+        // an asymmetric mean shape in the box frame (origin at the box centre, unit side)
+        Shape::from_points(&[
+            [-0.3, -0.2],
+            [0.32, -0.18],
+            [0.02, 0.05],
+            [-0.2, 0.3],
+            [0.25, 0.28],
+        ])
+    }
+
+    fn close(a: &BBox, b: &BBox) -> bool {
+        [(a.x, b.x), (a.y, b.y), (a.width, b.width), (a.height, b.height)]
+            .iter()
+            .all(|(p, q)| (p - q).abs() < 1e-3 * b.width)
+    }
+
+    #[test]
+    fn the_mean_shape_in_a_box_gives_that_box_back() {
+        let b = BBox::new(103.0, 57.5, 141.0, 141.0);
+        let shape = initial_shape(&mean(), &b);
+        let got = box_from_shape(&mean(), &shape).unwrap();
+        assert!(close(&got, &b), "{got:?} against {b:?}");
+    }
+
+    #[test]
+    fn the_landmark_box_is_the_scaled_square_on_the_landmarks() {
+        // landmark box: x 10..70 (60 wide), y 20..60 (40 high); 1.1 x 60 = 66 on centre (40, 40)
+        let shape = Shape::from_points(&[[10.0, 20.0], [70.0, 30.0], [40.0, 60.0], [50.0, 45.0]]);
+        let got = landmark_box(&shape, 1.1).unwrap();
+        assert!(close(&got, &BBox::new(7.0, 7.0, 66.0, 66.0)), "{got:?}");
+        let moved = shape.transformed(&Similarity2::from_parts(1.5, 0.0, 12.0, -7.0));
+        let got = landmark_box(&moved, 1.1).unwrap();
+        let want = BBox::new(1.5 * 7.0 + 12.0, 1.5 * 7.0 - 7.0, 99.0, 99.0);
+        assert!(close(&got, &want), "{got:?} against {want:?}");
+        // inner points do not move it
+        let mut inner = shape.clone();
+        inner.set_point(3, [41.0, 31.0]);
+        assert!(close(
+            &landmark_box(&inner, 1.1).unwrap(),
+            &BBox::new(7.0, 7.0, 66.0, 66.0)
+        ));
+        assert!(landmark_box(&Shape::zeros(5), 1.1).is_none());
     }
 }
