@@ -24,6 +24,7 @@
 
 pub mod benchmark;
 pub mod ced;
+pub mod dense;
 pub mod face_detect;
 pub mod job;
 pub mod mesh;

@@ -7,6 +7,7 @@
 //! * [`family`]: [`family::AnyDetector`], either family loaded by the kind its file records.
 //! * [`face_detect`]: the face detector that starts a track; [`track`]: the video tracker.
 
+pub mod dense;
 pub mod descent;
 pub mod detector;
 pub mod face_detect;

@@ -10,6 +10,9 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
+use crate::runtime::dense::video::{refine_frames, write_dense_outputs, DenseSummary};
+use crate::runtime::dense::DenseSpec;
+
 /// Counts and timings of a tracked video.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct TrackSummary {
@@ -32,6 +35,8 @@ pub struct TrackSummary {
     pub median_detection_frame_ms: f64,
     pub adapt_total_ms: f64,
     pub wall_s: f64,
+    /// The dense stage (`facetrack --dense`), when it ran.
+    pub dense: Option<DenseSummary>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -51,6 +56,22 @@ pub fn track_video(
     options: OutputOptions,
     max_frames: Option<usize>,
 ) -> Result<(TrackSummary, Vec<FrameRecord>)> {
+    track_video_with(source, tracker, out, options, max_frames, None)
+}
+
+/// [`track_video`], with the dense stage (`runtime::dense`, Algorithms 2-3) run over the
+/// tracked frames before they are written when `dense` is given: the frames are held until the
+/// video ends, and their pose, expression and landmarks are the dense results.
+pub fn track_video_with(
+    source: &mut dyn FrameSource,
+    tracker: &mut Tracker,
+    out: &Path,
+    options: OutputOptions,
+    max_frames: Option<usize>,
+    dense: Option<&DenseSpec>,
+) -> Result<(TrackSummary, Vec<FrameRecord>)> {
+    let mut held: Vec<TrackedFrame> = Vec::new();
+    let mut grays: HashMap<usize, image::GrayImage> = HashMap::new();
     let started = Instant::now();
     let mut writer = TrackWriter::create(out, options)?;
     let bar = crate::progress::bar(
@@ -108,7 +129,11 @@ pub fn track_video(
         };
         decode_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         names.insert(tracker.next_index(), (name.clone(), keep_images.then_some(image)));
+        if dense.is_some() {
+            grays.insert(tracker.next_index(), gray.clone());
+        }
         match tracker.push(&gray) {
+            Ok(done) if dense.is_some() => held.extend(done),
             Ok(done) => write_final(done, &mut names, &mut writer, tracker, &mut summary)?,
             Err(e) => {
                 let i = tracker.next_index() - 1;
@@ -123,7 +148,31 @@ pub fn track_video(
         bar.inc(1);
     }
     let done = tracker.finish()?;
-    write_final(done, &mut names, &mut writer, tracker, &mut summary)?;
+    if let Some(spec) = dense {
+        held.extend(done);
+        bar.finish_and_clear();
+        let (results, texture, dense_summary) = refine_frames(&mut held, &grays, tracker.fitter(), spec)?;
+        let frame_names: Vec<String> = held
+            .iter()
+            .map(|f| {
+                names
+                    .get(&f.index)
+                    .map_or_else(|| format!("frame_{:05}", f.index), |n| n.0.clone())
+            })
+            .collect();
+        let size = grays.values().next().map_or((0, 0), |g| g.dimensions());
+        write_dense_outputs(out, &frame_names, &results, &texture, &dense_summary, size)?;
+        summary.dense = Some(dense_summary);
+        write_final(
+            std::mem::take(&mut held),
+            &mut names,
+            &mut writer,
+            tracker,
+            &mut summary,
+        )?;
+    } else {
+        write_final(done, &mut names, &mut writer, tracker, &mut summary)?;
+    }
     bar.finish_and_clear();
     summary.identity_versions = tracker.adaptation_events().len() as u32;
     summary.identity_frozen = tracker.identity_frozen();

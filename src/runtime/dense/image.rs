@@ -1,0 +1,133 @@
+//! A frame as the dense stage reads it: grey levels as f32 with bilinear sampling, and its
+//! 3x3 Sobel gradients (Eq. 5.9's `grad F`, through imageproc).
+
+use image::GrayImage;
+
+/// A single-channel f32 image, row-major, grey levels 0-255.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GrayF32 {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<f32>,
+}
+
+impl GrayF32 {
+    pub fn new(width: usize, height: usize, fill: f32) -> GrayF32 {
+        GrayF32 {
+            width,
+            height,
+            data: vec![fill; width * height],
+        }
+    }
+
+    pub fn from_gray(img: &GrayImage) -> GrayF32 {
+        GrayF32 {
+            width: img.width() as usize,
+            height: img.height() as usize,
+            data: img.as_raw().iter().map(|&v| v as f32).collect(),
+        }
+    }
+
+    pub fn get(&self, x: usize, y: usize) -> f32 {
+        self.data[y * self.width + x]
+    }
+
+    /// Bilinear value at a 0-based pixel position; `None` outside the pixel centres or where
+    /// a neighbour is not finite (unrendered pixels are NaN).
+    pub fn sample(&self, x: f32, y: f32) -> Option<f32> {
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        if x0 + 1 >= self.width || y0 + 1 >= self.height {
+            // The last row / column itself is still sampled (no neighbour needed).
+            if x0 < self.width && y0 < self.height && x == x0 as f32 && y == y0 as f32 {
+                let v = self.get(x0, y0);
+                return v.is_finite().then_some(v);
+            }
+            return None;
+        }
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let i = y0 * self.width + x0;
+        let (a, b, c, d) = (
+            self.data[i],
+            self.data[i + 1],
+            self.data[i + self.width],
+            self.data[i + self.width + 1],
+        );
+        let v = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
+        v.is_finite().then_some(v)
+    }
+
+    /// Half-resolution copy (2x2 box filter): one level of an image pyramid.
+    pub fn half(&self) -> GrayF32 {
+        let (w, h) = ((self.width / 2).max(1), (self.height / 2).max(1));
+        let mut out = GrayF32::new(w, h, 0.0);
+        for y in 0..h {
+            for x in 0..w {
+                let (x0, y0) = ((2 * x).min(self.width - 1), (2 * y).min(self.height - 1));
+                let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+                out.data[y * w + x] =
+                    0.25 * (self.get(x0, y0) + self.get(x1, y0) + self.get(x0, y1) + self.get(x1, y1));
+            }
+        }
+        out
+    }
+}
+
+/// A frame with its Sobel gradients, ready for the photometric solve.
+#[derive(Clone, Debug)]
+pub struct GradientFrame {
+    pub image: GrayF32,
+    /// d/dx and d/dy in grey levels per pixel: imageproc's 3x3 Sobel responses divided by 8.
+    pub gx: GrayF32,
+    pub gy: GrayF32,
+}
+
+impl GradientFrame {
+    pub fn new(img: &GrayImage) -> GradientFrame {
+        let to_f32 = |g: image::ImageBuffer<image::Luma<i16>, Vec<i16>>| GrayF32 {
+            width: g.width() as usize,
+            height: g.height() as usize,
+            data: g.as_raw().iter().map(|&v| v as f32 / 8.0).collect(),
+        };
+        GradientFrame {
+            image: GrayF32::from_gray(img),
+            gx: to_f32(imageproc::gradients::horizontal_sobel(img)),
+            gy: to_f32(imageproc::gradients::vertical_sobel(img)),
+        }
+    }
+
+    /// The frame blurred by a Gaussian of `sigma` pixels first (imageproc): the coarse level
+    /// of the coarse-to-fine solve, whose wider basin takes a landmark track's start.
+    pub fn blurred(img: &GrayImage, sigma: f32) -> GradientFrame {
+        GradientFrame::new(&imageproc::filter::gaussian_blur_f32(img, sigma))
+    }
+
+    /// Value and gradient at a pixel position.
+    pub fn sample(&self, x: f32, y: f32) -> Option<(f32, [f32; 2])> {
+        Some((
+            self.image.sample(x, y)?,
+            [self.gx.sample(x, y)?, self.gy.sample(x, y)?],
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_and_sobel_are_exact_on_a_linear_ramp() {
+        // I(x, y) = 3x + 2y: bilinear sampling is exact, the Sobel gradient is (3, 2) inside.
+        let img = GrayImage::from_fn(12, 10, |x, y| image::Luma([(3 * x + 2 * y) as u8]));
+        let f = GradientFrame::new(&img);
+        let (v, g) = f.sample(4.25, 5.5).expect("inside");
+        assert!((v - (3.0 * 4.25 + 2.0 * 5.5)).abs() < 1e-4);
+        assert!((g[0] - 3.0).abs() < 1e-5 && (g[1] - 2.0).abs() < 1e-5);
+        assert!(f.image.sample(-0.1, 2.0).is_none());
+        assert!(f.image.sample(11.5, 2.0).is_none());
+        // Pixels (2..4, 2..4) hold 10, 13, 12, 15.
+        assert_eq!(f.image.half().get(1, 1), 12.5);
+    }
+}

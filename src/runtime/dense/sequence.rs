@@ -1,0 +1,601 @@
+//! The dense stage over a tracked video: Algorithm 3 (texture update, smooth, track, shrink the
+//! smoothness weight) inside Algorithm 2's outer loop (texture re-estimated from the dense
+//! pass's good frames, then track again), with the per-frame occlusion test of Algorithm 2,
+//! lines 4-7.
+
+use super::flow::{forward_backward, pyramid, LkParams};
+use super::image::{GradientFrame, GrayF32};
+use super::params::DenseSpec;
+use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
+use super::region::FaceRegion;
+use super::texture::{
+    depth_visible, lift, render_depth, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas,
+};
+use crate::face3d::{Blendshapes, Camera, FaceModel};
+use crate::fit::rigid::Rigid;
+use crate::fit::PinholeCamera;
+use crate::render::{GBuffer, NO_TRIANGLE};
+use crate::runtime::track::params::SmoothingMode;
+use crate::runtime::track::smooth::{smooth_at, window};
+use crate::Shape;
+use image::GrayImage;
+use rayon::prelude::*;
+
+/// What the dense stage needs about one frame from the landmark track.
+#[derive(Clone, Debug)]
+pub struct DenseInput {
+    /// The landmark track's pose and expression; `None` for a lost frame.
+    pub start: Option<(Rigid, Vec<f64>)>,
+    /// Good for the texture: tracked, not blurry.
+    pub good: bool,
+}
+
+/// The dense result of one frame.
+#[derive(Clone, Debug)]
+pub struct DenseFrame {
+    pub params: Option<FrameParams>,
+    /// Mean Huber photometric energy at the end (grey levels squared).
+    pub energy: f64,
+    /// Per tracked vertex (`DenseTracker::tracked_vertices`): visible by the depth and view test.
+    pub visible: Vec<bool>,
+    /// Per tracked vertex: excluded by the occlusion test (forward-backward, flow length, patch).
+    pub occluded: Vec<bool>,
+    /// Per tracked vertex: the pixel it projects to under the final parameters.
+    pub pixels: Vec<[f32; 2]>,
+    /// Inner solves run.
+    pub inner_iterations: usize,
+}
+
+/// Per-iteration log of Algorithm 3.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DenseIteration {
+    pub outer: usize,
+    pub inner: usize,
+    pub beta: f64,
+    pub mean_energy: f64,
+    pub texels_known: usize,
+    pub millis: f64,
+}
+
+/// The person's model, texture atlas and tracked vertices for the dense stage.
+pub struct DenseTracker<'a> {
+    pub model: &'a FaceModel,
+    pub spec: DenseSpec,
+    pub identity: Vec<f32>,
+    pub camera: PinholeCamera,
+    pub region: FaceRegion,
+    pub atlas: UvAtlas,
+    /// Expression blendshapes of the person (all vertices).
+    pub blendshapes: Blendshapes,
+    pub expression_box: Vec<(f64, f64)>,
+}
+
+fn to_camera32(c: &PinholeCamera) -> Camera {
+    Camera {
+        fx: c.fx as f32,
+        fy: c.fy as f32,
+        cx: c.cx as f32,
+        cy: c.cy as f32,
+        k1: c.k1 as f32,
+        k2: c.k2 as f32,
+    }
+}
+
+impl<'a> DenseTracker<'a> {
+    pub fn new(
+        model: &'a FaceModel,
+        identity: &[f64],
+        camera: PinholeCamera,
+        spec: DenseSpec,
+    ) -> DenseTracker<'a> {
+        let u: Vec<f32> = identity.iter().map(|&v| v as f32).collect();
+        let region = FaceRegion::new(model, &u, spec.max_vertices);
+        let atlas = UvAtlas::new(model, &region, spec.texture_size);
+        let blendshapes = model.core.expression_blendshapes(&u);
+        let expression_box = model
+            .core
+            .expression_range()
+            .into_iter()
+            .map(|(lo, hi)| (lo as f64, hi as f64))
+            .collect();
+        DenseTracker {
+            model,
+            spec,
+            identity: u,
+            camera,
+            region,
+            atlas,
+            blendshapes,
+            expression_box,
+        }
+    }
+
+    pub fn tracked_vertices(&self) -> &[usize] {
+        &self.region.tracked
+    }
+
+    /// Camera-space vertices of the whole mesh.
+    pub fn camera_mesh(&self, pose: &Rigid, e: &[f64]) -> Vec<[f32; 3]> {
+        let e32: Vec<f32> = e.iter().map(|&v| v as f32).collect();
+        let r = pose.rotation.cast::<f32>();
+        let t = pose.translation.cast::<f32>();
+        self.blendshapes
+            .apply(&e32)
+            .into_iter()
+            .map(|p| {
+                let q = r * nalgebra::Vector3::new(p[0], p[1], p[2]) + t;
+                [q.x, q.y, q.z]
+            })
+            .collect()
+    }
+
+    /// The 2D landmarks of the person under `pose` and `e` (contour from the silhouette).
+    pub fn landmarks(&self, pose: &Rigid, e: &[f64]) -> Shape {
+        let e32: Vec<f32> = e.iter().map(|&v| v as f32).collect();
+        let p = crate::face3d::Pose::new(
+            nalgebra::Rotation3::from_matrix_unchecked(pose.rotation.cast::<f32>()),
+            pose.translation.cast::<f32>(),
+        );
+        self.model
+            .landmarks_2d(&self.identity, &e32, &p, &to_camera32(&self.camera))
+    }
+
+    fn lift_params(&self) -> LiftParams {
+        LiftParams {
+            depth_tolerance: self.spec.depth_tolerance as f32,
+            min_cos_view: self.spec.min_cos_view as f32,
+        }
+    }
+
+    /// The texels `frame` shows under `pose`, `e`, with `excluded` vertices left out.
+    pub fn lift_frame(
+        &self,
+        image: &GrayF32,
+        pose: &Rigid,
+        e: &[f64],
+        excluded: Option<&[bool]>,
+    ) -> Vec<Option<f32>> {
+        let verts = self.camera_mesh(pose, e);
+        let cam = to_camera32(&self.camera);
+        let gb = render_depth(self.model, &verts, &cam, image.width, image.height);
+        lift(
+            &self.atlas,
+            self.model,
+            &FrameView {
+                vertices: &verts,
+                camera: &cam,
+                image,
+                gbuffer: &gb,
+            },
+            &self.lift_params(),
+            excluded,
+        )
+    }
+
+    /// The per-vertex solve data for the tracked vertices under `texture`; `None` where the
+    /// texture is unknown.
+    pub fn vertex_data_for(&self, texture: &FaceTexture) -> Vec<Option<VertexData>> {
+        let k = self.blendshapes.n_shapes;
+        self.region
+            .tracked
+            .iter()
+            .map(|&v| {
+                let t = texture.sample(self.model.uv[v])?;
+                Some(VertexData {
+                    basis: (0..k)
+                        .map(|s| {
+                            let b = self.blendshapes.vertex(s, v);
+                            [b[0] as f64, b[1] as f64, b[2] as f64]
+                        })
+                        .collect(),
+                    texture: t as f64,
+                })
+            })
+            .collect()
+    }
+
+    /// Renders the textured face (gain and bias applied) into a NaN image of the frame's size,
+    /// inside `bounds` (x0, y0, x1, y1) only.
+    fn render_texture(
+        &self,
+        gb: &GBuffer,
+        texture: &FaceTexture,
+        p: &FrameParams,
+        bounds: [usize; 4],
+    ) -> GrayF32 {
+        let mut out = GrayF32::new(gb.width, gb.height, f32::NAN);
+        for y in bounds[1]..bounds[3] {
+            for x in bounds[0]..bounds[2] {
+                let i = y * gb.width + x;
+                let t = gb.triangle[i];
+                if t == NO_TRIANGLE || !self.region.triangle[t as usize] {
+                    continue;
+                }
+                let tri = self.model.triangles[t as usize];
+                let b = gb.bary[i];
+                let uv = [0, 1].map(|c| {
+                    (0..3)
+                        .map(|k| b[k] * self.model.uv[tri[k] as usize][c])
+                        .sum::<f32>()
+                });
+                if let Some(v) = texture.sample(uv) {
+                    out.data[i] = p.gain as f32 * v + p.bias as f32;
+                }
+            }
+        }
+        out
+    }
+
+    /// The coarse level of the coarse-to-fine solve, when `coarse_sigma > 0`.
+    pub fn coarse_frame(&self, img: &GrayImage) -> Option<GradientFrame> {
+        (self.spec.coarse_sigma > 0.0).then(|| GradientFrame::blurred(img, self.spec.coarse_sigma as f32))
+    }
+
+    fn settings(&self, beta: f64) -> SolveSettings {
+        SolveSettings {
+            huber: self.spec.huber,
+            pose_steps: self.spec.pose_steps,
+            expression_steps: self.spec.expression_steps,
+            beta,
+            prior_rotation: self.spec.prior_rotation,
+            prior_translation: self.spec.prior_translation,
+            prior_expression: self.spec.prior_expression,
+            damping: self.spec.damping,
+            expression_box: self.expression_box.clone(),
+        }
+    }
+
+    /// Algorithm 2, lines 4-7, on one frame: visibility by depth and view angle, the occlusion
+    /// test by forward-backward flow between the rendering and the frame, then the photometric
+    /// solve over the remaining vertices; repeated while the flow is not negligible.
+    pub fn track_frame(
+        &self,
+        frame: &GradientFrame,
+        coarse: Option<&GradientFrame>,
+        texture: &FaceTexture,
+        verts: &[Option<VertexData>],
+        start: &FrameParams,
+        target: &FrameParams,
+        beta: f64,
+    ) -> DenseFrame {
+        let settings = self.settings(beta);
+        let occ = &self.spec.occlusion;
+        let lk = LkParams {
+            radius: occ.window_radius,
+            levels: occ.levels,
+            iterations: occ.iterations,
+        };
+        let cam32 = to_camera32(&self.camera);
+        let n = verts.len();
+        let data: Vec<VertexData> = verts
+            .iter()
+            .map(|v| {
+                v.clone().unwrap_or(VertexData {
+                    basis: Vec::new(),
+                    texture: 0.0,
+                })
+            })
+            .collect();
+        let known: Vec<bool> = verts.iter().map(Option::is_some).collect();
+        let mut p = start.clone();
+        let mut visible = vec![false; n];
+        let mut occluded = vec![false; n];
+        let mut settled = vec![false; n];
+        let mut inner = 0;
+        let frame_pyr = occ.enabled.then(|| pyramid(&frame.image, occ.levels));
+        for it in 0..occ.inner_iterations.max(1) {
+            inner = it + 1;
+            let mesh = self.camera_mesh(&p.pose, &p.expression);
+            let gb = render_depth(self.model, &mesh, &cam32, frame.image.width, frame.image.height);
+            let normals = crate::render::vertex_normals(&mesh, &self.model.triangles);
+            let pixels: Vec<Option<[f32; 2]>> = self
+                .region
+                .tracked
+                .iter()
+                .map(|&v| cam32.project_checked(mesh[v]))
+                .collect();
+            for (i, &v) in self.region.tracked.iter().enumerate() {
+                let pt = mesh[v];
+                let len = crate::render::dot(pt, pt).sqrt();
+                let facing = -crate::render::dot(normals[v], pt) / len.max(1e-6);
+                visible[i] = known[i]
+                    && facing >= self.spec.min_cos_view as f32
+                    && pixels[i]
+                        .is_some_and(|q| depth_visible(&gb, q, pt[2], self.spec.depth_tolerance as f32));
+            }
+            let mut flows = Vec::new();
+            if let Some(frame_pyr) = &frame_pyr {
+                let bounds = bounds_of(&pixels, &visible, gb.width, gb.height, 8 * (1 << occ.levels));
+                let rendered = self.render_texture(&gb, texture, &p, bounds);
+                let rend_pyr = pyramid(&rendered, occ.levels);
+                for i in 0..n {
+                    occluded[i] = false;
+                    settled[i] = false;
+                    let Some(q) = pixels[i].filter(|_| visible[i]) else {
+                        continue;
+                    };
+                    match forward_backward(&rend_pyr, frame_pyr, q, &lk) {
+                        Some((f, fb)) => {
+                            let d = patch_difference(&rendered, &frame.image, q, f, occ.window_radius);
+                            let len = (f[0] * f[0] + f[1] * f[1]).sqrt() as f64;
+                            flows.push(len);
+                            occluded[i] = fb as f64 > occ.max_forward_backward
+                                || len > occ.max_flow
+                                || d as f64 > occ.max_patch_difference;
+                            settled[i] = len < occ.min_displacement;
+                        }
+                        // No flow where the rendering's window has no texture (most of a
+                        // synthetic face's skin): the window difference in place decides.
+                        None => {
+                            let d =
+                                patch_difference(&rendered, &frame.image, q, [0.0, 0.0], occ.window_radius);
+                            occluded[i] = d.is_finite() && d as f64 > occ.max_patch_difference;
+                        }
+                    }
+                }
+            }
+            let active: Vec<bool> = (0..n)
+                .map(|i| visible[i] && !occluded[i] && !(it > 0 && settled[i]))
+                .collect();
+            if it == 0 {
+                if let Some(c) = coarse {
+                    // The blur smears an occluder over the face beside it: the coarse solve also
+                    // leaves out the vertices near an occluded one.
+                    let reach = 2.0 * self.spec.coarse_sigma as f32 + occ.window_radius as f32;
+                    let near = near_flagged(&pixels, &occluded, reach);
+                    let coarse_active: Vec<bool> = (0..n).map(|i| active[i] && !near[i]).collect();
+                    p = solve_frame(&data, &coarse_active, &p, target, &self.camera, c, &settings).0;
+                }
+            }
+            let (next, _) = solve_frame(&data, &active, &p, target, &self.camera, frame, &settings);
+            p = next;
+            if flows.is_empty() {
+                break;
+            }
+            flows.sort_by(f64::total_cmp);
+            if flows[flows.len() / 2] < occ.flow_threshold {
+                break;
+            }
+        }
+        let active: Vec<bool> = (0..n).map(|i| visible[i] && !occluded[i]).collect();
+        let (energy, _) = photometric_energy(&data, &active, &p, &self.camera, frame, self.spec.huber);
+        let mesh = self.camera_mesh(&p.pose, &p.expression);
+        let pixels = self
+            .region
+            .tracked
+            .iter()
+            .map(|&v| cam32.project_checked(mesh[v]).unwrap_or([f32::NAN; 2]))
+            .collect();
+        DenseFrame {
+            params: Some(p),
+            energy,
+            visible,
+            occluded,
+            pixels,
+            inner_iterations: inner,
+        }
+    }
+
+    /// Smoothed targets (Alg. 3 line 4): each run of consecutive tracked frames smoothed by the
+    /// DCT smoother over a centred window, with strength scaled by `scale`.
+    fn smooth(&self, params: &[Option<FrameParams>], scale: f64) -> Vec<Option<FrameParams>> {
+        let lo: Vec<f64> = self.expression_box.iter().map(|b| b.0).collect();
+        let hi: Vec<f64> = self.expression_box.iter().map(|b| b.1).collect();
+        let mut out = params.to_vec();
+        let mut i = 0;
+        while i < params.len() {
+            if params[i].is_none() {
+                i += 1;
+                continue;
+            }
+            let start = i;
+            while i < params.len() && params[i].is_some() {
+                i += 1;
+            }
+            let run: Vec<&FrameParams> = params[start..i].iter().flatten().collect();
+            let len = run.len();
+            for t in 0..len {
+                let (a, b) = window(SmoothingMode::TwoSided, self.spec.smoothing_window, t, len);
+                let frames: Vec<(&Rigid, &[f64])> = run[a..b]
+                    .iter()
+                    .map(|p| (&p.pose, p.expression.as_slice()))
+                    .collect();
+                if let Ok((pose, e)) =
+                    smooth_at(&frames, t - a, self.spec.smoothing_strength * scale, &lo, &hi)
+                {
+                    if let Some(o) = out[start + t].as_mut() {
+                        o.pose = pose;
+                        o.expression = e;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The whole dense stage on a video: returns per-frame results, the final texture and the
+    /// iteration log. `frames[i]` pairs with `inputs[i]`.
+    pub fn run(
+        &self,
+        frames: &[GrayImage],
+        inputs: &[DenseInput],
+    ) -> (Vec<DenseFrame>, FaceTexture, Vec<DenseIteration>) {
+        let n = frames.len().min(inputs.len());
+        let mut params: Vec<Option<FrameParams>> = inputs[..n]
+            .iter()
+            .map(|d| {
+                d.start.as_ref().map(|(pose, e)| FrameParams {
+                    pose: *pose,
+                    expression: e.clone(),
+                    gain: 1.0,
+                    bias: 0.0,
+                })
+            })
+            .collect();
+        let mut results: Vec<DenseFrame> = (0..n).map(|_| empty_frame(self.region.tracked.len())).collect();
+        let mut log = Vec::new();
+        let mut texture = FaceTexture {
+            size: self.spec.texture_size,
+            value: vec![None; self.spec.texture_size * self.spec.texture_size],
+        };
+        let grays: Vec<GrayF32> = frames[..n].par_iter().map(GrayF32::from_gray).collect();
+        for outer in 0..self.spec.dense_iterations {
+            let mut beta = self.spec.beta;
+            let mut last_energy = f64::INFINITY;
+            for inner in 0..self.spec.photometric_iterations {
+                let t0 = std::time::Instant::now();
+                // Alg. 3 line 3: the texture from the current parameters. The first outer
+                // iteration keeps the running mean; later ones the median of the good frames
+                // with the occluded vertices left out.
+                let use_median = outer > 0;
+                let lifted: Vec<Option<Vec<Option<f32>>>> = (0..n)
+                    .into_par_iter()
+                    .map(|i| {
+                        let p = params[i].as_ref()?;
+                        if !inputs[i].good {
+                            return None;
+                        }
+                        let excluded = use_median.then(|| self.excluded_vertices(&results[i]));
+                        Some(self.lift_frame(&grays[i], &p.pose, &p.expression, excluded.as_deref()))
+                    })
+                    .collect();
+                let mut builder = TextureBuilder::new(&self.atlas);
+                for l in lifted.iter().flatten() {
+                    builder.add(l, use_median);
+                }
+                texture = if use_median {
+                    builder.median(self.spec.texture_min_count)
+                } else {
+                    builder.mean(self.spec.texture_min_count)
+                };
+                // Alg. 3 line 4: smooth; line 5: track every frame from its smoothed start.
+                let targets = self.smooth(&params, beta / self.spec.beta.max(1e-12));
+                let verts = self.vertex_data_for(&texture);
+                let tracked: Vec<DenseFrame> = (0..n)
+                    .into_par_iter()
+                    .map(|i| match (&params[i], &targets[i]) {
+                        (Some(_), Some(target)) => {
+                            let frame = GradientFrame::new(&frames[i]);
+                            let coarse = self.coarse_frame(&frames[i]);
+                            self.track_frame(&frame, coarse.as_ref(), &texture, &verts, target, target, beta)
+                        }
+                        _ => empty_frame(self.region.tracked.len()),
+                    })
+                    .collect();
+                let energies: Vec<f64> = tracked
+                    .iter()
+                    .filter(|f| f.params.is_some())
+                    .map(|f| f.energy)
+                    .collect();
+                let mean_energy = energies.iter().sum::<f64>() / energies.len().max(1) as f64;
+                for (i, f) in tracked.into_iter().enumerate() {
+                    if f.params.is_some() {
+                        params[i] = f.params.clone();
+                    }
+                    results[i] = f;
+                }
+                log.push(DenseIteration {
+                    outer,
+                    inner,
+                    beta,
+                    mean_energy,
+                    texels_known: texture.known(),
+                    millis: t0.elapsed().as_secs_f64() * 1e3,
+                });
+                // Alg. 3 line 6: shrink the smoothness penalty.
+                beta *= self.spec.beta_shrink;
+                let change = (last_energy - mean_energy).abs() / mean_energy.max(1e-12);
+                last_energy = mean_energy;
+                if change < self.spec.min_energy_change {
+                    break;
+                }
+            }
+        }
+        (results, texture, log)
+    }
+
+    /// Per model vertex: excluded by the frame's occlusion test (for the median texture).
+    pub fn excluded_vertices(&self, f: &DenseFrame) -> Vec<bool> {
+        let mut ex = vec![false; self.model.n_vertices()];
+        for (i, &v) in self.region.tracked.iter().enumerate() {
+            ex[v] = f.occluded.get(i).copied().unwrap_or(false);
+        }
+        ex
+    }
+}
+
+fn empty_frame(n: usize) -> DenseFrame {
+    DenseFrame {
+        params: None,
+        energy: f64::NAN,
+        visible: vec![false; n],
+        occluded: vec![false; n],
+        pixels: vec![[f32::NAN; 2]; n],
+        inner_iterations: 0,
+    }
+}
+
+/// Per point: within `reach` pixels (grid-cell approximation: the same or a neighbouring cell
+/// of side `reach`) of a flagged point.
+fn near_flagged(pixels: &[Option<[f32; 2]>], flagged: &[bool], reach: f32) -> Vec<bool> {
+    let cell = |p: [f32; 2]| ((p[0] / reach).floor() as i64, (p[1] / reach).floor() as i64);
+    let marked: std::collections::HashSet<(i64, i64)> = pixels
+        .iter()
+        .zip(flagged)
+        .filter_map(|(p, &f)| p.filter(|_| f))
+        .map(cell)
+        .collect();
+    pixels
+        .iter()
+        .map(|p| {
+            p.is_some_and(|p| {
+                let (cx, cy) = cell(p);
+                (-1..=1).any(|dy| (-1..=1).any(|dx| marked.contains(&(cx + dx, cy + dy))))
+            })
+        })
+        .collect()
+}
+
+/// The pixel bounds `[x0, y0, x1, y1)` of the visible projected vertices, grown by `margin`.
+fn bounds_of(pixels: &[Option<[f32; 2]>], visible: &[bool], w: usize, h: usize, margin: usize) -> [usize; 4] {
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for (p, _) in pixels.iter().zip(visible).filter(|(_, &v)| v) {
+        if let Some(p) = p {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+    }
+    if !lo[0].is_finite() {
+        return [0, 0, 0, 0];
+    }
+    let m = margin as f32;
+    [
+        (lo[0] - m).max(0.0) as usize,
+        (lo[1] - m).max(0.0) as usize,
+        ((hi[0] + m).max(0.0) as usize).min(w),
+        ((hi[1] + m).max(0.0) as usize).min(h),
+    ]
+}
+
+/// Mean absolute difference between the rendering's window at `q` and the frame's window at
+/// `q + f` (the rendering already carries gain and bias); `INFINITY` when undefined.
+fn patch_difference(rendered: &GrayF32, frame: &GrayF32, q: [f32; 2], f: [f32; 2], radius: usize) -> f32 {
+    let r = radius as i32;
+    let (mut s, mut n) = (0.0f32, 0);
+    for dy in -r..=r {
+        for dx in -r..=r {
+            let (x, y) = (q[0] + dx as f32, q[1] + dy as f32);
+            if let (Some(a), Some(b)) = (rendered.sample(x, y), frame.sample(x + f[0], y + f[1])) {
+                s += (a - b).abs();
+                n += 1;
+            }
+        }
+    }
+    if n == 0 {
+        f32::INFINITY
+    } else {
+        s / n as f32
+    }
+}

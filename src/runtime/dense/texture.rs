@@ -1,0 +1,334 @@
+//! The person's texture, learned from the video (Sec. 4.2.2 "Average texture estimation",
+//! Sec. 5.2.2): a grey-level UV map lifted from tracked frames through the model's UVs, with a
+//! per-texel visibility test (depth against the rendered mesh, back faces and grazing angles
+//! excluded). The coarse pass keeps a running mean (no frames held); after a dense pass the
+//! median over the good frames gives a sharper map. The eyes and the mouth interior are
+//! outside the [`FaceRegion`] and stay untextured (masked out).
+//!
+//! Never reads the synthetic generator: the texture comes from frames and tracked parameters.
+
+use super::image::GrayF32;
+use super::region::FaceRegion;
+use crate::face3d::{Camera, FaceModel};
+use crate::render::{cross, dot, rasterize, sub, Cull, GBuffer, RasterParams, NO_TRIANGLE};
+
+/// Where each texel of the region sits on the surface: the model triangle and barycentric
+/// weights that cover it in UV space (the UV chart drawn with the library's rasteriser).
+#[derive(Clone, Debug)]
+pub struct UvAtlas {
+    pub size: usize,
+    /// Row-major texel indices of the region's texels.
+    pub texels: Vec<u32>,
+    pub triangle: Vec<u32>,
+    pub bary: Vec<[f32; 3]>,
+}
+
+impl UvAtlas {
+    pub fn new(model: &FaceModel, region: &FaceRegion, size: usize) -> UvAtlas {
+        // UV (u right, v down) drawn as a plane at z = 1 through a unit camera: pixel = uv * size.
+        let positions: Vec<[f32; 3]> = model
+            .uv
+            .iter()
+            .map(|t| [t[0] * size as f32 - 0.5, t[1] * size as f32 - 0.5, 1.0])
+            .collect();
+        let triangles: Vec<[u32; 3]> = model
+            .triangles
+            .iter()
+            .zip(&region.triangle)
+            .map(|(t, &keep)| if keep { *t } else { [0, 0, 0] })
+            .collect();
+        let cam = Camera {
+            fx: 1.0,
+            fy: 1.0,
+            cx: 0.0,
+            cy: 0.0,
+            k1: 0.0,
+            k2: 0.0,
+        };
+        let gb = rasterize(
+            &positions,
+            &triangles,
+            &cam,
+            size,
+            size,
+            &RasterParams {
+                near: 0.5,
+                cull: Cull::None,
+            },
+        );
+        let mut atlas = UvAtlas {
+            size,
+            texels: Vec::new(),
+            triangle: Vec::new(),
+            bary: Vec::new(),
+        };
+        for (i, (&t, &b)) in gb.triangle.iter().zip(&gb.bary).enumerate() {
+            if t != NO_TRIANGLE {
+                atlas.texels.push(i as u32);
+                atlas.triangle.push(t);
+                atlas.bary.push(b);
+            }
+        }
+        atlas
+    }
+
+    pub fn len(&self) -> usize {
+        self.texels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.texels.is_empty()
+    }
+}
+
+/// A grey-level UV map; `None` texels were never seen.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaceTexture {
+    pub size: usize,
+    pub value: Vec<Option<f32>>,
+}
+
+impl FaceTexture {
+    /// Bilinear value at a UV coordinate; `None` when a neighbouring texel is unknown.
+    pub fn sample(&self, uv: [f32; 2]) -> Option<f32> {
+        let (x, y) = (uv[0] * self.size as f32 - 0.5, uv[1] * self.size as f32 - 0.5);
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        if x0 + 1 >= self.size || y0 + 1 >= self.size {
+            return None;
+        }
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let i = y0 * self.size + x0;
+        let (a, b, c, d) = (
+            self.value[i]?,
+            self.value[i + 1]?,
+            self.value[i + self.size]?,
+            self.value[i + self.size + 1]?,
+        );
+        Some((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy)
+    }
+
+    /// The texture at each listed vertex (through its UV).
+    pub fn at_vertices(&self, model: &FaceModel, vertices: &[usize]) -> Vec<Option<f32>> {
+        vertices.iter().map(|&v| self.sample(model.uv[v])).collect()
+    }
+
+    pub fn known(&self) -> usize {
+        self.value.iter().filter(|v| v.is_some()).count()
+    }
+
+    /// Mean absolute difference over the texels both maps know, and how many they share.
+    pub fn mean_abs_difference(&self, other: &FaceTexture) -> (f64, usize) {
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for (a, b) in self.value.iter().zip(&other.value) {
+            if let (Some(a), Some(b)) = (a, b) {
+                sum += (a - b).abs() as f64;
+                n += 1;
+            }
+        }
+        (if n > 0 { sum / n as f64 } else { f64::NAN }, n)
+    }
+}
+
+/// The visibility test of a texel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LiftParams {
+    /// A texel is seen when its depth is within this of the rendered depth (model units, mm).
+    pub depth_tolerance: f32,
+    /// ... and the cosine between its surface normal and the view ray is at least this.
+    pub min_cos_view: f32,
+}
+
+/// One frame as the texture sees it: the model's vertices in camera space, the camera, the
+/// frame, and the G-buffer of the whole mesh (the depth test's reference).
+pub struct FrameView<'a> {
+    pub vertices: &'a [[f32; 3]],
+    pub camera: &'a Camera,
+    pub image: &'a GrayF32,
+    pub gbuffer: &'a GBuffer,
+}
+
+/// The G-buffer of the model's camera-space mesh, back faces culled.
+pub fn render_depth(
+    model: &FaceModel,
+    vertices: &[[f32; 3]],
+    camera: &Camera,
+    width: usize,
+    height: usize,
+) -> GBuffer {
+    rasterize(
+        vertices,
+        &model.triangles,
+        camera,
+        width,
+        height,
+        &RasterParams {
+            near: 1.0,
+            cull: Cull::Back,
+        },
+    )
+}
+
+/// Whether a camera-space point projecting to `q` is the surface the G-buffer sees there.
+pub fn depth_visible(gb: &GBuffer, q: [f32; 2], z: f32, tolerance: f32) -> bool {
+    let (x, y) = (q[0].round(), q[1].round());
+    if !(x >= 0.0 && y >= 0.0 && (x as usize) < gb.width && (y as usize) < gb.height) {
+        return false;
+    }
+    let d = gb.depth[y as usize * gb.width + x as usize];
+    d.is_finite() && z - d <= tolerance
+}
+
+/// The frame's grey level at every region texel it shows (`None`: hidden, grazing, outside
+/// the frame, or on a vertex listed in `excluded`).
+pub fn lift(
+    atlas: &UvAtlas,
+    model: &FaceModel,
+    view: &FrameView,
+    params: &LiftParams,
+    excluded: Option<&[bool]>,
+) -> Vec<Option<f32>> {
+    (0..atlas.len())
+        .map(|k| {
+            let tri = model.triangles[atlas.triangle[k] as usize];
+            if let Some(ex) = excluded {
+                if tri.iter().any(|&v| ex[v as usize]) {
+                    return None;
+                }
+            }
+            let [a, b, c] = tri.map(|v| view.vertices[v as usize]);
+            let w = atlas.bary[k];
+            let p = [0, 1, 2].map(|i| w[0] * a[i] + w[1] * b[i] + w[2] * c[i]);
+            // The outward normal faces the camera when it points against the view ray.
+            let n = cross(sub(b, a), sub(c, a));
+            let (nn, pn) = (dot(n, n).sqrt(), dot(p, p).sqrt());
+            if nn <= 0.0 || pn <= 0.0 || -dot(n, p) / (nn * pn) < params.min_cos_view {
+                return None;
+            }
+            let q = view.camera.project_checked(p)?;
+            if !depth_visible(view.gbuffer, q, p[2], params.depth_tolerance) {
+                return None;
+            }
+            view.image.sample(q[0], q[1])
+        })
+        .collect()
+}
+
+/// Accumulates lifted frames: the running mean (coarse pass) and, for frames marked good, the
+/// samples a per-texel median needs (dense pass).
+#[derive(Clone, Debug)]
+pub struct TextureBuilder {
+    size: usize,
+    texels: Vec<u32>,
+    sum: Vec<f32>,
+    count: Vec<u32>,
+    /// Per kept frame, per region texel: the grey level rounded into 1..=255, 0 when unseen.
+    kept: Vec<Vec<u8>>,
+}
+
+impl TextureBuilder {
+    pub fn new(atlas: &UvAtlas) -> TextureBuilder {
+        TextureBuilder {
+            size: atlas.size,
+            texels: atlas.texels.clone(),
+            sum: vec![0.0; atlas.len()],
+            count: vec![0; atlas.len()],
+            kept: Vec::new(),
+        }
+    }
+
+    /// Adds one lifted frame to the mean; `keep` also stores it for the median.
+    pub fn add(&mut self, lifted: &[Option<f32>], keep: bool) {
+        for ((s, c), v) in self.sum.iter_mut().zip(&mut self.count).zip(lifted) {
+            if let Some(v) = v {
+                *s += v;
+                *c += 1;
+            }
+        }
+        if keep {
+            self.kept.push(
+                lifted
+                    .iter()
+                    .map(|v| v.map_or(0, |v| v.round().clamp(1.0, 255.0) as u8))
+                    .collect(),
+            );
+        }
+    }
+
+    pub fn frames_kept(&self) -> usize {
+        self.kept.len()
+    }
+
+    fn map(&self, values: impl Iterator<Item = Option<f32>>) -> FaceTexture {
+        let mut value = vec![None; self.size * self.size];
+        for (&t, v) in self.texels.iter().zip(values) {
+            value[t as usize] = v;
+        }
+        FaceTexture {
+            size: self.size,
+            value,
+        }
+    }
+
+    /// The running mean over every frame added; texels seen fewer than `min_count` times are
+    /// unknown.
+    pub fn mean(&self, min_count: u32) -> FaceTexture {
+        self.map(
+            self.sum
+                .iter()
+                .zip(&self.count)
+                .map(|(&s, &c)| (c >= min_count.max(1)).then(|| s / c as f32)),
+        )
+    }
+
+    /// The per-texel median over the kept frames that saw it (Sec. 5.2.2: the median of the
+    /// extracted surface maps as a robust texture).
+    pub fn median(&self, min_count: u32) -> FaceTexture {
+        let mut buf = Vec::with_capacity(self.kept.len());
+        let values: Vec<Option<f32>> = (0..self.texels.len())
+            .map(|k| {
+                buf.clear();
+                buf.extend(self.kept.iter().map(|f| f[k]).filter(|&v| v > 0));
+                if buf.len() < min_count.max(1) as usize {
+                    return None;
+                }
+                buf.sort_unstable();
+                let m = buf.len() / 2;
+                Some(if buf.len() % 2 == 1 {
+                    buf[m] as f32
+                } else {
+                    0.5 * (buf[m - 1] as f32 + buf[m] as f32)
+                })
+            })
+            .collect();
+        self.map(values.into_iter())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_median_of_three_lifted_frames_by_hand() {
+        let atlas = UvAtlas {
+            size: 2,
+            texels: vec![0, 3],
+            triangle: vec![0, 0],
+            bary: vec![[1.0, 0.0, 0.0]; 2],
+        };
+        let mut b = TextureBuilder::new(&atlas);
+        b.add(&[Some(10.0), None], true);
+        b.add(&[Some(20.0), Some(5.0)], true);
+        b.add(&[Some(90.0), None], true);
+        let mean = b.mean(1);
+        assert_eq!(mean.value, vec![Some(40.0), None, None, Some(5.0)]);
+        let median = b.median(1);
+        assert_eq!(median.value, vec![Some(20.0), None, None, Some(5.0)]);
+        // Texel 3 was seen once: unknown when two sightings are required.
+        assert_eq!(b.median(2).value[3], None);
+        assert_eq!(b.mean(2).value[3], None);
+    }
+}
