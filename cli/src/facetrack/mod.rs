@@ -7,8 +7,7 @@ use facecap::io::video::open_video;
 use facecap::runtime::any::AnyDetector;
 use facecap::runtime::face_detect::{BoxMapping, FaceDetector, FaceDetectorParams};
 use facecap::runtime::track::{
-    track_video, DetectorFinder, FaceFinder, GivenBoxes, OutputOptions, SmoothingMode, TrackMode,
-    TrackParams, Tracker,
+    DetectorFinder, FaceFinder, GivenBoxes, OutputOptions, SmoothingMode, TrackMode, TrackParams, Tracker,
 };
 use std::path::{Path, PathBuf};
 
@@ -63,6 +62,40 @@ pub struct Args {
     /// Stop after this many frames.
     #[arg(long)]
     pub max_frames: Option<usize>,
+    /// Run the dense photometric stage after landmark tracking (thesis Algorithms 2-3): the
+    /// person's texture learned from the video, every visible frontal vertex tracked by the
+    /// photometric difference, occluders left out. Writes dense/ beside the usual outputs.
+    #[arg(long)]
+    pub dense: bool,
+    /// Dense options as TOML (the fields of `DenseParams`, see configs/dense.toml).
+    #[arg(long)]
+    pub dense_config: Option<PathBuf>,
+    /// Algorithm 2's outer iterations (1 or 2); overrides the dense config.
+    #[arg(long)]
+    pub dense_iterations: Option<usize>,
+}
+
+/// The dense options: the TOML file (if any), then `--dense-iterations`, validated; `None`
+/// without `--dense`.
+pub fn dense_params(args: &Args) -> Result<Option<facecap::runtime::dense::DenseSpec>> {
+    if !args.dense {
+        if args.dense_config.is_some() || args.dense_iterations.is_some() {
+            bail!("--dense-config and --dense-iterations need --dense");
+        }
+        return Ok(None);
+    }
+    let mut p = match &args.dense_config {
+        Some(path) => {
+            let text =
+                std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            facecap::runtime::dense::DenseParams::from_toml(&text, &path.display().to_string())?
+        }
+        None => facecap::runtime::dense::DenseParams::default(),
+    };
+    if let Some(n) = args.dense_iterations {
+        p.dense_iterations = n;
+    }
+    Ok(Some(p.check().context("dense options")?))
 }
 
 /// The tracking options: the TOML file (if any), then the flags, validated.
@@ -134,6 +167,7 @@ pub fn run(args: &Args) -> Result<()> {
     // everything is checked before the first frame is read
     let params = track_params(args)?;
     let fit = fit_params(args.fit_config.as_deref())?;
+    let dense = dense_params(args)?;
     let mut source =
         open_video(&args.video).with_context(|| format!("opening the video {}", args.video.display()))?;
     let detector = AnyDetector::load(&args.model)
@@ -179,7 +213,27 @@ pub fn run(args: &Args) -> Result<()> {
         mesh_every: args.mesh_every,
         overlay_every: args.overlay_every,
     };
-    let (summary, _) = track_video(source.as_mut(), &mut tracker, &args.out, options, args.max_frames)?;
+    let (summary, _) = facecap::runtime::track::video::track_video_with(
+        source.as_mut(),
+        &mut tracker,
+        &args.out,
+        options,
+        args.max_frames,
+        dense.as_ref(),
+    )?;
+    if let Some(d) = &summary.dense {
+        eprintln!(
+            "facetrack: dense stage: {} frames, {} vertices tracked ({} in the region), {} texels, \
+             {:.1} % of visible vertices excluded on average, {:.1} ms per frame ({:.1} s)",
+            d.frames,
+            d.tracked_vertices,
+            d.region_vertices,
+            d.texels_known,
+            100.0 * d.mean_excluded_share,
+            d.ms_per_frame,
+            d.wall_s
+        );
+    }
     eprintln!(
         "facetrack: {} frames: {} detected, {} tracked, {} re-detected, {} lost, {} blurry, {} unreadable; \
          identity v{}{}, focal {:.1} px; median {:.2} ms per frame ({:.2} tracked, {:.2} detection path), decode {:.2} ms",
