@@ -261,8 +261,10 @@ mod tests {
         let mut p = DenseParams::default();
         p.occlusion.max_flow = -1.0;
         assert!(p.check().unwrap_err().to_string().contains("occlusion.max_flow"));
-        let mut p = DenseParams::default();
-        p.dense_iterations = 0;
+        let p = DenseParams {
+            dense_iterations: 0,
+            ..DenseParams::default()
+        };
         assert!(p.check().unwrap_err().to_string().contains("dense_iterations"));
         let err = DenseParams::from_toml("hubr = 3.0", "d.toml")
             .unwrap_err()

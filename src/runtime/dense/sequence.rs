@@ -248,6 +248,7 @@ impl<'a> DenseTracker<'a> {
     /// Algorithm 2, lines 4-7, on one frame: visibility by depth and view angle, the occlusion
     /// test by forward-backward flow between the rendering and the frame, then the photometric
     /// solve over the remaining vertices; repeated while the flow is not negligible.
+    #[allow(clippy::too_many_arguments)] // one frame's inputs: frames, texture, vertices, start, target, weight
     pub fn track_frame(
         &self,
         frame: &GradientFrame,
