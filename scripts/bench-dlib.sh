@@ -1,22 +1,54 @@
 #!/usr/bin/env bash
-# Benchmark only (never run by tests): dlib's ERT shape predictor against a facecap model on the
-# same seeded LFPW split and the same face boxes.
-#   scripts/bench-dlib.sh MODEL.bin [DATASET_DIR] [FRACTION] [SEED]
-# 1. `facetrain predict` runs the facecap model on the held-out share and writes faces.csv (every
-#    face, its part and its box) beside the predictions;
-# 2. scripts/dlib_ert.py trains dlib on the other share with the same boxes, tests on the held-out
-#    share, and prints dlib's and facecap's inter-pupil NME, training time, time per face and
-#    model size side by side.
+# Benchmark only (never run by tests): facecap's cascades against dlib's ERT shape predictor,
+# trained and tested in one run on the same seeded split of one folder and the same face boxes.
+#
+#   scripts/bench-dlib.sh [--box-rule RULE] [--dataset DIR] [--fraction F] [--seed S]
+#                         [--threads N] [--out DIR] CONFIG.toml [CONFIG.toml ...]
+#
+#   --box-rule  `derived` (the project's jittered square, the default) or `landmark-box-x1.10`
+#               (the tight landmark box x1.10 about its centre: the box the published baselines
+#               are given). The same boxes train and test every method.
+#   --threads   training threads of every method (facecap's rayon pool, dlib's num_threads);
+#               detection is always timed on one thread.
+#   --out       report folder (default: a temporary folder, removed at the end).
+#
+# For each facecap config: `facetrain` trains it on the training share (its `dataset.box_rule`
+# replaced by --box-rule, its split replaced by F/S), timed with /usr/bin/time for wall time and
+# peak memory; `facetrain predict` runs it on the held-out share on one thread. Then
+# scripts/dlib_ert.py trains dlib on the same faces and boxes (faces.csv from predict) and writes
+# its predictions as .pts, `faceeval ced` scores every method on the held-out share (table and
+# CED plot), and scripts/dlib_ert.py --table joins the scores with the run facts into
+# table.md / table.csv.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$(cd "$here/.." && pwd)"
-model="${1:?usage: bench-dlib.sh MODEL.bin [DATASET] [FRACTION] [SEED]}"
-# Default: lfpw/trainset under $FACECAP_DATA, else under ../shared/data beside the checkout.
-dataset="${2:-${FACECAP_DATA:-$root/../shared/data}/lfpw/trainset}"
-fraction="${3:-0.8}"
-seed="${4:-7}"
+
+box_rule="derived"
+dataset="${FACECAP_DATA:-$root/../shared/data}/lfpw/trainset"
+fraction="0.8"
+seed="7"
+threads="1"
+out=""
+configs=()
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --box-rule) box_rule="$2"; shift 2 ;;
+    --dataset) dataset="$2"; shift 2 ;;
+    --fraction) fraction="$2"; shift 2 ;;
+    --seed) seed="$2"; shift 2 ;;
+    --threads) threads="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -*) echo "bench-dlib.sh: unknown option $1" >&2; exit 2 ;;
+    *) configs+=("$1"); shift ;;
+  esac
+done
+[ ${#configs[@]} -gt 0 ] || { echo "usage: bench-dlib.sh [options] CONFIG.toml [...] (see --help)" >&2; exit 2; }
+
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
+[ -n "$out" ] || out="$work/report"
+mkdir -p "$out"
 
 venv="$here/.venv"
 if [ ! -x "$venv/bin/python" ]; then
@@ -25,10 +57,55 @@ if [ ! -x "$venv/bin/python" ]; then
 fi
 
 facetrain="${FACETRAIN:-$root/target/release/facetrain}"
-[ -x "$facetrain" ] || (cd "$root" && cargo build --release -p facecap-cli --bin facetrain)
-RAYON_NUM_THREADS=1 "$facetrain" --quiet predict --model "$model" --dataset "$dataset" \
-  --holdout-fraction "$fraction" --seed "$seed" --out "$work/facecap" | tee "$work/facecap.log"
+faceeval="${FACEEVAL:-$root/target/release/faceeval}"
+if [ ! -x "$facetrain" ] || [ ! -x "$faceeval" ]; then
+  (cd "$root" && cargo build --release -p facecap-cli --bin facetrain --bin faceeval)
+fi
+timer=()
+[ -x /usr/bin/time ] && timer=(/usr/bin/time -f "%e %M" -o)
 
-"$venv/bin/python" "$here/dlib_ert.py" --faces "$work/facecap/faces.csv" \
-  --facecap-predictions "$work/facecap" --facecap-model "$model" \
-  --facecap-log "$work/facecap.log" --work "$work"
+preds=()
+facts="$out/facts.csv"
+echo "method,config,train_s,peak_mb,threads,model_mb,ms_per_face" > "$facts"
+for cfg in "${configs[@]}"; do
+  name="$(basename "$cfg" .toml)"
+  # The config with this run's box rule and split (any own `box_rule` / `split` line dropped).
+  awk -v rule="$box_rule" -v f="$fraction" -v s="$seed" '
+    /^[[:space:]]*(box_rule|split)[[:space:]]*=/ { next }
+    { print }
+    /^\[dataset\]/ { printf "box_rule = \"%s\"\nsplit = { fraction = %s, seed = %s }\n", rule, f, s }
+  ' "$cfg" > "$work/$name.toml"
+  kind=gsdm
+  grep -Eq '^partition[[:space:]]*=[[:space:]]*"none"' "$cfg" && kind=sdm
+  model="$work/$name.bin"
+  echo "== $name: training ($threads threads, box rule $box_rule)" >&2
+  if [ ${#timer[@]} -gt 0 ]; then
+    RAYON_NUM_THREADS="$threads" "${timer[@]}" "$work/$name.time" "$facetrain" --quiet "$kind" \
+      --config "$work/$name.toml" --dataset "$dataset" --out "$model" 2> "$out/train-$name.log"
+    read -r train_s peak_kb < "$work/$name.time"
+  else
+    t0=$(date +%s.%N)
+    RAYON_NUM_THREADS="$threads" "$facetrain" --quiet "$kind" --config "$work/$name.toml" \
+      --dataset "$dataset" --out "$model" 2> "$out/train-$name.log"
+    train_s=$(echo "$(date +%s.%N) - $t0" | bc); peak_kb=0
+  fi
+  RAYON_NUM_THREADS=1 "$facetrain" --quiet predict --model "$model" --dataset "$dataset" \
+    --holdout-fraction "$fraction" --seed "$seed" --box-rule "$box_rule" --out "$work/pred-$name" \
+    | tee "$work/predict-$name.log" >&2
+  ms=$(sed -n 's/.*median \([0-9.]*\) ms per face.*/\1/p' "$work/predict-$name.log")
+  size=$(stat -c %s "$model")
+  echo "$name,$cfg,$train_s,$((peak_kb / 1024)),$threads,$(echo "scale=2; $size / 1000000" | bc),$ms" >> "$facts"
+  preds+=(--pred "$name=$work/pred-$name")
+  faces="$work/pred-$name/faces.csv"
+done
+
+echo "== dlib ERT: training ($threads threads, box rule $box_rule)" >&2
+"$venv/bin/python" "$here/dlib_ert.py" --faces "$faces" --threads "$threads" \
+  --out "$work/pred-dlib" --facts "$facts" >&2
+preds+=(--pred "dlib-ERT=$work/pred-dlib")
+
+"$faceeval" ced --quiet --dataset "$dataset" --holdout-fraction "$fraction" --seed "$seed" \
+  --box-rule "$box_rule" "${preds[@]}" --out "$out" \
+  --title "facecap against dlib ERT: LFPW $fraction/$seed split, box rule $box_rule" >&2
+"$venv/bin/python" "$here/dlib_ert.py" --table --facts "$facts" --scores "$out" \
+  --box-rule "$box_rule" --out "$out"

@@ -1,17 +1,25 @@
-"""Train and test dlib's ERT shape predictor on the faces and boxes facecap exported.
+"""dlib's ERT shape predictor on the faces and boxes facecap exported, and the benchmark table.
 
-Reads faces.csv (image, pts, key, part, x, y, width, height; 0-based boxes) written by
-`facetrain predict`: part "other" trains, part "predicted" tests. Prints inter-pupil NME
-(mean of points 36-41 and 42-47, as facecap), training time, time per face and model size for
-dlib, beside facecap's NME on the same faces from its .pts predictions.
+Train mode (default): reads faces.csv (image, pts, key, part, x, y, width, height; 0-based
+boxes) written by `facetrain predict`: part "other" trains, part "predicted" tests. Trains dlib
+(default options, `--threads` threads), writes its predictions as 1-based .pts files under
+`--out` (named by key, so `faceeval ced --pred` scores them like facecap's), and appends its
+training time, peak memory, model size and median single-thread time per face to `--facts`.
+
+Table mode (`--table`): joins `--facts` with faceeval's per_image.csv under `--scores` into
+table.md / table.csv: mean, median, failure rate (NME > 0.08) and AUC@0.08 of the inter-pupil
+NME per method, with the run facts.
+
+dlib's Python API takes integer part positions (dlib.point), so its training targets are the
+annotations rounded to the pixel and its predictions are whole pixels; that is dlib's, not this
+script's, limit.
 """
 import argparse
 import csv
 import os
-import re
+import resource
 import time
 
-import dlib
 import numpy as np
 
 
@@ -23,32 +31,31 @@ def read_pts(path):
     return pts - 1.0  # .pts is 1-based
 
 
-def ipd_nme(pred, truth):
-    left = truth[36:42].mean(axis=0)
-    right = truth[42:48].mean(axis=0)
-    d = np.linalg.norm(left - right)
-    return np.linalg.norm(pred - truth, axis=1).mean() / d
+def write_pts(path, pts):
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(f"version: 1\nn_points: {len(pts)}\n{{\n")
+        for x, y in pts:
+            f.write(f"{x + 1.0:.3f} {y + 1.0:.3f}\n")
+        f.write("}\n")
+    os.replace(tmp, path)
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--faces", required=True)
-    ap.add_argument("--facecap-predictions", required=True)
-    ap.add_argument("--facecap-model", required=True)
-    ap.add_argument("--facecap-log", required=True)
-    ap.add_argument("--work", required=True)
-    a = ap.parse_args()
+def train(a):
+    import dlib
 
     rows = list(csv.DictReader(open(a.faces)))
-    train = [r for r in rows if r["part"] == "other"]
+    train_rows = [r for r in rows if r["part"] == "other"]
     test = [r for r in rows if r["part"] == "predicted"]
 
     def rect(r):
         x, y, w, h = (float(r[k]) for k in ("x", "y", "width", "height"))
         return dlib.rectangle(int(round(x)), int(round(y)), int(round(x + w)), int(round(y + h)))
 
+    t0 = time.time()
     images, boxes = [], []
-    for r in train:
+    for r in train_rows:
         img = dlib.load_grayscale_image(r["image"])
         pts = read_pts(r["pts"])
         parts = [dlib.point(int(round(p[0])), int(round(p[1]))) for p in pts]
@@ -56,35 +63,76 @@ def main():
         boxes.append([dlib.full_object_detection(rect(r), parts)])
 
     opts = dlib.shape_predictor_training_options()
-    opts.num_threads = os.cpu_count() or 2
+    opts.num_threads = a.threads
     opts.be_verbose = False
-    t0 = time.time()
     predictor = dlib.train_shape_predictor(images, boxes, opts)
     train_s = time.time() - t0
-    model_path = os.path.join(a.work, "dlib_ert.dat")
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024
+    os.makedirs(a.out, exist_ok=True)
+    model_path = os.path.join(a.out, "dlib_ert.dat")
     predictor.save(model_path)
 
-    nme_dlib, nme_fc, secs = [], [], []
+    secs = []
     for r in test:
         img = dlib.load_grayscale_image(r["image"])
-        truth = read_pts(r["pts"])
         t = time.perf_counter()
         s = predictor(img, rect(r))
         secs.append(time.perf_counter() - t)
         pred = np.array([[s.part(i).x, s.part(i).y] for i in range(s.num_parts)], dtype=float)
-        nme_dlib.append(ipd_nme(pred, truth))
-        fc = os.path.join(a.facecap_predictions, r["key"] + ".pts")
-        if os.path.exists(fc):
-            nme_fc.append(ipd_nme(read_pts(fc), truth))
+        write_pts(os.path.join(a.out, r["key"] + ".pts"), pred)
+    size_mb = os.path.getsize(model_path) / 1e6
+    os.remove(model_path)
+    print(f"dlib ERT: {len(train_rows)} train, {len(test)} test faces; trained in {train_s:.1f} s "
+          f"on {a.threads} threads, {peak_mb} MB peak; {1e3 * np.median(secs):.3f} ms per face")
+    with open(a.facts, "a") as f:
+        f.write(f"dlib-ERT,dlib {dlib.__version__} defaults,{train_s:.1f},{peak_mb},{a.threads},"
+                f"{size_mb:.2f},{1e3 * np.median(secs):.3f}\n")
 
-    log = open(a.facecap_log).read()
-    m = re.search(r"median ([0-9.]+) ms per face", log)
-    fc_ms = m.group(1) if m else "?"
-    print(f"faces: {len(train)} train, {len(test)} test")
-    print("| method | NME (inter-pupil) | train s | ms / face | model MB |")
-    print("|---|---:|---:|---:|---:|")
-    print(f"| dlib ERT | {np.mean(nme_dlib):.4f} | {train_s:.1f} | {1e3 * np.median(secs):.3f} | {os.path.getsize(model_path) / 1e6:.1f} |")
-    print(f"| facecap ({os.path.basename(a.facecap_model)}) | {np.mean(nme_fc):.4f} | see facetrain log | {fc_ms} | {os.path.getsize(a.facecap_model) / 1e6:.1f} |")
+
+def table(a):
+    facts = list(csv.DictReader(open(a.facts)))
+    nme = {}
+    for r in csv.DictReader(open(os.path.join(a.scores, "per_image.csv"))):
+        v = float(r["nme"]) if r["nme"] not in ("", "nan") else float("inf")
+        nme.setdefault(r["method"], []).append(v)
+    header = ["method", "mean NME %", "median %", "failure > 8 %", "AUC@0.08",
+              "ms per face (1 thread)", "model MB", "training s", "training threads", "peak MB"]
+    lines = []
+    for f in facts:
+        e = np.array(nme[f["method"]])
+        grid = np.linspace(0.0, 0.08, 801)
+        ced = np.array([(e <= g).mean() for g in grid])
+        auc = np.trapz(ced, grid) / 0.08
+        lines.append([f["method"], f"{100 * e[np.isfinite(e)].mean():.2f}", f"{100 * np.median(e):.2f}",
+                      f"{100 * (e > 0.08).mean():.1f} %", f"{auc:.3f}", f["ms_per_face"], f["model_mb"],
+                      f["train_s"], f["threads"], f["peak_mb"]])
+    with open(os.path.join(a.out, "table.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(lines)
+    md = [f"Box rule: `{a.box_rule}`; {len(next(iter(nme.values())))} held-out faces; inter-pupil NME.", "",
+          "| " + " | ".join(header) + " |", "|---" + "|---:" * (len(header) - 1) + "|"]
+    md += ["| " + " | ".join(l) + " |" for l in lines]
+    text = "\n".join(md) + "\n"
+    with open(os.path.join(a.out, "table.md"), "w") as f:
+        f.write(text)
+    print(text)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--table", action="store_true")
+    ap.add_argument("--faces")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--facts", required=True)
+    ap.add_argument("--scores")
+    ap.add_argument("--box-rule", default="derived")
+    a = ap.parse_args()
+    if a.table:
+        table(a)
+    else:
+        train(a)
 
 
 if __name__ == "__main__":

@@ -26,6 +26,10 @@ pub struct DatasetSelection {
     /// them, instead of stopping at the first.
     #[arg(long)]
     pub skip_bad: bool,
+    /// Face boxes of images without one: `derived` (the project's rule) or `landmark-box-xS`
+    /// (the tight landmark box scaled by S about its centre, e.g. landmark-box-x1.10).
+    #[arg(long, default_value = "derived")]
+    pub box_rule: String,
 }
 
 impl DatasetSelection {
@@ -45,7 +49,8 @@ impl DatasetSelection {
     pub fn open(&self, options: DatasetOptions) -> Result<(Dataset, Vec<usize>)> {
         let (split, holdout) = self.resolve()?;
         let skip_bad = self.skip_bad || options.skip_bad;
-        let options = options.split(split).skip_bad(skip_bad);
+        let rule = facecap::io::DerivedBoxRule::from_name(&self.box_rule).context("--box-rule")?;
+        let options = options.split(split).skip_bad(skip_bad).derived_box(rule);
         let ds = Dataset::open(&self.dataset, &options)
             .with_context(|| format!("opening dataset {}", self.dataset.display()))?;
         eprint!("{}", ds.skipped_report());

@@ -98,14 +98,11 @@ pub fn run_job(job: &EvalJob) -> Result<JobOutcome> {
     let rule = &job.options.derived_box;
     notes.push(format!(
         "face boxes (used by models): {} from the manifest, {} from sidecars, {} derived from the landmarks \
-         (square of {} x the landmark box's longer side, jittered by up to {} of the side in x and y and {} in size \
-         by a hash of the file name; see facecap::io::bbox_rule)",
+         ({}; see facecap::io::bbox_rule)",
         count(BBoxSource::Manifest),
         count(BBoxSource::Sidecar),
         count(BBoxSource::Derived),
-        rule.scale,
-        rule.shift_jitter,
-        rule.scale_jitter
+        rule.describe()
     ));
     for m in &job.methods {
         match m {

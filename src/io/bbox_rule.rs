@@ -1,7 +1,8 @@
 //! The face box used when a dataset gives none (real LFPW has no boxes).
 //!
 //! Rule (deterministic, detector-like): take the tight box of the landmarks, centre a square of
-//! side `scale * max(w, h)` on it, then jitter it the way a face detector's output varies: the
+//! side `scale * max(w, h)` on it (or, with `square = false`, the landmark box itself scaled by
+//! `scale` about its centre: the peers' rule, [`DerivedBoxRule::landmark_box`]), then jitter it the way a face detector's output varies: the
 //! centre moves by up to `shift_jitter * side` in x and in y, and the side is multiplied by
 //! `1 + scale_jitter * u` with `u` in [-1, 1]. The three jitter numbers come from a 64-bit FNV-1a
 //! hash of the image's file name (not its folder), stretched with SplitMix64, so a face gets the
@@ -19,6 +20,9 @@ pub struct DerivedBoxRule {
     pub shift_jitter: f32,
     /// Largest relative change of the side.
     pub scale_jitter: f32,
+    /// A square of the longer side (the project's rule); `false` keeps the landmark box's
+    /// aspect (the rule the published baselines are given: the tight box x1.10).
+    pub square: bool,
 }
 
 impl Default for DerivedBoxRule {
@@ -27,6 +31,7 @@ impl Default for DerivedBoxRule {
             scale: 1.05,
             shift_jitter: 0.05,
             scale_jitter: 0.05,
+            square: true,
         }
     }
 }
@@ -34,6 +39,57 @@ impl Default for DerivedBoxRule {
 impl DerivedBoxRule {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// The tight landmark box scaled by `scale` about its centre, not squared, not jittered:
+    /// what dlib's, OpenCV's and menpofit's published LFPW numbers are given (`scale = 1.10`).
+    pub fn landmark_box(scale: f32) -> Self {
+        DerivedBoxRule {
+            scale,
+            shift_jitter: 0.0,
+            scale_jitter: 0.0,
+            square: false,
+        }
+    }
+
+    /// Parses a rule name: `derived` (the default rule) or `landmark-box-xS` (for example
+    /// `landmark-box-x1.10`, [`landmark_box`](Self::landmark_box) with `scale = S`).
+    pub fn from_name(name: &str) -> Result<Self> {
+        if name == "derived" {
+            return Ok(Self::default());
+        }
+        let scale = name
+            .strip_prefix("landmark-box-x")
+            .and_then(|s| s.parse::<f32>().ok())
+            .ok_or_else(|| {
+                Error::invalid(
+                    "box rule",
+                    name,
+                    "expected `derived` or `landmark-box-xS` (e.g. landmark-box-x1.10)",
+                )
+            })?;
+        Self::landmark_box(scale).check()
+    }
+
+    /// A short description for reports.
+    pub fn describe(&self) -> String {
+        if self.square {
+            format!(
+                "square of {} x the landmark box's longer side, jittered by up to {} of the side in x and y and {} in size by a hash of the file name",
+                self.scale, self.shift_jitter, self.scale_jitter
+            )
+        } else {
+            format!(
+                "the tight landmark box scaled by {} about its centre, jittered by up to {} of its size in x and y and {} in size by a hash of the file name",
+                self.scale, self.shift_jitter, self.scale_jitter
+            )
+        }
+    }
+
+    /// Whether the box is a square of the landmark box's longer side.
+    pub fn square(mut self, square: bool) -> Self {
+        self.square = square;
+        self
     }
 
     /// Box side relative to the landmark box's longer side.
@@ -81,12 +137,15 @@ impl DerivedBoxRule {
         let tight = shape.bbox();
         let [cx, cy] = tight.centre();
         let [u, v, w] = jitter_numbers(file_name);
-        let side = self.scale * tight.width.max(tight.height).max(1.0) * (1.0 + self.scale_jitter * w);
-        let (cx, cy) = (
-            cx + self.shift_jitter * side * u,
-            cy + self.shift_jitter * side * v,
-        );
-        BBox::new(cx - 0.5 * side, cy - 0.5 * side, side, side)
+        let grow = self.scale * (1.0 + self.scale_jitter * w);
+        let (bw, bh) = if self.square {
+            let side = grow * tight.width.max(tight.height).max(1.0);
+            (side, side)
+        } else {
+            (grow * tight.width.max(1.0), grow * tight.height.max(1.0))
+        };
+        let (cx, cy) = (cx + self.shift_jitter * bw * u, cy + self.shift_jitter * bh * v);
+        BBox::new(cx - 0.5 * bw, cy - 0.5 * bh, bw, bh)
     }
 }
 
@@ -149,6 +208,28 @@ mod tests {
             .scale_jitter(0.0)
             .scale(1.0);
         assert_eq!(still.derive(&shape, "x.png"), BBox::new(10.0, 10.0, 100.0, 100.0));
+    }
+
+    #[test]
+    fn landmark_box_rule_scales_the_tight_box_about_its_centre() {
+        let shape = Shape::from_points(&[[10.0, 20.0], [110.0, 20.0], [60.0, 70.0]]);
+        let rule = DerivedBoxRule::from_name("landmark-box-x1.10").unwrap();
+        assert_eq!(rule, DerivedBoxRule::landmark_box(1.10));
+        let b = rule.derive(&shape, "image_0001.jpg");
+        // Tight box 100 x 50 centred on (60, 45): 110 x 55, same centre, for every file name.
+        assert!(
+            (b.width - 110.0).abs() < 1e-4 && (b.height - 55.0).abs() < 1e-4,
+            "{b:?}"
+        );
+        assert!((b.centre()[0] - 60.0).abs() < 1e-4 && (b.centre()[1] - 45.0).abs() < 1e-4);
+        assert_eq!(b, rule.derive(&shape, "other.jpg"));
+        assert_eq!(
+            DerivedBoxRule::from_name("derived").unwrap(),
+            DerivedBoxRule::default()
+        );
+        for bad in ["landmark-box-x", "landmark-box-x-1", "tight", "landmark-box-xNaN"] {
+            assert!(DerivedBoxRule::from_name(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

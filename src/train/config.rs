@@ -5,7 +5,7 @@
 
 use crate::features::FaceCrop;
 use crate::features::HogParams;
-use crate::io::{Dataset, DatasetOptions};
+use crate::io::{Dataset, DatasetOptions, DerivedBoxRule};
 use crate::train::cascade::{CascadeParams, CascadeSpec};
 use crate::train::cca::CcaParams;
 use crate::train::partition::{PartitionKind, PartitionParams};
@@ -39,6 +39,19 @@ pub struct DatasetConfig {
     /// Also train on horizontally mirrored faces.
     #[serde(default)]
     pub mirror: bool,
+    /// Face boxes of samples without one: `derived` (the project's jittered square) or
+    /// `landmark-box-xS` (the tight landmark box scaled by S, the peers' rule); see `bbox_rule`.
+    #[serde(default = "default_box_rule")]
+    pub box_rule: String,
+    /// How far right of the pixel centre they mark the annotations sit, image pixels, as read
+    /// (`.pts` x - 1). Only mirroring uses it: a flipped face keeps the offset, so mirrored faces
+    /// follow the same convention as the originals (0 for synthetic faces).
+    #[serde(default)]
+    pub annotation_dx: f32,
+}
+
+fn default_box_rule() -> String {
+    "derived".into()
 }
 
 fn default_split() -> SplitConfig {
@@ -59,6 +72,7 @@ impl DatasetConfig {
                 format!("dataset folder {} does not exist", self.path.display()),
             ));
         }
+        DerivedBoxRule::from_name(&self.box_rule).map_err(|e| cfg_err("dataset.box_rule", e.to_string()))?;
         match &self.split {
             SplitConfig::Named(s) => {
                 if !["train", "test", "all"].contains(&s.as_str()) {
@@ -82,7 +96,7 @@ impl DatasetConfig {
 
     /// Opens the dataset and returns the indices of the training samples.
     pub fn training_samples(&self) -> Result<(Dataset, Vec<usize>)> {
-        let mut opts = DatasetOptions::new();
+        let mut opts = DatasetOptions::new().derived_box(DerivedBoxRule::from_name(&self.box_rule)?);
         if let SplitConfig::Named(s) = &self.split {
             opts = opts.split(s.parse()?);
         }

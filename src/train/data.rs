@@ -21,12 +21,17 @@ pub struct CropFace {
     pub source: usize,
 }
 
+/// How training faces are mirrored: the scheme renumbers the points, `annotation_dx` is how far
+/// right of the pixel centre they mark the dataset's annotations sit (image pixels), which a flip
+/// must keep (see [`flip`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Mirroring<'a> {
+    pub scheme: &'a LandmarkScheme,
+    pub annotation_dx: f32,
+}
+
 /// Crops (and, with `mirror`, also horizontally flips) the given samples, in parallel.
-pub fn crop_faces(
-    samples: &[&Sample],
-    crop: &FaceCrop,
-    mirror: Option<&LandmarkScheme>,
-) -> Result<Vec<CropFace>> {
+pub fn crop_faces(samples: &[&Sample], crop: &FaceCrop, mirror: Option<Mirroring>) -> Result<Vec<CropFace>> {
     let side = crop.side();
     let faces: Vec<Vec<CropFace>> = samples
         .par_iter()
@@ -37,8 +42,9 @@ pub fn crop_faces(
             let truth = s.shape.transformed(&t);
             let bbox = transform_box(&s.bbox, &t);
             let mut out = vec![];
-            if let Some(scheme) = mirror {
-                let (fd, ft, fb) = flip(&data, side, &truth, &bbox, scheme);
+            if let Some(m) = mirror {
+                let dx = m.annotation_dx * t.scale();
+                let (fd, ft, fb) = flip(&data, side, &truth, &bbox, m.scheme, dx);
                 out.push(CropFace {
                     image: PreparedImage::from_gray(side, side, fd)?,
                     truth: ft,
@@ -64,12 +70,18 @@ pub fn crop_faces(
 }
 
 /// A horizontal flip of a square crop, its landmarks (renumbered by `scheme.mirror`) and box.
+///
+/// Pixel `i` goes to `side - 1 - i` (centres at integers), so content at `x` goes to
+/// `side - 1 - x`. Annotations that sit `annotation_dx` crop pixels right of the content they
+/// mark keep that offset: a label `x = c + d` becomes `side - 1 - c + d = side - 1 - x + 2 d`.
+/// The box, derived from the labels, is flipped about the same axis.
 pub fn flip(
     data: &[f32],
     side: usize,
     truth: &Shape,
     bbox: &BBox,
     scheme: &LandmarkScheme,
+    annotation_dx: f32,
 ) -> (Vec<f32>, Shape, BBox) {
     let mut out = vec![0.0f32; data.len()];
     for (o, r) in out.chunks_exact_mut(side).zip(data.chunks_exact(side)) {
@@ -77,7 +89,7 @@ pub fn flip(
             *a = *b;
         }
     }
-    let w = side as f32 - 1.0;
+    let w = side as f32 - 1.0 + 2.0 * annotation_dx;
     let mut shape = truth.clone();
     for i in 0..truth.len() {
         let p = truth.point(i);
@@ -114,11 +126,11 @@ mod tests {
         let data: Vec<f32> = (0..16).map(|v| v as f32).collect();
         let s = Shape::from_points(&[[0.5, 1.0], [2.5, 1.0], [1.5, 2.0], [1.0, 3.0], [2.0, 3.0]]);
         let b = BBox::new(0.5, 1.0, 2.0, 2.0);
-        let (d1, s1, b1) = flip(&data, 4, &s, &b, &scheme);
+        let (d1, s1, b1) = flip(&data, 4, &s, &b, &scheme, 0.0);
         assert_eq!(d1[0], 3.0);
         // The image-left eye of the flip is the mirrored image-right eye.
         assert_eq!(s1.point(0), [3.0 - 2.5, 1.0]);
-        let (d2, s2, b2) = flip(&d1, 4, &s1, &b1, &scheme);
+        let (d2, s2, b2) = flip(&d1, 4, &s1, &b1, &scheme, 0.0);
         assert_eq!(d2, data);
         assert_eq!(s2, s);
         assert_eq!(b2, b);

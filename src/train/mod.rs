@@ -15,6 +15,7 @@
 //!   at detection time.
 //! * [`config`], [`data`], [`pipeline`]: TOML configs, face crops, and the whole training run.
 
+pub mod bias;
 pub mod cascade;
 pub mod cca;
 pub mod config;

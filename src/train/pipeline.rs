@@ -9,7 +9,7 @@ use crate::scheme::LandmarkScheme;
 use crate::shape::Shape;
 use crate::train::cascade::{CascadeSpec, CascadeTrainer, TrainingReport, TrainingSample};
 use crate::train::config::ResolvedConfig;
-use crate::train::data::crop_faces;
+use crate::train::data::{crop_faces, Mirroring};
 use crate::train::data::{CropFace, HogFeatures};
 use crate::train::perturb::{mean_shape_in_box, PerturbParams};
 use crate::Result;
@@ -98,7 +98,11 @@ pub fn train_from_config(resolved: &ResolvedConfig) -> Result<TrainedCascade> {
     let cfg = &resolved.config;
     let (ds, idx) = resolved.training_samples()?;
     let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
-    let faces = crop_faces(&samples, &cfg.crop, cfg.dataset.mirror.then_some(&ds.scheme))?;
+    let mirroring = Mirroring {
+        scheme: &ds.scheme,
+        annotation_dx: cfg.dataset.annotation_dx,
+    };
+    let faces = crop_faces(&samples, &cfg.crop, cfg.dataset.mirror.then_some(mirroring))?;
     let load_seconds = t0.elapsed().as_secs_f64();
     if resolved.cascade.params.verbose {
         eprintln!(

@@ -56,7 +56,10 @@ pub fn run(args: &CedArgs) -> Result<()> {
     let job = EvalJob {
         title: args.title.clone(),
         dataset: args.data.dataset.clone(),
-        options: DatasetOptions::new().split(split).skip_bad(args.data.skip_bad),
+        options: DatasetOptions::new()
+            .split(split)
+            .skip_bad(args.data.skip_bad)
+            .derived_box(facecap::io::DerivedBoxRule::from_name(&args.data.box_rule).context("--box-rule")?),
         holdout,
         methods,
         spec,
