@@ -102,7 +102,8 @@ def table(a):
         e = np.array(nme[f["method"]])
         grid = np.linspace(0.0, 0.08, 801)
         ced = np.array([(e <= g).mean() for g in grid])
-        auc = np.trapz(ced, grid) / 0.08
+        trapezoid = getattr(np, "trapezoid", None) or np.trapz  # numpy 2 renamed it
+        auc = trapezoid(ced, grid) / 0.08
         lines.append([f["method"], f"{100 * e[np.isfinite(e)].mean():.2f}", f"{100 * np.median(e):.2f}",
                       f"{100 * (e > 0.08).mean():.1f} %", f"{auc:.3f}", f["ms_per_face"], f["model_mb"],
                       f["train_s"], f["threads"], f["peak_mb"]])

@@ -162,6 +162,9 @@ pub struct TrainConfig {
     pub stages: usize,
     #[serde(default = "default_lambda")]
     pub lambda: LambdaConfig,
+    /// Relative penalties `lambda = "auto"` chooses from, per stage and domain.
+    #[serde(default = "default_lambda_grid")]
+    pub lambda_grid: Vec<f64>,
     #[serde(default = "default_feature_components")]
     pub feature_components: usize,
     #[serde(default = "default_pca_samples")]
@@ -199,6 +202,9 @@ fn default_stages() -> usize {
 }
 fn default_lambda() -> LambdaConfig {
     LambdaConfig::Word("auto".into())
+}
+fn default_lambda_grid() -> Vec<f64> {
+    RidgeParams::default().grid
 }
 fn default_feature_components() -> usize {
     192
@@ -339,7 +345,7 @@ impl TrainConfig {
             },
             ridge: RidgeParams {
                 lambda,
-                ..RidgeParams::default()
+                grid: self.lambda_grid.clone(),
             },
             feature_components: self.feature_components,
             pca_samples: self.pca_samples,
