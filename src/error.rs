@@ -44,6 +44,9 @@ pub enum Error {
     /// A numerical routine that could not produce an answer (singular system, no convergence).
     #[error("numerical failure in {context}: {msg}")]
     Numerical { context: String, msg: String },
+    /// Input the depth reconstruction cannot use (too few frames, no parallax, mixed sizes).
+    #[error("depth reconstruction: {msg}")]
+    Depth { msg: String },
 }
 
 impl Error {

@@ -1,0 +1,289 @@
+//! The inverse-depth photometric cost volume of Eq. 5.10, accumulated frame by frame.
+//!
+//! For a reference pixel `u` and inverse depth `d`, the camera-space point is
+//! `X_s = A^{-1} [u, 1] / d`; the head moves rigidly between frames, so it lands in a
+//! measurement frame at `X_t = R X_s + t`, with the relative pose of [`RelativePose`]. The cost
+//! is the mean absolute intensity difference over the measurement frames that see the point.
+//! Cameras are pinhole (the tracker's model); distortion is not undone.
+
+use super::Plane;
+use crate::face3d::{Camera, Pose};
+use crate::{Error, Result};
+use rayon::prelude::*;
+
+/// The sampled inverse depths: `levels` steps, uniform in inverse depth from `1 / far` (level
+/// 0, normalised inverse depth 0) to `1 / near` (level `levels - 1`, normalised 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InverseDepthRange {
+    /// Nearest depth, mm.
+    pub near: f32,
+    /// Farthest depth, mm.
+    pub far: f32,
+    pub levels: usize,
+}
+
+impl InverseDepthRange {
+    pub fn new(near: f32, far: f32, levels: usize) -> Result<InverseDepthRange> {
+        if !(near.is_finite() && near > 0.0 && far.is_finite() && far > near) {
+            return Err(Error::invalid(
+                "depth range",
+                format!("{near}..{far} mm"),
+                "needs 0 < near < far",
+            ));
+        }
+        if levels < 3 {
+            return Err(Error::invalid("levels", levels, "needs at least 3 levels"));
+        }
+        Ok(InverseDepthRange { near, far, levels })
+    }
+
+    /// Inverse depth (1/mm) at normalised inverse depth `x`.
+    pub fn inverse_depth(&self, x: f32) -> f32 {
+        1.0 / self.far + x * (1.0 / self.near - 1.0 / self.far)
+    }
+
+    /// Depth (mm) at normalised inverse depth `x`.
+    pub fn depth(&self, x: f32) -> f32 {
+        1.0 / self.inverse_depth(x)
+    }
+
+    /// Normalised inverse depth of a depth in mm (outside [0, 1] beyond the range).
+    pub fn normalised(&self, depth_mm: f32) -> f32 {
+        (1.0 / depth_mm - 1.0 / self.far) / (1.0 / self.near - 1.0 / self.far)
+    }
+
+    /// Normalised inverse depth of level `l`.
+    pub fn level_x(&self, l: usize) -> f32 {
+        l as f32 / (self.levels - 1) as f32
+    }
+
+    /// Spacing of the levels in normalised inverse depth.
+    pub fn step(&self) -> f32 {
+        1.0 / (self.levels - 1) as f32
+    }
+}
+
+/// The rigid motion of head-fixed points from the reference (source) camera frame to a
+/// measurement (target) frame. With the tracker's poses `X = R_s V + t_s` and `X = R_t V + t_t`
+/// (model to camera), `R = R_t R_s^T` and `t = t_t - R t_s`: the thesis's `R^{-1} = R_t^T R_s`,
+/// `t^{-1} = t_t - R_t^T t_s` written for camera-to-model rotations (Sec. 5.3).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RelativePose {
+    pub rotation: [[f32; 3]; 3],
+    pub translation: [f32; 3],
+}
+
+impl RelativePose {
+    pub fn between(source: &Pose, target: &Pose) -> RelativePose {
+        let r = target.rotation * source.rotation.inverse();
+        let t = target.translation - r * source.translation;
+        let m = r.matrix();
+        RelativePose {
+            rotation: [
+                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+            ],
+            translation: [t.x, t.y, t.z],
+        }
+    }
+
+    /// The rotation angle, radians: the parallax a measurement frame brings.
+    pub fn angle(&self) -> f32 {
+        let r = &self.rotation;
+        (((r[0][0] + r[1][1] + r[2][2]) - 1.0) * 0.5).clamp(-1.0, 1.0).acos()
+    }
+}
+
+/// Per pixel and level, the sum of absolute photometric differences and the number of
+/// measurement frames that saw the point. Layout: pixel-major, `(y * width + x) * levels + l`,
+/// so the point-wise search reads one contiguous run per pixel.
+#[derive(Clone, Debug)]
+pub struct CostVolume {
+    pub width: usize,
+    pub height: usize,
+    pub range: InverseDepthRange,
+    pub camera: Camera,
+    /// The reference image over the reconstructed window (the whole frame or a crop of it).
+    pub reference: Plane,
+    /// The window's top-left pixel in the frame, and the frame size every measurement must have.
+    pub origin: [usize; 2],
+    pub frame_size: [usize; 2],
+    pub sum: Vec<f32>,
+    pub count: Vec<f32>,
+    /// Measurement frames accumulated so far.
+    pub frames: usize,
+}
+
+/// The reference pixel's ray `A^{-1} [u, 1]` (pinhole).
+#[inline]
+pub fn ray(camera: &Camera, x: usize, y: usize) -> [f32; 3] {
+    [(x as f32 - camera.cx) / camera.fx, (y as f32 - camera.cy) / camera.fy, 1.0]
+}
+
+impl CostVolume {
+    /// A volume over the whole reference frame.
+    pub fn new(reference: Plane, camera: Camera, range: InverseDepthRange) -> CostVolume {
+        let size = [reference.width, reference.height];
+        CostVolume::window(reference, [0, 0], size, camera, range)
+    }
+
+    /// A volume over the window of a `frame_size` frame whose top-left pixel is `origin`;
+    /// `reference` is the reference frame's crop to that window.
+    pub fn window(reference: Plane, origin: [usize; 2], frame_size: [usize; 2], camera: Camera, range: InverseDepthRange) -> CostVolume {
+        let n = reference.len() * range.levels;
+        CostVolume {
+            width: reference.width,
+            height: reference.height,
+            range,
+            camera,
+            reference,
+            origin,
+            frame_size,
+            sum: vec![0.0; n],
+            count: vec![0.0; n],
+            frames: 0,
+        }
+    }
+
+    /// Adds one measurement frame (Eq. 5.10): `target` seen by `camera` with the head at
+    /// `pose` relative to the reference.
+    pub fn accumulate(&mut self, target: &Plane, camera: &Camera, pose: &RelativePose) -> Result<()> {
+        let [fw, fh] = self.frame_size;
+        if target.width != fw || target.height != fh {
+            return Err(Error::Dimension {
+                context: format!(
+                    "measurement frame {}x{} against the reference {fw}x{fh}",
+                    target.width, target.height
+                ),
+                expected: fw * fh,
+                got: target.len(),
+            });
+        }
+        let (w, levels) = (self.width, self.range.levels);
+        let (cref, range, reference) = (self.camera, self.range, &self.reference);
+        let [ox, oy] = self.origin;
+        self.sum
+            .par_chunks_mut(w * levels)
+            .zip(self.count.par_chunks_mut(w * levels))
+            .enumerate()
+            .for_each(|(y, (srow, crow))| {
+                for x in 0..w {
+                    let f_r = reference.data[y * w + x];
+                    let ray = ray(&cref, x + ox, y + oy);
+                    let base = x * levels;
+                    for l in 0..levels {
+                        if let Some(f_t) = sample_target(target, camera, pose, ray, range.inverse_depth(range.level_x(l))) {
+                            srow[base + l] += (f_r - f_t).abs();
+                            crow[base + l] += 1.0;
+                        }
+                    }
+                }
+            });
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// The mean costs (Eq. 5.10 divided by the frames that saw each point). A level no frame
+    /// saw gets the pixel's highest seen cost, so it is never preferred; a pixel no frame saw
+    /// at any level is flat (0), leaving it to the regulariser.
+    pub fn mean_costs(&self) -> Costs {
+        let levels = self.range.levels;
+        let mut data = vec![0.0f32; self.sum.len()];
+        let mut seen = vec![0.0f32; self.width * self.height];
+        data.par_chunks_mut(levels)
+            .zip(seen.par_iter_mut())
+            .enumerate()
+            .for_each(|(i, (out, seen))| {
+                let s = &self.sum[i * levels..(i + 1) * levels];
+                let c = &self.count[i * levels..(i + 1) * levels];
+                let mut max = 0.0f32;
+                for l in 0..levels {
+                    if c[l] > 0.0 {
+                        out[l] = s[l] / c[l];
+                        max = max.max(out[l]);
+                        *seen = seen.max(c[l]);
+                    }
+                }
+                for l in 0..levels {
+                    if c[l] <= 0.0 {
+                        out[l] = max;
+                    }
+                }
+            });
+        Costs {
+            width: self.width,
+            height: self.height,
+            levels,
+            data,
+            seen,
+        }
+    }
+}
+
+/// The target intensity seen by reference ray `ray` at inverse depth `rho`, if it lands inside
+/// the target image in front of its camera.
+#[inline]
+pub fn sample_target(target: &Plane, camera: &Camera, pose: &RelativePose, ray: [f32; 3], rho: f32) -> Option<f32> {
+    // X_t = R ray / rho + t, scaled by rho > 0 (the projection is scale invariant).
+    let r = &pose.rotation;
+    let t = &pose.translation;
+    let bx = r[0][0] * ray[0] + r[0][1] * ray[1] + r[0][2] * ray[2] + rho * t[0];
+    let by = r[1][0] * ray[0] + r[1][1] * ray[1] + r[1][2] * ray[2] + rho * t[1];
+    let bz = r[2][0] * ray[0] + r[2][1] * ray[1] + r[2][2] * ray[2] + rho * t[2];
+    if bz <= 0.0 {
+        return None;
+    }
+    let u = camera.fx * bx / bz + camera.cx;
+    let v = camera.fy * by / bz + camera.cy;
+    target.bilinear(u, v)
+}
+
+/// Mean photometric costs per pixel and level (pixel-major, like [`CostVolume`]).
+#[derive(Clone, Debug)]
+pub struct Costs {
+    pub width: usize,
+    pub height: usize,
+    pub levels: usize,
+    pub data: Vec<f32>,
+    /// Per pixel, the most measurement frames that saw any of its levels.
+    pub seen: Vec<f32>,
+}
+
+impl Costs {
+    pub fn pixel(&self, i: usize) -> &[f32] {
+        &self.data[i * self.levels..(i + 1) * self.levels]
+    }
+
+    /// Linear interpolation of pixel `i`'s costs at normalised inverse depth `x` (clamped).
+    pub fn at(&self, i: usize, x: f32) -> f32 {
+        let c = self.pixel(i);
+        let f = (x.clamp(0.0, 1.0) * (self.levels - 1) as f32).min((self.levels - 1) as f32);
+        let l = (f.floor() as usize).min(self.levels - 2);
+        let a = f - l as f32;
+        c[l] + a * (c[l + 1] - c[l])
+    }
+
+    /// Per pixel, the normalised inverse depth of the lowest cost (the data term alone).
+    pub fn argmin(&self) -> Plane {
+        let step = 1.0 / (self.levels - 1) as f32;
+        let data = (0..self.width * self.height)
+            .into_par_iter()
+            .map(|i| {
+                let c = self.pixel(i);
+                let mut best = 0;
+                for l in 1..self.levels {
+                    if c[l] < c[best] {
+                        best = l;
+                    }
+                }
+                best as f32 * step
+            })
+            .collect();
+        Plane {
+            width: self.width,
+            height: self.height,
+            data,
+        }
+    }
+}
