@@ -17,6 +17,7 @@ pub mod io;
 pub mod metrics;
 pub mod model;
 pub mod progress;
+pub mod render;
 pub mod runtime;
 pub mod scheme;
 pub mod shape;

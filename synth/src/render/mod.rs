@@ -1,5 +1,6 @@
-//! The CPU renderer: a z-buffered perspective rasteriser, procedural albedo and lighting,
-//! backgrounds, occluders and image degradations.
+//! The CPU renderer: procedural albedo and lighting, backgrounds, occluders and image
+//! degradations around the library's z-buffered rasteriser (`facecap::render`, re-exported
+//! here as `raster`).
 //!
 //! Camera space is the pinhole camera's frame: x right, y down, z forward (into the scene), in
 //! the face model's units (millimetres). Pixels follow facecap's convention: 0-based, the centre
@@ -19,6 +20,7 @@ pub mod shade;
 
 pub use albedo::{Appearance, Material};
 pub use facecap::face3d::Camera;
+pub use facecap::render::{cross, dot, normalize, sub};
 pub use lighting::Light;
 pub use occluder::{Occluder, OccluderShape};
 pub use raster::{Cull, GBuffer, RasterParams, NO_TRIANGLE};
@@ -51,43 +53,7 @@ impl RenderMesh {
 
     /// Area-weighted vertex normals, oriented by the triangles' winding.
     pub fn vertex_normals(&self) -> Vec<[f32; 3]> {
-        let mut n = vec![[0.0f32; 3]; self.positions.len()];
-        for t in &self.triangles {
-            let [a, b, c] = t.map(|i| self.positions[i as usize]);
-            let fnorm = cross(sub(b, a), sub(c, a));
-            for &i in t {
-                let v = &mut n[i as usize];
-                v[0] += fnorm[0];
-                v[1] += fnorm[1];
-                v[2] += fnorm[2];
-            }
-        }
-        n.iter().map(|v| normalize(*v)).collect()
-    }
-}
-
-pub(crate) fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-pub(crate) fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-pub fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-pub fn normalize(v: [f32; 3]) -> [f32; 3] {
-    let l = dot(v, v).sqrt();
-    if l > 0.0 {
-        [v[0] / l, v[1] / l, v[2] / l]
-    } else {
-        [0.0, 0.0, -1.0]
+        facecap::render::vertex_normals(&self.positions, &self.triangles)
     }
 }
 
