@@ -1,6 +1,7 @@
 //! Shared helpers of the facecap command-line tools.
 
 pub mod exit;
+pub mod facedepth;
 pub mod faceeval;
 pub mod facefit;
 pub mod facesynth;

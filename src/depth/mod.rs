@@ -19,11 +19,11 @@ pub mod gpu;
 pub mod output;
 pub mod params;
 pub mod prior;
-// RENDER pub mod reconstruct;
+pub mod reconstruct;
 pub mod search;
 pub mod solver;
 pub mod tv;
-// RENDER pub mod video;
+pub mod video;
 
 pub use cluster::{ExpressionClusters, Cluster};
 pub use cost_volume::{CostVolume, InverseDepthRange, RelativePose};

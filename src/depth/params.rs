@@ -53,6 +53,9 @@ pub struct ClusterParams {
     /// ... and its measurement frames must turn the head by at least this much (degrees)
     /// relative to the reference, in the best frame: without parallax depth is unobservable.
     pub min_parallax_deg: f64,
+    /// Measurement frames turned further than this from the reference are left out: past it,
+    /// self-occlusion and shading changes break the photometric consistency of Eq. 5.10.
+    pub max_parallax_deg: f64,
     /// At most this many measurement frames per cluster (the ones with the most parallax).
     pub max_measurements: usize,
 }
@@ -63,6 +66,7 @@ impl Default for ClusterParams {
             max_std: 0.1,
             min_frames: 4,
             min_parallax_deg: 2.0,
+            max_parallax_deg: 15.0,
             max_measurements: 24,
         }
     }
@@ -223,6 +227,13 @@ impl DepthParams {
                 "cluster.min_parallax_deg",
                 c.min_parallax_deg,
                 "must be finite and >= 0",
+            ));
+        }
+        if !(c.max_parallax_deg.is_finite() && c.max_parallax_deg > c.min_parallax_deg) {
+            return Err(Error::invalid(
+                "cluster.max_parallax_deg",
+                c.max_parallax_deg,
+                "must exceed cluster.min_parallax_deg",
             ));
         }
         if c.max_measurements == 0 {

@@ -24,6 +24,7 @@
 
 pub mod benchmark;
 pub mod ced;
+pub mod depth;
 pub mod face_detect;
 pub mod job;
 pub mod mesh;

@@ -1,7 +1,7 @@
 //! faceeval: score landmark predictions on an annotated dataset (300-W protocol).
 
 use clap::{Parser, Subcommand};
-use facecap_cli::faceeval::{ced, detect, mesh, partition, report, track};
+use facecap_cli::faceeval::{ced, depth, detect, mesh, partition, report, track};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -30,6 +30,9 @@ enum Command {
     Track(track::TrackArgs),
     /// Face detector: detection rate, box error per yaw bin, speed, box mapping and its NME cost.
     Detect(detect::DetectArgs),
+    /// Depth maps (facedepth's method, DTAM, the face model alone) against a synthetic
+    /// video's ground-truth depth (thesis Table 5.2).
+    Depth(depth::DepthArgs),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +44,7 @@ fn main() -> ExitCode {
         Command::Mesh(args) => mesh::run(&args),
         Command::Track(args) => track::run(&args),
         Command::Detect(args) => detect::run(&args),
+        Command::Depth(args) => depth::run(&args),
     };
     facecap_cli::exit::exit("faceeval", result)
 }

@@ -1,6 +1,7 @@
 //! The faceeval tool: one module per subcommand, sharing the evaluation pipeline below.
 
 pub mod ced;
+pub mod depth;
 pub mod detect;
 pub mod mesh;
 pub mod partition;
