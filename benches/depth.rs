@@ -25,7 +25,9 @@ fn texture(x: usize, y: usize) -> f32 {
 
 /// A known surface (normalised inverse depth) and costs with a V-shaped minimum at it.
 fn synthetic_costs() -> (Costs, Plane) {
-    let truth = Plane::from_fn(W, H, |x, y| 0.4 + 0.2 * ((x as f32 / 90.0).sin() * (y as f32 / 120.0).cos()));
+    let truth = Plane::from_fn(W, H, |x, y| {
+        0.4 + 0.2 * ((x as f32 / 90.0).sin() * (y as f32 / 120.0).cos())
+    });
     let mut data = Vec::with_capacity(W * H * LEVELS);
     for (i, &t) in truth.data.iter().enumerate() {
         let jitter = 0.03 * (texture(i % W, i / W) - 0.5);
@@ -34,7 +36,16 @@ fn synthetic_costs() -> (Costs, Plane) {
             data.push(0.3 * (x - t - jitter).abs().min(0.2));
         }
     }
-    (Costs { width: W, height: H, levels: LEVELS, data, seen: vec![1.0; W * H] }, truth)
+    (
+        Costs {
+            width: W,
+            height: H,
+            levels: LEVELS,
+            data,
+            seen: vec![1.0; W * H],
+        },
+        truth,
+    )
 }
 
 fn prior_ranges(costs: &Costs, truth: &Plane) -> Vec<PixelRange> {
@@ -44,7 +55,14 @@ fn prior_ranges(costs: &Costs, truth: &Plane) -> Vec<PixelRange> {
         .iter()
         .enumerate()
         .map(|(i, &t)| {
-            let r = PixelRange { lo: t - band, hi: t + band, prior: t, cost_prior: 0.0, cost_min: 0.0, cost_max: 0.0 };
+            let r = PixelRange {
+                lo: t - band,
+                hi: t + band,
+                prior: t,
+                cost_prior: 0.0,
+                cost_min: 0.0,
+                cost_max: 0.0,
+            };
             with_costs(r, costs.pixel(i))
         })
         .collect()
@@ -56,7 +74,10 @@ fn bench(c: &mut Criterion) {
     let reference = Plane::from_fn(W, H, texture);
     let target = Plane::from_fn(W, H, |x, y| texture(x + 3, y));
     let src = Pose::new(Rotation3::identity(), Vector3::new(0.0, 0.0, 650.0));
-    let dst = Pose::new(Rotation3::from_axis_angle(&Vector3::y_axis(), 0.08), Vector3::new(10.0, 0.0, 655.0));
+    let dst = Pose::new(
+        Rotation3::from_axis_angle(&Vector3::y_axis(), 0.08),
+        Vector3::new(10.0, 0.0, 655.0),
+    );
     let rel = RelativePose::between(&src, &dst);
     let mut g = c.benchmark_group("depth_600x800_64_levels");
     g.sample_size(10);
@@ -71,8 +92,12 @@ fn bench(c: &mut Criterion) {
     let gw = Plane::new(W, H, 1.0);
     let full = full_ranges(&costs);
     let prior = prior_ranges(&costs, &truth);
-    g.bench_function("solve_100_iterations_dtam_cpu", |b| b.iter(|| solver.solve(&costs, &gw, &full).unwrap()));
-    g.bench_function("solve_100_iterations_prior_cpu", |b| b.iter(|| solver.solve(&costs, &gw, &prior).unwrap()));
+    g.bench_function("solve_100_iterations_dtam_cpu", |b| {
+        b.iter(|| solver.solve(&costs, &gw, &full).unwrap())
+    });
+    g.bench_function("solve_100_iterations_prior_cpu", |b| {
+        b.iter(|| solver.solve(&costs, &gw, &prior).unwrap())
+    });
     #[cfg(feature = "gpu")]
     match facecap::depth::gpu::GpuDepth::new() {
         Ok(Some(gpu)) => {
@@ -81,8 +106,12 @@ fn bench(c: &mut Criterion) {
                 let mut v = CostVolume::new(reference.clone(), camera, range);
                 b.iter(|| gpu.accumulate(&mut v, &[(&target, camera, rel)]).unwrap())
             });
-            g.bench_function("solve_100_iterations_dtam_gpu", |b| b.iter(|| gpu.solve(&solver, &costs, &gw, &full).unwrap()));
-            g.bench_function("solve_100_iterations_prior_gpu", |b| b.iter(|| gpu.solve(&solver, &costs, &gw, &prior).unwrap()));
+            g.bench_function("solve_100_iterations_dtam_gpu", |b| {
+                b.iter(|| gpu.solve(&solver, &costs, &gw, &full).unwrap())
+            });
+            g.bench_function("solve_100_iterations_prior_gpu", |b| {
+                b.iter(|| gpu.solve(&solver, &costs, &gw, &prior).unwrap())
+            });
         }
         Ok(None) => eprintln!("no wgpu adapter: GPU benchmarks skipped"),
         Err(e) => eprintln!("GPU set-up failed: {e}"),

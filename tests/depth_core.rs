@@ -37,7 +37,11 @@ fn render_plane(camera: &Camera, pose: &Pose, w: usize, h: usize) -> Plane {
     let rt = pose.rotation.inverse();
     let tm = rt * pose.translation;
     Plane::from_fn(w, h, |x, y| {
-        let ray = Vector3::new((x as f32 - camera.cx) / camera.fx, (y as f32 - camera.cy) / camera.fy, 1.0);
+        let ray = Vector3::new(
+            (x as f32 - camera.cx) / camera.fx,
+            (y as f32 - camera.cy) / camera.fy,
+            1.0,
+        );
         let rm = rt * ray;
         let s = tm.z / rm.z;
         let v = rm * s - tm;
@@ -60,13 +64,20 @@ fn cost_volume_of_a_textured_plane_has_its_minimum_at_the_true_inverse_depth() {
     assert!((range.depth(range.level_x(31)) - z0).abs() < 1e-2);
     let mut volume = CostVolume::new(reference, camera, range);
     // Four measurement frames: turns left, right, up and down with some translation.
-    for (axis, angle, tx) in [(Vector3::y_axis(), 6.0f32, 12.0f32), (Vector3::y_axis(), -5.0, -10.0), (Vector3::x_axis(), 5.0, 4.0), (Vector3::x_axis(), -6.0, -6.0)] {
+    for (axis, angle, tx) in [
+        (Vector3::y_axis(), 6.0f32, 12.0f32),
+        (Vector3::y_axis(), -5.0, -10.0),
+        (Vector3::x_axis(), 5.0, 4.0),
+        (Vector3::x_axis(), -6.0, -6.0),
+    ] {
         let target = Pose::new(
             nalgebra::Rotation3::from_axis_angle(&axis, angle.to_radians()),
             Vector3::new(tx, 4.0, z0 + 10.0),
         );
         let img = render_plane(&camera, &target, w, h);
-        volume.accumulate(&img, &camera, &RelativePose::between(&source, &target)).unwrap();
+        volume
+            .accumulate(&img, &camera, &RelativePose::between(&source, &target))
+            .unwrap();
     }
     let costs = volume.mean_costs();
     let argmin = costs.argmin();
@@ -87,10 +98,15 @@ fn cost_volume_of_a_textured_plane_has_its_minimum_at_the_true_inverse_depth() {
     }
     assert!(n > 5000, "{n} pixels seen by all four frames");
     // Measured: 95.9 % within a level, 94.6 % exact (chance: 3 / 64 and 1 / 64).
-    assert!(near_level as f32 > 0.93 * n as f32, "{near_level} of {n} within a level");
+    assert!(
+        near_level as f32 > 0.93 * n as f32,
+        "{near_level} of {n} within a level"
+    );
     assert!(exact as f32 > 0.85 * n as f32, "{exact} of {n} at the true level");
     // Summed over pixels, the cost curve's minimum is exactly the true level.
-    let total: Vec<f32> = (0..64).map(|l| (0..w * h).map(|i| costs.pixel(i)[l]).sum()).collect();
+    let total: Vec<f32> = (0..64)
+        .map(|l| (0..w * h).map(|i| costs.pixel(i)[l]).sum())
+        .collect();
     let best = (0..64).min_by(|&a, &b| total[a].total_cmp(&total[b])).unwrap();
     assert_eq!(best, 31);
 }
@@ -101,7 +117,11 @@ fn accumulating_a_frame_of_another_size_is_an_error() {
     let range = InverseDepthRange::new(400.0, 600.0, 8).unwrap();
     let mut v = CostVolume::new(Plane::new(20, 10, 0.5), camera, range);
     let err = v
-        .accumulate(&Plane::new(21, 10, 0.5), &camera, &RelativePose::between(&Pose::identity(), &Pose::identity()))
+        .accumulate(
+            &Plane::new(21, 10, 0.5),
+            &camera,
+            &RelativePose::between(&Pose::identity(), &Pose::identity()),
+        )
         .unwrap_err();
     assert!(err.to_string().contains("21x10"), "{err}");
 }
@@ -140,7 +160,13 @@ fn noisy_costs(truth: &Plane, levels: usize, noise: f32, seed: u64) -> (Costs, f
 }
 
 fn rmse(a: &Plane, b: &Plane) -> f32 {
-    (a.data.iter().zip(&b.data).map(|(x, y)| (x - y).powi(2)).sum::<f32>() / a.len() as f32).sqrt()
+    (a.data
+        .iter()
+        .zip(&b.data)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f32>()
+        / a.len() as f32)
+        .sqrt()
 }
 
 #[test]
@@ -163,7 +189,12 @@ fn primal_dual_lowers_the_energy_and_recovers_a_noisy_known_surface() {
     assert!(e[99] < 0.3 * e[0], "energy {} -> {}", e[0], e[99]);
     let block = |k: usize| e[k * 10..(k + 1) * 10].iter().sum::<f64>();
     for k in 1..10 {
-        assert!(block(k) < block(k - 1), "energy of iterations {}..{} rose", 10 * k, 10 * k + 10);
+        assert!(
+            block(k) < block(k - 1),
+            "energy of iterations {}..{} rose",
+            10 * k,
+            10 * k + 10
+        );
     }
     // Convergence with the defaults (annealed theta): well under the noise.
     let spec = DepthParams::default().dtam().check().unwrap();

@@ -91,7 +91,9 @@ impl RelativePose {
     /// The rotation angle, radians: the parallax a measurement frame brings.
     pub fn angle(&self) -> f32 {
         let r = &self.rotation;
-        (((r[0][0] + r[1][1] + r[2][2]) - 1.0) * 0.5).clamp(-1.0, 1.0).acos()
+        (((r[0][0] + r[1][1] + r[2][2]) - 1.0) * 0.5)
+            .clamp(-1.0, 1.0)
+            .acos()
     }
 }
 
@@ -118,7 +120,11 @@ pub struct CostVolume {
 /// The reference pixel's ray `A^{-1} [u, 1]` (pinhole).
 #[inline]
 pub fn ray(camera: &Camera, x: usize, y: usize) -> [f32; 3] {
-    [(x as f32 - camera.cx) / camera.fx, (y as f32 - camera.cy) / camera.fy, 1.0]
+    [
+        (x as f32 - camera.cx) / camera.fx,
+        (y as f32 - camera.cy) / camera.fy,
+        1.0,
+    ]
 }
 
 impl CostVolume {
@@ -130,7 +136,13 @@ impl CostVolume {
 
     /// A volume over the window of a `frame_size` frame whose top-left pixel is `origin`;
     /// `reference` is the reference frame's crop to that window.
-    pub fn window(reference: Plane, origin: [usize; 2], frame_size: [usize; 2], camera: Camera, range: InverseDepthRange) -> CostVolume {
+    pub fn window(
+        reference: Plane,
+        origin: [usize; 2],
+        frame_size: [usize; 2],
+        camera: Camera,
+        range: InverseDepthRange,
+    ) -> CostVolume {
         let n = reference.len() * range.levels;
         CostVolume {
             width: reference.width,
@@ -173,7 +185,9 @@ impl CostVolume {
                     let ray = ray(&cref, x + ox, y + oy);
                     let base = x * levels;
                     for l in 0..levels {
-                        if let Some(f_t) = sample_target(target, camera, pose, ray, range.inverse_depth(range.level_x(l))) {
+                        if let Some(f_t) =
+                            sample_target(target, camera, pose, ray, range.inverse_depth(range.level_x(l)))
+                        {
                             srow[base + l] += (f_r - f_t).abs();
                             crow[base + l] += 1.0;
                         }
@@ -224,7 +238,13 @@ impl CostVolume {
 /// The target intensity seen by reference ray `ray` at inverse depth `rho`, if it lands inside
 /// the target image in front of its camera.
 #[inline]
-pub fn sample_target(target: &Plane, camera: &Camera, pose: &RelativePose, ray: [f32; 3], rho: f32) -> Option<f32> {
+pub fn sample_target(
+    target: &Plane,
+    camera: &Camera,
+    pose: &RelativePose,
+    ray: [f32; 3],
+    rho: f32,
+) -> Option<f32> {
     // X_t = R ray / rho + t, scaled by rho > 0 (the projection is scale invariant).
     let r = &pose.rotation;
     let t = &pose.translation;

@@ -25,7 +25,7 @@ pub mod solver;
 pub mod tv;
 pub mod video;
 
-pub use cluster::{ExpressionClusters, Cluster};
+pub use cluster::{Cluster, ExpressionClusters};
 pub use cost_volume::{CostVolume, InverseDepthRange, RelativePose};
 pub use params::{DepthParams, DepthSpec, SearchMode};
 pub use prior::FacePrior;

@@ -50,10 +50,17 @@ pub fn write_depth_png16(path: &Path, map: &DepthMap) -> Result<()> {
     let px: Vec<u16> = map
         .depth
         .iter()
-        .map(|&d| if d.is_finite() && d > 0.0 { d.round().clamp(1.0, 65535.0) as u16 } else { 0 })
+        .map(|&d| {
+            if d.is_finite() && d > 0.0 {
+                d.round().clamp(1.0, 65535.0) as u16
+            } else {
+                0
+            }
+        })
         .collect();
-    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(map.width as u32, map.height as u32, px)
-        .ok_or_else(|| Error::Dimension {
+    let img =
+        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(map.width as u32, map.height as u32, px)
+            .ok_or_else(|| Error::Dimension {
             context: format!("{}: depth map", path.display()),
             expected: map.width * map.height,
             got: map.depth.len(),
@@ -81,12 +88,23 @@ pub fn depth_image(depth: &[f32], width: usize, height: usize, near: f32, far: f
         }
         let t = ((far - d) / (far - near).max(1e-3)).clamp(0.0, 1.0);
         // A blue (far) -> yellow (near) ramp.
-        Rgb([(40.0 + 215.0 * t) as u8, (40.0 + 200.0 * t) as u8, (160.0 - 120.0 * t) as u8])
+        Rgb([
+            (40.0 + 215.0 * t) as u8,
+            (40.0 + 200.0 * t) as u8,
+            (160.0 - 120.0 * t) as u8,
+        ])
     })
 }
 
 /// An absolute-error map: black 0 mm, red at `scale_mm` and beyond, grey where not scored.
-pub fn error_image(est: &[f32], truth: &[f32], scored: &[bool], width: usize, height: usize, scale_mm: f32) -> RgbImage {
+pub fn error_image(
+    est: &[f32],
+    truth: &[f32],
+    scored: &[bool],
+    width: usize,
+    height: usize,
+    scale_mm: f32,
+) -> RgbImage {
     RgbImage::from_fn(width as u32, height as u32, |x, y| {
         let i = y as usize * width + x as usize;
         if !scored[i] {
@@ -111,15 +129,25 @@ pub fn write_ply(path: &Path, map: &DepthMap, colour: &RgbImage) -> Result<()> {
     }
     let n = map.known();
     write_atomic(path, |w: &mut dyn Write| {
-        writeln!(w, "ply\nformat ascii 1.0\ncomment facecap depth map, camera space, mm")?;
+        writeln!(
+            w,
+            "ply\nformat ascii 1.0\ncomment facecap depth map, camera space, mm"
+        )?;
         writeln!(w, "element vertex {n}")?;
         writeln!(w, "property float x\nproperty float y\nproperty float z")?;
-        writeln!(w, "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header")?;
+        writeln!(
+            w,
+            "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header"
+        )?;
         for y in 0..map.height {
             for x in 0..map.width {
                 if let Some(p) = map.point(x, y) {
                     let c = colour.get_pixel(x as u32, y as u32);
-                    writeln!(w, "{:.2} {:.2} {:.2} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2])?;
+                    writeln!(
+                        w,
+                        "{:.2} {:.2} {:.2} {} {} {}",
+                        p[0], p[1], p[2], c[0], c[1], c[2]
+                    )?;
                 }
             }
         }
@@ -167,7 +195,10 @@ pub fn novel_view(map: &DepthMap, colour: &RgbImage, yaw_deg: f32, pivot: [f32; 
 
 /// Writes an RGB image as PNG atomically.
 pub fn write_png(path: &Path, img: &RgbImage) -> Result<()> {
-    write_atomic_bytes(path, &encode_png(image::DynamicImage::ImageRgb8(img.clone()), path)?)
+    write_atomic_bytes(
+        path,
+        &encode_png(image::DynamicImage::ImageRgb8(img.clone()), path)?,
+    )
 }
 
 #[cfg(test)]
@@ -195,13 +226,22 @@ mod tests {
         let (w, h) = (12, 10);
         let camera = Camera::pinhole(20.0, w as u32, h as u32);
         let depth = (0..w * h).map(|i| if i % 7 == 0 { 0.0 } else { 300.0 }).collect();
-        let map = DepthMap { width: w, height: h, depth, camera };
+        let map = DepthMap {
+            width: w,
+            height: h,
+            depth,
+            camera,
+        };
         let colour = RgbImage::from_fn(w as u32, h as u32, |x, y| Rgb([x as u8 * 10, y as u8 * 10, 7]));
         let view = novel_view(&map, &colour, 0.0, [0.0, 0.0, 300.0]);
         for y in 0..h {
             for x in 0..w {
                 if map.depth[y * w + x] > 0.0 {
-                    assert_eq!(view.get_pixel(x as u32, y as u32), colour.get_pixel(x as u32, y as u32), "({x}, {y})");
+                    assert_eq!(
+                        view.get_pixel(x as u32, y as u32),
+                        colour.get_pixel(x as u32, y as u32),
+                        "({x}, {y})"
+                    );
                 }
             }
         }

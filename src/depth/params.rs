@@ -199,7 +199,11 @@ impl DepthParams {
             ));
         }
         if !(self.theta_decay > 0.0 && self.theta_decay <= 1.0) {
-            return Err(Error::invalid("theta_decay", self.theta_decay, "must be in (0, 1]"));
+            return Err(Error::invalid(
+                "theta_decay",
+                self.theta_decay,
+                "must be in (0, 1]",
+            ));
         }
         positive("lambda", self.lambda)?;
         positive("huber_levels", self.huber_levels)?;
@@ -237,7 +241,11 @@ impl DepthParams {
             ));
         }
         if c.max_measurements == 0 {
-            return Err(Error::invalid("cluster.max_measurements", 0, "must be at least 1"));
+            return Err(Error::invalid(
+                "cluster.max_measurements",
+                0,
+                "must be at least 1",
+            ));
         }
         Ok(DepthSpec { params: self.clone() })
     }
@@ -259,13 +267,23 @@ mod tests {
     #[test]
     fn defaults_check_and_bad_values_name_their_key() {
         assert!(DepthParams::default().check().is_ok());
-        let bad = DepthParams { tau: 0.0, ..DepthParams::default() };
+        let bad = DepthParams {
+            tau: 0.0,
+            ..DepthParams::default()
+        };
         assert!(bad.check().unwrap_err().to_string().contains("tau"));
         let mut bad = DepthParams::default();
         bad.cluster.min_frames = 1;
-        assert!(bad.check().unwrap_err().to_string().contains("cluster.min_frames"));
+        assert!(bad
+            .check()
+            .unwrap_err()
+            .to_string()
+            .contains("cluster.min_frames"));
         let err = DepthParams::from_toml("levls = 3", "d.toml").unwrap_err();
-        assert!(err.to_string().contains("levls") && err.to_string().contains("d.toml"), "{err}");
+        assert!(
+            err.to_string().contains("levls") && err.to_string().contains("d.toml"),
+            "{err}"
+        );
         let p = DepthParams::from_toml("mode = \"dtam\"\n[prior]\nbehind_mm = 1.0", "d.toml").unwrap();
         assert_eq!(p.mode, SearchMode::Dtam);
         assert_eq!(p.prior.behind_mm, 1.0);

@@ -38,7 +38,12 @@ impl FacePrior {
     }
 
     /// The cost volume's range: the model's depths with the margins.
-    pub fn volume_range(&self, near_margin: f32, far_margin: f32, levels: usize) -> crate::Result<InverseDepthRange> {
+    pub fn volume_range(
+        &self,
+        near_margin: f32,
+        far_margin: f32,
+        levels: usize,
+    ) -> crate::Result<InverseDepthRange> {
         InverseDepthRange::new((self.near - near_margin).max(1.0), self.far + far_margin, levels)
     }
 
@@ -46,7 +51,10 @@ impl FacePrior {
     pub fn ranges(&self, costs: &Costs, range: &InverseDepthRange, p: &PriorParams) -> Vec<PixelRange> {
         let mid = 0.5 * (self.near + self.far);
         let span = self.far - self.near;
-        let off_model = (range.normalised(mid + span).clamp(0.0, 1.0), range.normalised(mid - span).clamp(0.0, 1.0));
+        let off_model = (
+            range.normalised(mid + span).clamp(0.0, 1.0),
+            range.normalised(mid - span).clamp(0.0, 1.0),
+        );
         (0..costs.width * costs.height)
             .into_par_iter()
             .map(|i| {

@@ -65,7 +65,12 @@ pub fn view_mesh(model: &FaceModel, view: &TrackedView) -> Vec<[f32; 3]> {
         model.core.mean_identity()
     };
     let e: Vec<f32> = view.expression.iter().map(|&v| v as f32).collect();
-    model.core.mesh(&u, &e).into_iter().map(|v| view.pose.apply(v)).collect()
+    model
+        .core
+        .mesh(&u, &e)
+        .into_iter()
+        .map(|v| view.pose.apply(v))
+        .collect()
 }
 
 /// Projected area (pixels) of the camera-facing triangles: the visible face area that picks a
@@ -147,7 +152,8 @@ pub fn plan_clusters(views: &[TrackedView], model: &FaceModel, p: &ClusterParams
             .frames
             .iter()
             .max_by(|&&a, &&b| {
-                let area = |i: usize| visible_area(&view_mesh(model, &views[i]), &model.triangles, &views[i].camera);
+                let area =
+                    |i: usize| visible_area(&view_mesh(model, &views[i]), &model.triangles, &views[i].camera);
                 area(a).total_cmp(&area(b))
             })
             .expect("a cluster has frames");
@@ -196,7 +202,9 @@ pub fn plan_clusters(views: &[TrackedView], model: &FaceModel, p: &ClusterParams
                 p.min_parallax_deg
             )
         };
-        return Err(depth_error(format!("no expression cluster can be reconstructed: {why}")));
+        return Err(depth_error(format!(
+            "no expression cluster can be reconstructed: {why}"
+        )));
     }
     Ok(Plans {
         plans,
@@ -229,13 +237,29 @@ pub struct Prepared {
 /// Renders the tracked face's depth (mm, 0 off the model) over the whole frame.
 pub fn render_model_depth(model: &FaceModel, view: &TrackedView, width: usize, height: usize) -> Vec<f32> {
     let mesh = view_mesh(model, view);
-    let gb = rasterize(&mesh, &model.triangles, &view.camera, width, height, &RasterParams::default());
-    gb.depth.into_iter().map(|z| if z.is_finite() { z } else { 0.0 }).collect()
+    let gb = rasterize(
+        &mesh,
+        &model.triangles,
+        &view.camera,
+        width,
+        height,
+        &RasterParams::default(),
+    );
+    gb.depth
+        .into_iter()
+        .map(|z| if z.is_finite() { z } else { 0.0 })
+        .collect()
 }
 
 /// Builds the cost volume of a planned cluster. `frames` holds the luma of (at least) the
 /// cluster's reference and measurement frames by frame number.
-pub fn prepare(plan: &ClusterPlan, views: &[TrackedView], frames: &HashMap<usize, Plane>, model: &FaceModel, spec: &DepthSpec) -> Result<Prepared> {
+pub fn prepare(
+    plan: &ClusterPlan,
+    views: &[TrackedView],
+    frames: &HashMap<usize, Plane>,
+    model: &FaceModel,
+    spec: &DepthSpec,
+) -> Result<Prepared> {
     let p = &spec.params;
     let rv = &views[plan.reference];
     let reference = frames
@@ -245,7 +269,11 @@ pub fn prepare(plan: &ClusterPlan, views: &[TrackedView], frames: &HashMap<usize
     let model_depth = render_model_depth(model, rv, fw, fh);
     // The domain: the silhouette dilated by the margin (L-infinity, imageproc).
     let sil = image::GrayImage::from_fn(fw as u32, fh as u32, |x, y| {
-        image::Luma([if model_depth[y as usize * fw + x as usize] > 0.0 { 255 } else { 0 }])
+        image::Luma([if model_depth[y as usize * fw + x as usize] > 0.0 {
+            255
+        } else {
+            0
+        }])
     });
     let margin = p.domain_margin_px.min(255) as u8;
     let grown = imageproc::morphology::dilate(&sil, imageproc::distance_transform::Norm::LInf, margin);
@@ -267,7 +295,10 @@ pub fn prepare(plan: &ClusterPlan, views: &[TrackedView], frames: &HashMap<usize
     let (ww, wh) = (x1 - x0 + 1, y1 - y0 + 1);
     let crop = |img: &[f32]| Plane::from_fn(ww, wh, |x, y| img[(y + y0) * fw + x + x0]);
     let prior = FacePrior::new(crop(&model_depth)).ok_or_else(|| {
-        depth_error(format!("cluster {}: the tracked face covers no pixel of {}", plan.cluster, rv.name))
+        depth_error(format!(
+            "cluster {}: the tracked face covers no pixel of {}",
+            plan.cluster, rv.name
+        ))
     })?;
     let domain: Vec<bool> = (0..ww * wh)
         .map(|i| grown.get_pixel((i % ww + x0) as u32, (i / ww + y0) as u32)[0] > 0)

@@ -77,7 +77,11 @@ pub fn with_costs(mut r: PixelRange, costs: &[f32]) -> PixelRange {
     let (mn, mx) = min_max(costs, l0, l1);
     r.cost_min = mn;
     r.cost_max = mx;
-    r.cost_prior = if r.has_prior() { interpolate(costs, r.prior) } else { mx };
+    r.cost_prior = if r.has_prior() {
+        interpolate(costs, r.prior)
+    } else {
+        mx
+    };
     r
 }
 
@@ -179,7 +183,12 @@ mod tests {
         // A quadratic cost: the Newton step on samples is exact.
         let c = parabola(33, 0.4137);
         let r = PixelRange::full(&c);
-        let s = SearchStep { theta: 1e6, lambda: 1.0, skip_eps: 0.0, shrink: false };
+        let s = SearchStep {
+            theta: 1e6,
+            lambda: 1.0,
+            skip_eps: 0.0,
+            shrink: false,
+        };
         let a = search_pixel(&c, 0.5, &r, &s);
         assert!((a - 0.4137).abs() < 1e-4, "{a}");
     }
@@ -189,7 +198,12 @@ mod tests {
         let c = parabola(65, 0.2);
         let r = PixelRange::full(&c);
         // Energy (x - 0.2)^2 + (0.8 - x)^2 / (2 * 0.5): minimum at x = 0.5.
-        let s = SearchStep { theta: 0.5, lambda: 1.0, skip_eps: 0.0, shrink: false };
+        let s = SearchStep {
+            theta: 0.5,
+            lambda: 1.0,
+            skip_eps: 0.0,
+            shrink: false,
+        };
         let a = search_pixel(&c, 0.8, &r, &s);
         assert!((a - 0.5).abs() < 1e-3, "{a}");
     }
@@ -200,8 +214,23 @@ mod tests {
         c[8] = 0.1;
         c[9] = 0.1005;
         let prior = 9.0 / 16.0;
-        let r = with_costs(PixelRange { lo: 0.0, hi: 1.0, prior, cost_prior: 0.0, cost_min: 0.0, cost_max: 0.0 }, &c);
-        let s = SearchStep { theta: 1e6, lambda: 1.0, skip_eps: 0.01, shrink: false };
+        let r = with_costs(
+            PixelRange {
+                lo: 0.0,
+                hi: 1.0,
+                prior,
+                cost_prior: 0.0,
+                cost_min: 0.0,
+                cost_max: 0.0,
+            },
+            &c,
+        );
+        let s = SearchStep {
+            theta: 1e6,
+            lambda: 1.0,
+            skip_eps: 0.01,
+            shrink: false,
+        };
         assert_eq!(search_pixel(&c, 0.5, &r, &s), prior);
         let s = SearchStep { skip_eps: 1e-5, ..s };
         assert!((search_pixel(&c, 0.5, &r, &s) - 0.5).abs() < 0.5 / 16.0);
@@ -210,8 +239,23 @@ mod tests {
     #[test]
     fn the_search_stays_inside_its_range() {
         let c = parabola(65, 0.9);
-        let r = with_costs(PixelRange { lo: 0.1, hi: 0.3, prior: NO_PRIOR, cost_prior: 0.0, cost_min: 0.0, cost_max: 0.0 }, &c);
-        let s = SearchStep { theta: 1e6, lambda: 1.0, skip_eps: 0.0, shrink: true };
+        let r = with_costs(
+            PixelRange {
+                lo: 0.1,
+                hi: 0.3,
+                prior: NO_PRIOR,
+                cost_prior: 0.0,
+                cost_min: 0.0,
+                cost_max: 0.0,
+            },
+            &c,
+        );
+        let s = SearchStep {
+            theta: 1e6,
+            lambda: 1.0,
+            skip_eps: 0.0,
+            shrink: true,
+        };
         let a = search_pixel(&c, 0.2, &r, &s);
         // The best level is the range's top; the Newton step may move at most one level.
         assert!(a <= 0.3 + 1.0 / 64.0 && a >= 0.28, "{a}");

@@ -118,7 +118,18 @@ impl PrimalDual {
 /// The dual step of Eq. 5.20 at one pixel: `q <- Psi((q + sigma G grad D) / (1 + sigma eps))`,
 /// `Psi` the projection onto the unit ball. Returns the new `(qx, qy)`.
 #[inline]
-pub fn dual_step_at(d: &[f32], qx: f32, qy: f32, g: f32, width: usize, height: usize, x: usize, y: usize, sigma: f32, eps: f32) -> (f32, f32) {
+pub fn dual_step_at(
+    d: &[f32],
+    qx: f32,
+    qy: f32,
+    g: f32,
+    width: usize,
+    height: usize,
+    x: usize,
+    y: usize,
+    sigma: f32,
+    eps: f32,
+) -> (f32, f32) {
     let i = y * width + x;
     let dx = if x + 1 < width { d[i + 1] - d[i] } else { 0.0 };
     let dy = if y + 1 < height { d[i + width] - d[i] } else { 0.0 };
@@ -132,14 +143,33 @@ pub fn dual_step_at(d: &[f32], qx: f32, qy: f32, g: f32, width: usize, height: u
 /// The primal step of Eq. 5.20 at one pixel:
 /// `D <- (D + tau (div(G q) + alpha / theta)) / (1 + tau / theta)`.
 #[inline]
-pub fn primal_step_at(pd_d: f32, gqx: &[f32], gqy: &[f32], alpha: f32, width: usize, height: usize, x: usize, y: usize, tau: f32, theta: f32) -> f32 {
+pub fn primal_step_at(
+    pd_d: f32,
+    gqx: &[f32],
+    gqy: &[f32],
+    alpha: f32,
+    width: usize,
+    height: usize,
+    x: usize,
+    y: usize,
+    tau: f32,
+    theta: f32,
+) -> f32 {
     let div = divergence_at(gqx, gqy, width, height, x, y);
     (pd_d + tau * (div + alpha / theta)) / (1.0 + tau / theta)
 }
 
 /// One iteration of Eq. 5.20 with the auxiliary variable `alpha` fixed: the dual update, then
 /// the primal one from the new dual. `gq` is scratch for `G q` (two planes).
-pub fn primal_dual_step(pd: &mut PrimalDual, g: &[f32], alpha: &[f32], tau: f32, sigma: f32, eps: f32, theta: f32) {
+pub fn primal_dual_step(
+    pd: &mut PrimalDual,
+    g: &[f32],
+    alpha: &[f32],
+    tau: f32,
+    sigma: f32,
+    eps: f32,
+    theta: f32,
+) {
     let (w, h) = (pd.width, pd.height);
     {
         let d = &pd.d;
@@ -218,7 +248,9 @@ mod tests {
             gradient(&d, w, h, &mut gx, &mut gy);
             let mut div = vec![0.0; w * h];
             divergence(&qx, &qy, w, h, &mut div);
-            let lhs: f64 = (0..w * h).map(|i| gx[i] as f64 * qx[i] as f64 + gy[i] as f64 * qy[i] as f64).sum();
+            let lhs: f64 = (0..w * h)
+                .map(|i| gx[i] as f64 * qx[i] as f64 + gy[i] as f64 * qy[i] as f64)
+                .sum();
             let rhs: f64 = -(0..w * h).map(|i| d[i] as f64 * div[i] as f64).sum::<f64>();
             // Each side sums 2wh products of numbers below 2 rounded to f32 once each.
             let tol = 1e-6 * (w * h) as f64 + 1e-12;
@@ -254,7 +286,11 @@ mod tests {
         let truth = Plane::from_fn(w, h, |x, _| if x < 20 { 0.3 } else { 0.7 });
         let alpha: Vec<f32> = truth.data.iter().map(|t| t + rng.gen_range(-0.1..0.1)).collect();
         let g = vec![1.0; w * h];
-        let mut pd = PrimalDual::new(&Plane { width: w, height: h, data: alpha.clone() });
+        let mut pd = PrimalDual::new(&Plane {
+            width: w,
+            height: h,
+            data: alpha.clone(),
+        });
         let (eps, theta, tau) = (0.01, 0.05, 0.05);
         let sigma = 1.0 / (8.0 * tau);
         let e = |d: &[f32]| energy(d, &alpha, &g, w, h, eps, 0.0, theta, |_, _| 0.0);
@@ -264,7 +300,19 @@ mod tests {
         }
         let e1 = e(&pd.d);
         assert!(e1 < 0.6 * e0, "energy {e0} -> {e1}");
-        let rmse = |d: &[f32]| (d.iter().zip(&truth.data).map(|(a, b)| (a - b).powi(2)).sum::<f32>() / d.len() as f32).sqrt();
-        assert!(rmse(&pd.d) < 0.6 * rmse(&alpha), "{} vs {}", rmse(&pd.d), rmse(&alpha));
+        let rmse = |d: &[f32]| {
+            (d.iter()
+                .zip(&truth.data)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f32>()
+                / d.len() as f32)
+                .sqrt()
+        };
+        assert!(
+            rmse(&pd.d) < 0.6 * rmse(&alpha),
+            "{} vs {}",
+            rmse(&pd.d),
+            rmse(&alpha)
+        );
     }
 }

@@ -73,7 +73,10 @@ fn depth_error(msg: impl Into<String>) -> Error {
 }
 
 /// Reads the frames `wanted` (frame numbers) of a video: luma and colour.
-pub fn read_frames(video: &Path, wanted: &HashSet<usize>) -> Result<(HashMap<usize, Plane>, HashMap<usize, RgbImage>, (u32, u32))> {
+pub fn read_frames(
+    video: &Path,
+    wanted: &HashSet<usize>,
+) -> Result<(HashMap<usize, Plane>, HashMap<usize, RgbImage>, (u32, u32))> {
     let mut source = open_video(video)?;
     let size = source.size();
     let mut luma = HashMap::new();
@@ -98,7 +101,13 @@ pub fn read_frames(video: &Path, wanted: &HashSet<usize>) -> Result<(HashMap<usi
 }
 
 /// Reconstructs every cluster of a tracked video.
-pub fn reconstruct_video(video: &Path, track_dir: &Path, model: &FaceModel, spec: &DepthSpec, backend: Backend) -> Result<VideoDepth> {
+pub fn reconstruct_video(
+    video: &Path,
+    track_dir: &Path,
+    model: &FaceModel,
+    spec: &DepthSpec,
+    backend: Backend,
+) -> Result<VideoDepth> {
     let jsonl = track_dir.join("track.jsonl");
     if !jsonl.is_file() {
         return Err(Error::Dataset {
@@ -119,7 +128,9 @@ pub fn reconstruct_video(video: &Path, track_dir: &Path, model: &FaceModel, spec
     let (luma, colour, _) = read_frames(video, &wanted)?;
     let mut clusters = Vec::new();
     for plan in &plans.plans {
-        clusters.push(reconstruct_cluster(plan, &views, &luma, &colour, model, spec, backend)?);
+        clusters.push(reconstruct_cluster(
+            plan, &views, &luma, &colour, model, spec, backend,
+        )?);
     }
     Ok(VideoDepth {
         clusters,
@@ -179,7 +190,11 @@ fn reconstruct_cluster(
 }
 
 /// Runs the solver on the chosen backend; returns D and the backend's name.
-pub fn solve_on(prep: &super::reconstruct::Prepared, spec: &DepthSpec, backend: Backend) -> Result<(Plane, String)> {
+pub fn solve_on(
+    prep: &super::reconstruct::Prepared,
+    spec: &DepthSpec,
+    backend: Backend,
+) -> Result<(Plane, String)> {
     #[cfg(feature = "gpu")]
     if backend != Backend::Cpu {
         match super::gpu::GpuDepth::new()? {
@@ -196,7 +211,9 @@ pub fn solve_on(prep: &super::reconstruct::Prepared, spec: &DepthSpec, backend: 
     }
     #[cfg(not(feature = "gpu"))]
     if backend == Backend::Gpu {
-        return Err(depth_error("--backend gpu: this build has no GPU path (build with --features gpu)"));
+        return Err(depth_error(
+            "--backend gpu: this build has no GPU path (build with --features gpu)",
+        ));
     }
     Ok((prep.solve(spec)?.d, "cpu".to_string()))
 }
@@ -221,8 +238,14 @@ pub fn write_video_depth(out: &Path, vd: &VideoDepth, novel_yaw_deg: f32) -> Res
         write_atomic_bytes(dir.join("depth.json"), &json)?;
         write_ply(&dir.join("points.ply"), &c.map, &c.colour)?;
         write_png(&dir.join("reference.png"), &c.colour)?;
-        write_png(&dir.join("view_left.png"), &novel_view(&c.map, &c.colour, -novel_yaw_deg, c.pivot))?;
-        write_png(&dir.join("view_right.png"), &novel_view(&c.map, &c.colour, novel_yaw_deg, c.pivot))?;
+        write_png(
+            &dir.join("view_left.png"),
+            &novel_view(&c.map, &c.colour, -novel_yaw_deg, c.pivot),
+        )?;
+        write_png(
+            &dir.join("view_right.png"),
+            &novel_view(&c.map, &c.colour, novel_yaw_deg, c.pivot),
+        )?;
     }
     let summary = Summary {
         tracked_frames: vd.tracked_frames,

@@ -158,13 +158,24 @@ fn side_by_side(panels: &[RgbImage]) -> RgbImage {
 
 /// Scores the `max_clusters` largest clusters of a tracked synthetic video. `spec` is the
 /// face-prior configuration; DTAM runs with the same settings in DTAM mode.
-pub fn score_video(video: &Path, track_dir: &Path, model: &FaceModel, spec: &DepthSpec, max_clusters: usize) -> Result<(VideoScore, Option<VideoPanels>)> {
+pub fn score_video(
+    video: &Path,
+    track_dir: &Path,
+    model: &FaceModel,
+    spec: &DepthSpec,
+    max_clusters: usize,
+) -> Result<(VideoScore, Option<VideoPanels>)> {
     let records = read_track(&track_dir.join("track.jsonl"))?;
     let size = crate::io::video::open_video(video)?.size();
     let views: Vec<TrackedView> = tracked_views(&records, size.0, size.1);
     let plans = plan_clusters(&views, model, &spec.params.cluster)?;
     let mut chosen = plans.plans.clone();
-    chosen.sort_by(|a, b| b.frames.len().cmp(&a.frames.len()).then(a.cluster.cmp(&b.cluster)));
+    chosen.sort_by(|a, b| {
+        b.frames
+            .len()
+            .cmp(&a.frames.len())
+            .then(a.cluster.cmp(&b.cluster))
+    });
     chosen.truncate(max_clusters);
     let wanted: HashSet<usize> = chosen
         .iter()
@@ -175,7 +186,11 @@ pub fn score_video(video: &Path, track_dir: &Path, model: &FaceModel, spec: &Dep
     let dtam_spec = spec.params.dtam().check()?;
     let mut clusters = Vec::new();
     let mut panels = None;
-    let (mut tm, mut td, mut tp) = (RegionErrors::default(), RegionErrors::default(), RegionErrors::default());
+    let (mut tm, mut td, mut tp) = (
+        RegionErrors::default(),
+        RegionErrors::default(),
+        RegionErrors::default(),
+    );
     for plan in &chosen {
         let t0 = std::time::Instant::now();
         let prep = prepare(plan, &views, &luma, model, spec)?;
@@ -216,13 +231,21 @@ pub fn score_video(video: &Path, track_dir: &Path, model: &FaceModel, spec: &Dep
             let (near, far) = (prep.range.near, prep.range.far);
             let sc = {
                 let s: Vec<f32> = scored.iter().map(|&b| b as u8 as f32).collect();
-                crop(&s, &prep).into_iter().map(|v| v > 0.0).collect::<Vec<bool>>()
+                crop(&s, &prep)
+                    .into_iter()
+                    .map(|v| v > 0.0)
+                    .collect::<Vec<bool>>()
             };
             let t = crop(&truth, &prep);
             let maps = [&truth, &model_mm, &dtam_mm, &prior_mm].map(|m| crop(m, &prep));
             panels = Some(VideoPanels {
                 depth: side_by_side(&maps.clone().map(|m| depth_image(&m, w, h, near, far))),
-                errors: side_by_side(&maps[1..].iter().map(|m| error_image(m, &t, &sc, w, h, 20.0)).collect::<Vec<_>>()),
+                errors: side_by_side(
+                    &maps[1..]
+                        .iter()
+                        .map(|m| error_image(m, &t, &sc, w, h, 20.0))
+                        .collect::<Vec<_>>(),
+                ),
             });
         }
         clusters.push(ClusterScore {

@@ -65,7 +65,9 @@ pub fn run(args: &Args) -> Result<()> {
     let video_dir = if args.video.is_dir() {
         args.video.clone()
     } else {
-        args.video.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+        args.video
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
     };
     let face = if args.face_model.is_some() || video_dir.join("facesynth.toml").is_file() {
         crate::facetrain::scdm::face_model_for(args.face_model.as_deref(), &video_dir)?

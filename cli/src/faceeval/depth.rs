@@ -41,9 +41,15 @@ pub fn run(args: &DepthArgs) -> Result<()> {
         .check()
         .context("depth options")?;
     create_dir_all(&args.out)?;
-    let mut md = String::from("# Depth reconstruction on the synthetic benchmark videos (thesis Table 5.2 analogue)\n\n");
+    let mut md = String::from(
+        "# Depth reconstruction on the synthetic benchmark videos (thesis Table 5.2 analogue)\n\n",
+    );
     writeln!(md, "Depth RMSE in mm against the rendered ground truth on each scored cluster's reference frame, the same pixels for every method (the head's pixels inside the face model's silhouette grown by {} px). `model` is the tracked face model alone (off its silhouette: the nearest silhouette depth).\n", spec.params.domain_margin_px)?;
-    let mut all = (RegionErrors::default(), RegionErrors::default(), RegionErrors::default());
+    let mut all = (
+        RegionErrors::default(),
+        RegionErrors::default(),
+        RegionErrors::default(),
+    );
     let mut json = Vec::new();
     for v in &args.videos {
         let (video, track) = v
@@ -56,19 +62,39 @@ pub fn run(args: &DepthArgs) -> Result<()> {
         let face = crate::facetrain::scdm::face_model_for(None, &video)?;
         let (score, panels) = score_video(&video, &track, &face, &spec, args.max_clusters)
             .with_context(|| format!("scoring {}", video.display()))?;
-        writeln!(md, "## {name}\n\n{} tracked frames, {} expression clusters; scored clusters:\n", score.tracked_frames, score.n_clusters)?;
+        writeln!(
+            md,
+            "## {name}\n\n{} tracked frames, {} expression clusters; scored clusters:\n",
+            score.tracked_frames, score.n_clusters
+        )?;
         writeln!(md, "| cluster | reference | measurements | parallax (deg) | model | DTAM | prior | cost volume (ms) | DTAM solve (ms) | prior solve (ms) |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
         for c in &score.clusters {
             writeln!(
                 md,
                 "| {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
-                c.cluster, c.reference, c.measurements, c.parallax_deg,
-                c.model.overall().rmse(), c.dtam.overall().rmse(), c.prior.overall().rmse(),
-                c.volume_ms, c.dtam_ms, c.prior_ms
+                c.cluster,
+                c.reference,
+                c.measurements,
+                c.parallax_deg,
+                c.model.overall().rmse(),
+                c.dtam.overall().rmse(),
+                c.prior.overall().rmse(),
+                c.volume_ms,
+                c.dtam_ms,
+                c.prior_ms
             )?;
         }
-        writeln!(md, "\n| method | overall | face | accessories | glasses | hair |\n|---|---:|---:|---:|---:|---:|")?;
-        writeln!(md, "{}\n{}\n{}\n", row("model alone", &score.model), row("generic DTAM", &score.dtam), row("face prior", &score.prior))?;
+        writeln!(
+            md,
+            "\n| method | overall | face | accessories | glasses | hair |\n|---|---:|---:|---:|---:|---:|"
+        )?;
+        writeln!(
+            md,
+            "{}\n{}\n{}\n",
+            row("model alone", &score.model),
+            row("generic DTAM", &score.dtam),
+            row("face prior", &score.prior)
+        )?;
         if let Some(p) = panels {
             let dir = args.out.join(&name);
             create_dir_all(&dir)?;
@@ -82,7 +108,13 @@ pub fn run(args: &DepthArgs) -> Result<()> {
         json.push((name, score));
     }
     writeln!(md, "## All videos (pooled pixels)\n\n| method | overall | face | accessories | glasses | hair |\n|---|---:|---:|---:|---:|---:|")?;
-    writeln!(md, "{}\n{}\n{}", row("model alone", &all.0), row("generic DTAM", &all.1), row("face prior", &all.2))?;
+    writeln!(
+        md,
+        "{}\n{}\n{}",
+        row("model alone", &all.0),
+        row("generic DTAM", &all.1),
+        row("face prior", &all.2)
+    )?;
     write_atomic_bytes(args.out.join("depth.md"), md.as_bytes())?;
     write_atomic_bytes(args.out.join("depth.json"), &serde_json::to_vec_pretty(&json)?)?;
     print!("{md}");

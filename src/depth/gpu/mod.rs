@@ -94,8 +94,20 @@ impl GpuDepth {
             return Ok(None);
         };
         use Binding::*;
-        let accumulate = Kernel::new(&ctx, COST_VOLUME_WGSL, "accumulate", &[Uniform, Read, Read, ReadWrite, ReadWrite], [16, 16]);
-        let search = Kernel::new(&ctx, SEARCH_WGSL, "search", &[Uniform, Read, Read, Read, ReadWrite], [16, 16]);
+        let accumulate = Kernel::new(
+            &ctx,
+            COST_VOLUME_WGSL,
+            "accumulate",
+            &[Uniform, Read, Read, ReadWrite, ReadWrite],
+            [16, 16],
+        );
+        let search = Kernel::new(
+            &ctx,
+            SEARCH_WGSL,
+            "search",
+            &[Uniform, Read, Read, Read, ReadWrite],
+            [16, 16],
+        );
         let pd = [Uniform, ReadWrite, Read, ReadWrite, ReadWrite, Read];
         let dual = Kernel::new(&ctx, PRIMAL_DUAL_WGSL, "dual", &pd, [16, 16]);
         let primal = Kernel::new(&ctx, PRIMAL_DUAL_WGSL, "primal", &pd, [16, 16]);
@@ -115,12 +127,19 @@ impl GpuDepth {
 
     /// Twin of [`CostVolume::accumulate`] for several measurement frames: the volume goes to
     /// the device once, every frame is added there, and the sums come back.
-    pub fn accumulate(&self, volume: &mut CostVolume, frames: &[(&Plane, Camera, RelativePose)]) -> Result<()> {
+    pub fn accumulate(
+        &self,
+        volume: &mut CostVolume,
+        frames: &[(&Plane, Camera, RelativePose)],
+    ) -> Result<()> {
         let [fw, fh] = volume.frame_size;
         for (f, _, _) in frames {
             if f.width != fw || f.height != fh {
                 return Err(Error::Dimension {
-                    context: format!("measurement frame {}x{} against the reference {fw}x{fh}", f.width, f.height),
+                    context: format!(
+                        "measurement frame {}x{} against the reference {fw}x{fh}",
+                        f.width, f.height
+                    ),
                     expected: fw * fh,
                     got: f.len(),
                 });
@@ -155,8 +174,13 @@ impl GpuDepth {
                 _pad1: [0.0; 2],
             };
             let u = ctx.uniform("accumulate params", &params);
-            let group = self.accumulate.bind(ctx, &[&u, &reference, &target, &sum, &count]);
-            context::submit(ctx, |pass| self.accumulate.dispatch(pass, &group, volume.width, volume.height));
+            let group = self
+                .accumulate
+                .bind(ctx, &[&u, &reference, &target, &sum, &count]);
+            context::submit(ctx, |pass| {
+                self.accumulate
+                    .dispatch(pass, &group, volume.width, volume.height)
+            });
             // One frame at a time: the target buffer is rewritten for the next.
             ctx.wait()?;
             volume.frames += 1;
@@ -180,7 +204,13 @@ impl GpuDepth {
     }
 
     /// Twin of [`super::search::search`].
-    pub fn search(&self, costs: &Costs, d: &[f32], ranges: &[PixelRange], s: &SearchStep) -> Result<Vec<f32>> {
+    pub fn search(
+        &self,
+        costs: &Costs,
+        d: &[f32],
+        ranges: &[PixelRange],
+        s: &SearchStep,
+    ) -> Result<Vec<f32>> {
         let ctx = &self.ctx;
         let u = ctx.uniform("search params", &Self::search_params(costs, s));
         let c = ctx.storage("costs", &costs.data)?;
@@ -188,7 +218,9 @@ impl GpuDepth {
         let rb = ctx.storage("ranges", &flat_ranges(ranges))?;
         let ab = ctx.storage("alpha", &vec![0.0; d.len()])?;
         let group = self.search.bind(ctx, &[&u, &c, &db, &rb, &ab]);
-        context::submit(ctx, |pass| self.search.dispatch(pass, &group, costs.width, costs.height));
+        context::submit(ctx, |pass| {
+            self.search.dispatch(pass, &group, costs.width, costs.height)
+        });
         ctx.read(&ab, d.len())
     }
 
@@ -206,10 +238,22 @@ impl GpuDepth {
 
     /// Twin of [`super::tv::primal_dual_step`].
     #[allow(clippy::too_many_arguments)]
-    pub fn primal_dual_step(&self, pd: &mut PrimalDual, g: &[f32], alpha: &[f32], tau: f32, sigma: f32, eps: f32, theta: f32) -> Result<()> {
+    pub fn primal_dual_step(
+        &self,
+        pd: &mut PrimalDual,
+        g: &[f32],
+        alpha: &[f32],
+        tau: f32,
+        sigma: f32,
+        eps: f32,
+        theta: f32,
+    ) -> Result<()> {
         let ctx = &self.ctx;
         let (w, h) = (pd.width, pd.height);
-        let u = ctx.uniform("primal-dual params", &Self::pd_params(w, h, tau, sigma, eps, theta));
+        let u = ctx.uniform(
+            "primal-dual params",
+            &Self::pd_params(w, h, tau, sigma, eps, theta),
+        );
         let d = ctx.storage("depth", &pd.d)?;
         let gb = ctx.storage("g", g)?;
         let qx = ctx.storage("qx", &pd.qx)?;
@@ -230,7 +274,13 @@ impl GpuDepth {
 
     /// [`DepthSolver::solve`] with every iteration on the device: the costs, ranges and edge
     /// weights go up once, D comes back once (no energies are recorded).
-    pub fn solve(&self, solver: &DepthSolver, costs: &Costs, g: &Plane, ranges: &[PixelRange]) -> Result<SolveResult> {
+    pub fn solve(
+        &self,
+        solver: &DepthSolver,
+        costs: &Costs,
+        g: &Plane,
+        ranges: &[PixelRange],
+    ) -> Result<SolveResult> {
         let ctx = &self.ctx;
         let (w, h) = (costs.width, costs.height);
         let init = solver.initial(costs, ranges)?;
@@ -245,7 +295,10 @@ impl GpuDepth {
         let mut groups = Vec::with_capacity(solver.iterations);
         for it in 0..solver.iterations {
             let theta = solver.theta(it);
-            let up = ctx.uniform("primal-dual params", &Self::pd_params(w, h, solver.tau, solver.sigma, solver.eps, theta));
+            let up = ctx.uniform(
+                "primal-dual params",
+                &Self::pd_params(w, h, solver.tau, solver.sigma, solver.eps, theta),
+            );
             let step = SearchStep {
                 theta,
                 lambda: solver.lambda,
@@ -270,8 +323,16 @@ impl GpuDepth {
         let dv = ctx.read(&d, w * h)?;
         let av = ctx.read(&ab, w * h)?;
         Ok(SolveResult {
-            d: Plane { width: w, height: h, data: dv },
-            alpha: Plane { width: w, height: h, data: av },
+            d: Plane {
+                width: w,
+                height: h,
+                data: dv,
+            },
+            alpha: Plane {
+                width: w,
+                height: h,
+                data: av,
+            },
             energies: Vec::new(),
         })
     }
