@@ -25,6 +25,7 @@
 pub mod benchmark;
 pub mod ced;
 pub mod dense;
+pub mod depth;
 pub mod face_detect;
 pub mod job;
 pub mod mesh;
