@@ -7,8 +7,8 @@
 //! vocabulary below all of them; `fit`
 //! (the 3D bilinear-model fitter) sits beside `face3d` and serves both training and the runtime.
 
-pub mod error;
 pub mod depth;
+pub mod error;
 pub mod eval;
 pub mod face3d;
 pub mod features;

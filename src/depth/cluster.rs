@@ -53,9 +53,9 @@ impl Cluster {
 
     fn push(&mut self, frame: usize, e: &[f64]) {
         self.frames.push(frame);
-        for k in 0..e.len() {
-            self.sum[k] += e[k];
-            self.sum_sq[k] += e[k] * e[k];
+        for ((s, q), &v) in self.sum.iter_mut().zip(&mut self.sum_sq).zip(e) {
+            *s += v;
+            *q += v * v;
         }
     }
 }

@@ -110,7 +110,7 @@ pub fn error_image(
         if !scored[i] {
             return Rgb([60, 60, 60]);
         }
-        if !(est[i] > 0.0) {
+        if est[i].is_nan() || est[i] <= 0.0 {
             return Rgb([0, 0, 255]);
         }
         let t = ((est[i] - truth[i]).abs() / scale_mm).clamp(0.0, 1.0);

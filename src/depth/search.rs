@@ -258,6 +258,6 @@ mod tests {
         };
         let a = search_pixel(&c, 0.2, &r, &s);
         // The best level is the range's top; the Newton step may move at most one level.
-        assert!(a <= 0.3 + 1.0 / 64.0 && a >= 0.28, "{a}");
+        assert!((0.28..=0.3 + 1.0 / 64.0).contains(&a), "{a}");
     }
 }

@@ -117,6 +117,8 @@ impl PrimalDual {
 
 /// The dual step of Eq. 5.20 at one pixel: `q <- Psi((q + sigma G grad D) / (1 + sigma eps))`,
 /// `Psi` the projection onto the unit ball. Returns the new `(qx, qy)`.
+// one pixel of the WGSL kernel, which takes the same arguments as its bindings
+#[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn dual_step_at(
     d: &[f32],
@@ -142,6 +144,8 @@ pub fn dual_step_at(
 
 /// The primal step of Eq. 5.20 at one pixel:
 /// `D <- (D + tau (div(G q) + alpha / theta)) / (1 + tau / theta)`.
+// one pixel of the WGSL kernel, which takes the same arguments as its bindings
+#[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn primal_step_at(
     pd_d: f32,
@@ -189,9 +193,9 @@ pub fn primal_dual_step(
     let gqx: Vec<f32> = pd.qx.iter().zip(g).map(|(q, g)| q * g).collect();
     let gqy: Vec<f32> = pd.qy.iter().zip(g).map(|(q, g)| q * g).collect();
     pd.d.par_chunks_mut(w).enumerate().for_each(|(y, dr)| {
-        for x in 0..w {
+        for (x, d) in dr.iter_mut().enumerate() {
             let i = y * w + x;
-            dr[x] = primal_step_at(dr[x], &gqx, &gqy, alpha[i], w, h, x, y, tau, theta);
+            *d = primal_step_at(*d, &gqx, &gqy, alpha[i], w, h, x, y, tau, theta);
         }
     });
 }
@@ -259,6 +263,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::identity_op, clippy::erasing_op)] // indices written as row * width + column
     fn gradient_is_zero_on_the_last_column_and_row() {
         let d = Plane::from_fn(4, 3, |x, y| (x * x + 3 * y) as f32);
         let mut gx = vec![0.0; 12];

@@ -72,11 +72,11 @@ fn depth_error(msg: impl Into<String>) -> Error {
     Error::Depth { msg: msg.into() }
 }
 
+/// Luma and colour of the frames read, by frame number, and the frame size.
+pub type FrameSet = (HashMap<usize, Plane>, HashMap<usize, RgbImage>, (u32, u32));
+
 /// Reads the frames `wanted` (frame numbers) of a video: luma and colour.
-pub fn read_frames(
-    video: &Path,
-    wanted: &HashSet<usize>,
-) -> Result<(HashMap<usize, Plane>, HashMap<usize, RgbImage>, (u32, u32))> {
+pub fn read_frames(video: &Path, wanted: &HashSet<usize>) -> Result<FrameSet> {
     let mut source = open_video(video)?;
     let size = source.size();
     let mut luma = HashMap::new();
