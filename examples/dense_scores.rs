@@ -26,17 +26,7 @@ fn main() -> Result<()> {
         bail!("usage: dense_scores VIDEO LABEL=DIR...");
     };
     let video = PathBuf::from(video);
-    let cfg = std::fs::read_to_string(video.join("facesynth.toml")).context("reading facesynth.toml")?;
-    let seed = cfg
-        .lines()
-        .find_map(|l| {
-            l.trim()
-                .strip_prefix("model_seed")
-                .and_then(|r| r.trim().trim_start_matches('=').split('#').next())
-                .and_then(|v| v.trim().parse::<u64>().ok())
-        })
-        .unwrap_or(7);
-    let model = facecap_synth::morphable::face_model(50, 25, seed)?;
+    let model = facecap_synth::morphable::face_model_for(None, &video)?;
     let spec = DenseParams::default().check()?;
     let mut names: Vec<String> = std::fs::read_dir(&video)?
         .filter_map(|e| e.ok())

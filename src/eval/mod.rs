@@ -27,6 +27,7 @@ pub mod ced;
 pub mod dense;
 pub mod depth;
 pub mod face_detect;
+mod glyphs;
 pub mod job;
 pub mod mesh;
 pub mod metrics;

@@ -3,6 +3,7 @@
 //! ab_glyph backend, because no system fonts can be assumed.
 
 use super::benchmark::{Evaluation, Subset};
+use super::glyphs::GlyphText;
 use crate::io::write_atomic_bytes;
 use crate::{Error, Result};
 use plotters::prelude::*;
@@ -154,6 +155,7 @@ impl CedPlot {
         let mut chart = ChartBuilder::on(&chart_area)
             .caption(&self.title, (FONT, 26))
             .margin(18)
+            .margin_right(36)
             .x_label_area_size(56)
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..100.0 * self.x_max, 0.0..1.0)
@@ -229,7 +231,7 @@ impl CedPlot {
         register_font()?;
         let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
         {
-            let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+            let root = GlyphText(BitMapBackend::with_buffer(&mut rgb, SIZE)).into_drawing_area();
             self.draw(root)?;
         }
         encode_png(SIZE, rgb)

@@ -1,6 +1,7 @@
 //! Line plots of per-frame series (error per frame, expression coefficients over time,
 //! latency), as PNG, with the same font as the CED plots.
 
+use super::glyphs::GlyphText;
 use super::plot::encode_png;
 use super::plot::register_font;
 use crate::io::write_atomic_bytes;
@@ -65,12 +66,13 @@ impl SeriesPlot {
         let err = |e: &dyn std::fmt::Display| Error::numerical("plot", e.to_string());
         let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
         {
-            let root = BitMapBackend::with_buffer(&mut rgb, SIZE).into_drawing_area();
+            let root = GlyphText(BitMapBackend::with_buffer(&mut rgb, SIZE)).into_drawing_area();
             root.fill(&WHITE).map_err(|e| err(&e))?;
             let ((x0, x1), (y0, y1)) = self.ranges();
             let mut chart = ChartBuilder::on(&root)
                 .caption(&self.title, ("sans-serif", 22))
                 .margin(12)
+                .margin_right(30)
                 .x_label_area_size(40)
                 .y_label_area_size(60)
                 .build_cartesian_2d(x0..x1, y0..y1)

@@ -225,8 +225,10 @@ impl CascadeTrainer {
         let initial_nme = variant.errors();
         if p.verbose {
             eprintln!(
-                "stage 0 (initial): NME mean {:.4} median {:.4} std {:.4}",
-                initial_nme.mean, initial_nme.median, initial_nme.std
+                "stage 0 (initial): NME mean {:.2} % median {:.2} % std {:.2} %",
+                100.0 * initial_nme.mean,
+                100.0 * initial_nme.median,
+                100.0 * initial_nme.std
             );
         }
         train_stages(&mut variant, features, &phi_star, p.stages)?;
@@ -357,12 +359,12 @@ impl DescentVariant for ShapeIncrements<'_> {
         report.seconds = seconds;
         if p.verbose {
             eprintln!(
-                "stage {} ({}): NME mean {:.4} median {:.4} std {:.4}; domains {:?}{}{}{}; lambda {:?}; {:.1} s",
+                "stage {} ({}): NME mean {:.2} % median {:.2} % std {:.2} %; domains {:?}{}{}{}; lambda {:?}; {:.1} s",
                 stage + 1,
                 p.partition.kind.name(),
-                report.nme.mean,
-                report.nme.median,
-                report.nme.std,
+                100.0 * report.nme.mean,
+                100.0 * report.nme.median,
+                100.0 * report.nme.std,
                 report.domain_sizes,
                 if report.fallback.iter().any(|&f| f) {
                     format!(" (fallback to global: {:?})", report.fallback)

@@ -335,11 +335,11 @@ impl ScdmTrainer {
         let initial_nme = variant.nme();
         if p.verbose {
             eprintln!(
-                "SCDM: {} faces x {} starts, {} HOG dims, initial NME {:.4}",
+                "SCDM: {} faces x {} starts, {} HOG dims, initial NME {:.2} %",
                 faces.len(),
                 p.perturbations,
                 d,
-                initial_nme
+                100.0 * initial_nme
             );
         }
         train_stages(&mut variant, &features, &phi_star, p.stages)?;
@@ -555,10 +555,10 @@ impl DescentVariant for CoordinateSteps<'_> {
         };
         if self.trainer.spec.params.verbose {
             eprintln!(
-                "stage {} {:>12}: NME {:.4}; residual RMS {:.4}; lambda {:.3e}; domains {:?}; {:.1} s",
+                "stage {} {:>12}: NME {:.2} %; residual RMS {:.4}; lambda {:.3e}; domains {:?}; {:.1} s",
                 report.stage,
                 report.block,
-                report.nme,
+                100.0 * report.nme,
                 report.residual_rms,
                 report.lambda,
                 report.domain_sizes,

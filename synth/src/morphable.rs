@@ -652,3 +652,29 @@ pub fn generate_tensor(
 pub fn face_model(n_id: usize, n_exp: usize, seed: u64) -> Result<FaceModel> {
     MorphableModel::new(seed).face_model(150, n_id, n_exp, seed)
 }
+
+/// The face model that goes with a dataset or video folder: the file `explicit` names, else the
+/// procedural model its `facesynth.toml` was rendered with (same parser and defaults as
+/// facesynth), else the default procedural model (the configs' defaults, model seed 7).
+pub fn face_model_for(
+    explicit: Option<&std::path::Path>,
+    dataset_root: &std::path::Path,
+) -> Result<FaceModel> {
+    if let Some(p) = explicit {
+        return facecap::model::face_model_file::load_face_model(p);
+    }
+    let synth_cfg = dataset_root.join("facesynth.toml");
+    let d = if synth_cfg.exists() {
+        crate::config::SynthConfig::load(&synth_cfg)?.dataset
+    } else {
+        crate::config::SynthConfig::default().dataset
+    };
+    if d.face != crate::config::FaceKind::Morphable {
+        return Err(Error::Config {
+            path: synth_cfg,
+            key: "dataset.face".into(),
+            msg: "the dataset's face has no bilinear model; this needs face = \"morphable\"".into(),
+        });
+    }
+    face_model(d.n_id, d.n_exp, d.model_seed)
+}

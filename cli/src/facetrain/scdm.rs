@@ -10,7 +10,6 @@ use facecap::model::scdm::{FaceParams, ScdmGeometry};
 use facecap::train::config::{ResolvedScdm, ScdmConfig, ScdmTargets};
 use facecap::train::data::crop_faces;
 use facecap::train::scdm::{nominal_focal, targets_by_fitting, targets_from_truth, ScdmTrainer};
-use facecap_synth::config::{FaceKind, SynthConfig};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -54,32 +53,12 @@ pub fn run(args: &ScdmArgs) -> Result<()> {
     train(&resolved)
 }
 
-/// The face model named by the config, else the procedural one the dataset was rendered with
-/// (its `facesynth.toml`), else the default procedural model.
+/// [`facecap_synth::morphable::face_model_for`] with the file named in the error.
 pub fn face_model_for(explicit: Option<&Path>, dataset_root: &Path) -> Result<FaceModel> {
-    if let Some(p) = explicit {
-        return facecap::model::face_model_file::load_face_model(p)
-            .with_context(|| format!("loading the face model {}", p.display()));
-    }
-    // The same parser (and defaults) facesynth used to write the dataset.
-    let synth_cfg = dataset_root.join("facesynth.toml");
-    let d = if synth_cfg.exists() {
-        SynthConfig::load(&synth_cfg)
-            .with_context(|| format!("reading {}", synth_cfg.display()))?
-            .dataset
-    } else {
-        SynthConfig::default().dataset
-    };
-    if d.face != FaceKind::Morphable {
-        bail!(
-            "{}: the dataset's face has no bilinear model; SCDM needs face = \"morphable\"",
-            synth_cfg.display()
-        );
-    }
-    let (n_id, n_exp, seed) = (d.n_id, d.n_exp, d.model_seed);
-    eprintln!("building the procedural face model (seed {seed}, {n_id} identity x {n_exp} expression knobs)");
-    facecap_synth::morphable::face_model(n_id, n_exp, seed)
-        .with_context(|| format!("building the procedural face model (seed {seed})"))
+    facecap_synth::morphable::face_model_for(explicit, dataset_root).with_context(|| match explicit {
+        Some(p) => format!("loading the face model {}", p.display()),
+        None => format!("building the face model of {}", dataset_root.display()),
+    })
 }
 
 fn train(resolved: &ResolvedScdm) -> Result<()> {

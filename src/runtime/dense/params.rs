@@ -78,6 +78,10 @@ pub struct DenseParams {
     /// Smoothness weight `beta` of Eq. 5.6 at the start, and its shrink factor per iteration.
     pub beta: f64,
     pub beta_shrink: f64,
+    /// Weight of a pull towards the landmark stage's fit of the frame, on the same scales as
+    /// `beta` and not shrunk: the photometric minimum of smooth, shaded skin drifts, and the
+    /// landmarks are the only absolute anchor (not in the thesis; 0 turns it off).
+    pub landmark_anchor: f64,
     /// The pull's scales (grey levels squared per radian^2, per mm^2, per expression unit^2).
     pub prior_rotation: f64,
     pub prior_translation: f64,
@@ -107,6 +111,7 @@ impl Default for DenseParams {
             coarse_sigma: 0.0,
             beta: 1.0,
             beta_shrink: 0.9,
+            landmark_anchor: 0.0,
             prior_rotation: 2.0e4,
             prior_translation: 0.5,
             prior_expression: 20.0,
@@ -193,6 +198,7 @@ impl DenseParams {
         positive("huber", self.huber)?;
         non_negative("coarse_sigma", self.coarse_sigma)?;
         non_negative("beta", self.beta)?;
+        non_negative("landmark_anchor", self.landmark_anchor)?;
         if !(self.beta_shrink.is_finite() && self.beta_shrink > 0.0 && self.beta_shrink <= 1.0) {
             return Err(Error::invalid(
                 "beta_shrink",

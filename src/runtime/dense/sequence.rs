@@ -12,7 +12,7 @@ use super::texture::{
     depth_visible, lift, render_depth, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas,
 };
 use crate::face3d::{Blendshapes, Camera, FaceModel};
-use crate::fit::rigid::Rigid;
+use crate::fit::rigid::{exp_so3, log_so3, Rigid};
 use crate::fit::PinholeCamera;
 use crate::render::{GBuffer, NO_TRIANGLE};
 use crate::runtime::track::params::SmoothingMode;
@@ -68,17 +68,6 @@ pub struct DenseTracker<'a> {
     /// Expression blendshapes of the person (all vertices).
     pub blendshapes: Blendshapes,
     pub expression_box: Vec<(f64, f64)>,
-}
-
-fn to_camera32(c: &PinholeCamera) -> Camera {
-    Camera {
-        fx: c.fx as f32,
-        fy: c.fy as f32,
-        cx: c.cx as f32,
-        cy: c.cy as f32,
-        k1: c.k1 as f32,
-        k2: c.k2 as f32,
-    }
 }
 
 impl<'a> DenseTracker<'a> {
@@ -137,7 +126,7 @@ impl<'a> DenseTracker<'a> {
             pose.translation.cast::<f32>(),
         );
         self.model
-            .landmarks_2d(&self.identity, &e32, &p, &to_camera32(&self.camera))
+            .landmarks_2d(&self.identity, &e32, &p, &Camera::from(&self.camera))
     }
 
     fn lift_params(&self) -> LiftParams {
@@ -156,7 +145,7 @@ impl<'a> DenseTracker<'a> {
         excluded: Option<&[bool]>,
     ) -> Vec<Option<f32>> {
         let verts = self.camera_mesh(pose, e);
-        let cam = to_camera32(&self.camera);
+        let cam = Camera::from(&self.camera);
         let gb = render_depth(self.model, &verts, &cam, image.width, image.height);
         lift(
             &self.atlas,
@@ -266,7 +255,7 @@ impl<'a> DenseTracker<'a> {
             levels: occ.levels,
             iterations: occ.iterations,
         };
-        let cam32 = to_camera32(&self.camera);
+        let cam32 = Camera::from(&self.camera);
         let n = verts.len();
         let data: Vec<VertexData> = verts
             .iter()
@@ -433,6 +422,7 @@ impl<'a> DenseTracker<'a> {
                 })
             })
             .collect();
+        let landmark_fits = params.clone();
         let mut results: Vec<DenseFrame> = (0..n).map(|_| empty_frame(self.region.tracked.len())).collect();
         let mut log = Vec::new();
         let mut texture = FaceTexture {
@@ -472,13 +462,32 @@ impl<'a> DenseTracker<'a> {
                 // Alg. 3 line 4: smooth; line 5: track every frame from its smoothed start.
                 let targets = self.smooth(&params, beta / self.spec.beta.max(1e-12));
                 let verts = self.vertex_data_for(&texture);
+                let anchor = self.spec.landmark_anchor;
                 let tracked: Vec<DenseFrame> = (0..n)
                     .into_par_iter()
                     .map(|i| match (&params[i], &targets[i]) {
                         (Some(_), Some(target)) => {
                             let frame = GradientFrame::new(&frames[i]);
                             let coarse = self.coarse_frame(&frames[i]);
-                            self.track_frame(&frame, coarse.as_ref(), &texture, &verts, target, target, beta)
+                            // Two pulls on one scale are one pull to their weighted mean.
+                            let target = match (&landmark_fits[i], anchor > 0.0) {
+                                (Some(a), true) => blend(target, a, anchor / (beta + anchor)),
+                                _ => target.clone(),
+                            };
+                            let weight = if landmark_fits[i].is_some() {
+                                beta + anchor
+                            } else {
+                                beta
+                            };
+                            self.track_frame(
+                                &frame,
+                                coarse.as_ref(),
+                                &texture,
+                                &verts,
+                                &target,
+                                &target,
+                                weight,
+                            )
                         }
                         _ => empty_frame(self.region.tracked.len()),
                     })
@@ -522,6 +531,26 @@ impl<'a> DenseTracker<'a> {
             ex[v] = f.occluded.get(i).copied().unwrap_or(false);
         }
         ex
+    }
+}
+
+/// The parameters a share `w` of the way from `a` to `b` (rotation along the geodesic): the
+/// minimiser of `(1 - w) |P - a|^2 + w |P - b|^2` on the prior's scales.
+fn blend(a: &FrameParams, b: &FrameParams, w: f64) -> FrameParams {
+    let dw = log_so3(&(a.pose.rotation.transpose() * b.pose.rotation));
+    FrameParams {
+        pose: Rigid {
+            rotation: a.pose.rotation * exp_so3(&(w * dw)),
+            translation: a.pose.translation + w * (b.pose.translation - a.pose.translation),
+        },
+        expression: a
+            .expression
+            .iter()
+            .zip(&b.expression)
+            .map(|(x, y)| x + w * (y - x))
+            .collect(),
+        gain: a.gain,
+        bias: a.bias,
     }
 }
 
