@@ -111,7 +111,7 @@ impl Default for DenseParams {
             coarse_sigma: 0.0,
             beta: 1.0,
             beta_shrink: 0.9,
-            landmark_anchor: 0.0,
+            landmark_anchor: 3.0,
             prior_rotation: 2.0e4,
             prior_translation: 0.5,
             prior_expression: 20.0,

@@ -629,3 +629,40 @@ fn patch_difference(rendered: &GrayF32, frame: &GrayF32, q: [f32; 2], f: [f32; 2
         s / n as f32
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn params(w: [f64; 3], t: [f64; 3], e: [f64; 2]) -> FrameParams {
+        FrameParams {
+            pose: Rigid {
+                rotation: exp_so3(&Vector3::from(w)),
+                translation: Vector3::from(t),
+            },
+            expression: e.to_vec(),
+            gain: 1.0,
+            bias: 0.0,
+        }
+    }
+
+    #[test]
+    fn blend_walks_the_geodesic_from_a_to_b() {
+        let a = params([0.1, -0.2, 0.05], [1.0, 2.0, 600.0], [0.2, -0.4]);
+        let b = params([-0.1, 0.1, 0.3], [-3.0, 0.0, 640.0], [0.6, 0.0]);
+        let at = |w: f64| blend(&a, &b, w);
+        assert!((at(0.0).pose.rotation - a.pose.rotation).norm() < 1e-12);
+        assert!((at(1.0).pose.rotation - b.pose.rotation).norm() < 1e-12);
+        assert!((at(1.0).pose.translation - b.pose.translation).norm() < 1e-12);
+        // A quarter of the way: a quarter of the relative rotation angle and of the other parts.
+        let q = at(0.25);
+        let full = log_so3(&(a.pose.rotation.transpose() * b.pose.rotation)).norm();
+        let part = log_so3(&(a.pose.rotation.transpose() * q.pose.rotation)).norm();
+        assert!((part - 0.25 * full).abs() < 1e-12, "{part} vs {full}");
+        let rest = log_so3(&(q.pose.rotation.transpose() * b.pose.rotation)).norm();
+        assert!((rest - 0.75 * full).abs() < 1e-12);
+        assert!((q.pose.translation - Vector3::new(0.0, 1.5, 610.0)).norm() < 1e-12);
+        assert!((q.expression[0] - 0.3).abs() < 1e-12 && (q.expression[1] + 0.3).abs() < 1e-12);
+    }
+}
