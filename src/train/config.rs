@@ -351,7 +351,7 @@ impl TrainConfig {
             pca_samples: self.pca_samples,
             holdout_fraction: self.holdout_fraction,
             seed: self.seed,
-            verbose: true,
+            verbose: !crate::progress::quiet_requested(),
         };
         let cascade = params.check().map_err(named)?;
         let p = &self.perturbations;
@@ -567,7 +567,7 @@ impl ScdmConfig {
             landmark_metric: self.landmark_metric,
             yaw_domains: self.yaw_domains,
             min_domain_samples: self.min_domain_samples,
-            verbose: true,
+            verbose: !crate::progress::quiet_requested(),
         };
         let spec = params.check().map_err(|e| match e {
             Error::InvalidParam { name, value, reason } => cfg_err(name, format!("{value}: {reason}")),
