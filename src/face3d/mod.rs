@@ -13,6 +13,7 @@ pub mod face_model;
 pub mod landmark_model;
 pub mod landmarks;
 pub mod mesh_io;
+pub mod symmetry;
 pub mod tensor;
 
 pub use bilinear::BilinearCore;
@@ -23,4 +24,5 @@ pub use face_model::{FaceModel, FaceModelArrays, FaceModelMeta};
 pub use landmark_model::LandmarkModel;
 pub use landmarks::LandmarkMap;
 pub use mesh_io::{write_obj, write_ply};
+pub use symmetry::MirrorMap;
 pub use tensor::Tensor3;

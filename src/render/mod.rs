@@ -8,6 +8,7 @@
 
 pub mod mesh;
 pub mod raster;
+pub mod uv;
 
 pub use mesh::{cross, dot, normalize, sub, vertex_normals};
 pub use raster::{rasterize, Cull, GBuffer, RasterParams, NO_TRIANGLE};

@@ -389,32 +389,39 @@ fn key_at(text: &str, offset: usize) -> (usize, String) {
     (line_no, full)
 }
 
+/// Parses a TOML config into `T`; a bad key or value becomes `Error::Config` naming the key
+/// (`section.name`) and its line. Every facesynth config (dataset, video, profile) reads
+/// through here.
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, path: &Path) -> Result<T> {
+    toml::from_str(text).map_err(|e| {
+        let msg = e.message().to_string();
+        // serde names an unknown key in backticks; otherwise find it from the error span.
+        let (line, at_span) = e
+            .span()
+            .map(|s| key_at(text, s.start))
+            .unwrap_or((0, String::new()));
+        let key = if msg.starts_with("unknown field") {
+            let named = msg.split('`').nth(1).unwrap_or("").to_string();
+            match at_span.rsplit_once('.') {
+                Some((section, _)) => format!("{section}.{named}"),
+                None if at_span.is_empty() || at_span == named => named,
+                None => format!("{at_span}.{named}"),
+            }
+        } else {
+            at_span
+        };
+        Error::Config {
+            path: path.to_path_buf(),
+            key,
+            msg: format!("line {line}: {msg}"),
+        }
+    })
+}
+
 impl SynthConfig {
     /// Parses TOML text; `path` is only used in error messages.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        toml::from_str(text).map_err(|e| {
-            let msg = e.message().to_string();
-            // serde names an unknown key in backticks; otherwise find it from the error span.
-            let (line, at_span) = e
-                .span()
-                .map(|s| key_at(text, s.start))
-                .unwrap_or((0, String::new()));
-            let key = if msg.starts_with("unknown field") {
-                let named = msg.split('`').nth(1).unwrap_or("").to_string();
-                match at_span.rsplit_once('.') {
-                    Some((section, _)) => format!("{section}.{named}"),
-                    None if at_span.is_empty() || at_span == named => named,
-                    None => format!("{at_span}.{named}"),
-                }
-            } else {
-                at_span
-            };
-            Error::Config {
-                path: path.to_path_buf(),
-                key,
-                msg: format!("line {line}: {msg}"),
-            }
-        })
+        parse_toml(text, path)
     }
 
     pub fn load(path: &Path) -> Result<Self> {

@@ -113,35 +113,105 @@ pub fn write_one(face: &dyn FaceSource, spec: &DatasetSpec, index: usize) -> Res
 
 /// Writes the rendered image `index` with its `.pts`, sidecar and manifest row.
 pub fn write_render(spec: &DatasetSpec, index: usize, r: Render) -> Result<ManifestRow> {
-    let split = if index < spec.train { "train" } else { "test" };
-    let folder = if index < spec.train { "trainset" } else { "testset" };
     let seed = image_seed(spec.seed, index);
-    let stem = format!("synth_{index:05}");
-    let dir = spec.out.join(folder);
-    let png = dir.join(format!("{stem}.png"));
-    write_atomic_bytes(&png, &png_bytes(&r.image, &png)?)?;
-    write_pts(dir.join(format!("{stem}.pts")), &r.landmarks)?;
     let bbox = detector_box(&r.landmarks, spec.bbox_jitter, seed);
     let subsets = subsets_of(&r);
-    let image = format!("{folder}/{stem}.png");
-    let sidecar = Sidecar {
-        image: image.clone(),
-        split: split.into(),
-        subsets: subsets.clone(),
+    let sample = SampleFiles {
+        split: if index < spec.train { "train" } else { "test" },
+        stem: format!("synth_{index:05}"),
+        subsets,
+        bbox,
+    };
+    let (image, landmarks) = (r.image, r.landmarks);
+    write_sample(&spec.out, &sample, &image, &landmarks, |image_name| Sidecar {
+        image: image_name,
+        split: sample.split.into(),
+        subsets: sample.subsets.clone(),
         bbox: [bbox.x, bbox.y, bbox.width, bbox.height],
         visible: r.visible,
         landmark_vertices: r.landmark_vertices,
         params: r.params,
-    };
-    let json = dir.join(format!("{stem}.json"));
-    write_atomic_bytes(&json, &json_bytes(&sidecar, &json)?)?;
-    Ok(ManifestRow {
-        image,
-        pts: format!("{folder}/{stem}.pts"),
-        split: split.into(),
-        subsets,
-        bbox,
     })
+}
+
+/// What names and tags one image of a 300-W-style folder.
+#[derive(Clone, Debug)]
+pub struct SampleFiles {
+    /// `train` (written to `trainset/`) or `test` (`testset/`).
+    pub split: &'static str,
+    pub stem: String,
+    pub subsets: Vec<String>,
+    pub bbox: BBox,
+}
+
+/// Writes one image of a 300-W-style folder under `out`: `<split>set/<stem>.png`, its 1-based
+/// `.pts`, and the JSON sidecar `sidecar` builds from the image's manifest name; returns the
+/// manifest row. Every file goes through the atomic writer. `facesynth dataset` and `facesynth
+/// profile` both write through here.
+pub fn write_sample<S: Serialize>(
+    out: &Path,
+    sample: &SampleFiles,
+    image: &image::RgbImage,
+    landmarks: &facecap::Shape,
+    sidecar: impl FnOnce(String) -> S,
+) -> Result<ManifestRow> {
+    let folder = if sample.split == "train" { "trainset" } else { "testset" };
+    let stem = &sample.stem;
+    let dir = out.join(folder);
+    let png = dir.join(format!("{stem}.png"));
+    write_atomic_bytes(&png, &png_bytes(image, &png)?)?;
+    write_pts(dir.join(format!("{stem}.pts")), landmarks)?;
+    let image_name = format!("{folder}/{stem}.png");
+    let json = dir.join(format!("{stem}.json"));
+    write_atomic_bytes(&json, &json_bytes(&sidecar(image_name.clone()), &json)?)?;
+    Ok(ManifestRow {
+        image: image_name,
+        pts: format!("{folder}/{stem}.pts"),
+        split: sample.split.into(),
+        subsets: sample.subsets.clone(),
+        bbox: sample.bbox,
+    })
+}
+
+/// A 300-W-style output folder being written: `begin` marks it incomplete
+/// (`facecap::io::SYNTH_IN_PROGRESS`), removes an old manifest and the temporary files a killed
+/// run left; `finish` writes the manifest last and removes the mark, so readers refuse a folder
+/// whose run was interrupted.
+pub struct DatasetFolder {
+    out: PathBuf,
+    marker: PathBuf,
+    manifest: PathBuf,
+}
+
+impl DatasetFolder {
+    pub fn begin(out: &Path, writer: &str) -> Result<DatasetFolder> {
+        create_dir_all(out.join("trainset"))?;
+        create_dir_all(out.join("testset"))?;
+        let marker = out.join(facecap::io::SYNTH_IN_PROGRESS);
+        write_atomic_bytes(&marker, format!("{writer} is writing this folder\n").as_bytes())?;
+        let manifest = out.join(facecap::io::manifest::MANIFEST_NAME);
+        if manifest.exists() {
+            std::fs::remove_file(&manifest).map_err(|e| Error::io(&manifest, e))?;
+        }
+        for dir in [out.to_path_buf(), out.join("trainset"), out.join("testset")] {
+            facecap::io::atomic::remove_stale_temporaries_in(&dir);
+        }
+        Ok(DatasetFolder {
+            out: out.to_path_buf(),
+            marker,
+            manifest,
+        })
+    }
+
+    pub fn out(&self) -> &Path {
+        &self.out
+    }
+
+    /// Writes the manifest of `rows` and removes the in-progress mark.
+    pub fn finish(self, rows: &[ManifestRow]) -> Result<()> {
+        write_atomic_bytes(&self.manifest, manifest_csv(rows).as_bytes())?;
+        std::fs::remove_file(&self.marker).map_err(|e| Error::io(&self.marker, e))
+    }
 }
 
 /// The manifest as CSV text (columns of `facecap::io::manifest`), through `facecap::io::csv_text`
@@ -188,21 +258,7 @@ pub struct DatasetSummary {
 /// then, so readers refuse a run that was killed midway; the next run removes the temporary files
 /// such a run leaves and rewrites every image.
 pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSummary> {
-    create_dir_all(spec.out.join("trainset"))?;
-    create_dir_all(spec.out.join("testset"))?;
-    let marker = spec.out.join(facecap::io::SYNTH_IN_PROGRESS);
-    write_atomic_bytes(&marker, b"facesynth dataset is writing this folder\n")?;
-    let manifest = spec.out.join(facecap::io::manifest::MANIFEST_NAME);
-    if manifest.exists() {
-        std::fs::remove_file(&manifest).map_err(|e| Error::io(&manifest, e))?;
-    }
-    for dir in [
-        spec.out.clone(),
-        spec.out.join("trainset"),
-        spec.out.join("testset"),
-    ] {
-        facecap::io::atomic::remove_stale_temporaries_in(&dir);
-    }
+    let folder = DatasetFolder::begin(&spec.out, "facesynth dataset")?;
     let total = spec.train + spec.test;
     let bar = facecap::progress::bar(total as u64, "rendering faces");
     // Batches of 8 share one pass over the bilinear core when building their meshes.
@@ -227,8 +283,7 @@ pub fn generate(face: &dyn FaceSource, spec: &DatasetSpec) -> Result<DatasetSumm
         .flatten()
         .collect();
     bar.finish_and_clear();
-    write_atomic_bytes(&manifest, manifest_csv(&rows).as_bytes())?;
-    std::fs::remove_file(&marker).map_err(|e| Error::io(&marker, e))?;
+    folder.finish(&rows)?;
     let has = |r: &ManifestRow, t: &str| r.subsets.iter().any(|s| s == t);
     let count = |f: &dyn Fn(&ManifestRow) -> bool| rows.iter().filter(|r| f(r)).count();
     Ok(DatasetSummary {

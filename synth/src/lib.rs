@@ -6,6 +6,7 @@ pub mod dataset;
 pub mod landmarks;
 pub mod mesh;
 pub mod morphable;
+pub mod profile;
 pub mod render;
 pub mod scene;
 pub mod sheet;

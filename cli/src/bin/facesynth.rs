@@ -1,7 +1,7 @@
 //! facesynth: synthetic 300-W-style datasets, videos and contact sheets.
 
 use clap::{Parser, Subcommand};
-use facecap_cli::facesynth::{dataset, sheet, video};
+use facecap_cli::facesynth::{dataset, profile, sheet, video};
 
 #[derive(Parser)]
 #[command(
@@ -22,6 +22,8 @@ enum Command {
     Video(video::Args),
     /// Draw a contact sheet of a dataset's images with their landmarks.
     Sheet(sheet::Args),
+    /// Re-pose annotated real photos on the fitted 3D model (face profiling, 300W-LP style).
+    Profile(profile::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -30,6 +32,7 @@ fn main() -> std::process::ExitCode {
         Command::Dataset(a) => dataset::run(a),
         Command::Video(a) => video::run(a),
         Command::Sheet(a) => sheet::run(a),
+        Command::Profile(a) => profile::run(a),
     };
     facecap_cli::exit::exit("facesynth", result)
 }

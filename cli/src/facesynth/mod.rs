@@ -2,5 +2,6 @@
 
 pub mod dataset;
 pub mod face;
+pub mod profile;
 pub mod sheet;
 pub mod video;

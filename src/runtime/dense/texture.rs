@@ -10,75 +10,15 @@
 use super::image::GrayF32;
 use super::region::FaceRegion;
 use crate::face3d::{Camera, FaceModel};
-use crate::render::{cross, dot, rasterize, sub, Cull, GBuffer, RasterParams, NO_TRIANGLE};
-
-/// Where each texel of the region sits on the surface: the model triangle and barycentric
-/// weights that cover it in UV space (the UV chart drawn with the library's rasteriser).
-#[derive(Clone, Debug)]
-pub struct UvAtlas {
-    pub size: usize,
-    /// Row-major texel indices of the region's texels.
-    pub texels: Vec<u32>,
-    pub triangle: Vec<u32>,
-    pub bary: Vec<[f32; 3]>,
-}
+use crate::render::GBuffer;
+pub use crate::render::uv::{depth_visible, lift_pixels, render_depth, LiftParams, UvAtlas};
 
 impl UvAtlas {
+    /// The atlas of the dense region's triangles.
     pub fn new(model: &FaceModel, region: &FaceRegion, size: usize) -> UvAtlas {
-        // UV (u right, v down) drawn as a plane at z = 1 through a unit camera: pixel = uv * size.
-        let positions: Vec<[f32; 3]> = model
-            .uv
-            .iter()
-            .map(|t| [t[0] * size as f32 - 0.5, t[1] * size as f32 - 0.5, 1.0])
-            .collect();
-        let triangles: Vec<[u32; 3]> = model
-            .triangles
-            .iter()
-            .zip(&region.triangle)
-            .map(|(t, &keep)| if keep { *t } else { [0, 0, 0] })
-            .collect();
-        let cam = Camera {
-            fx: 1.0,
-            fy: 1.0,
-            cx: 0.0,
-            cy: 0.0,
-            k1: 0.0,
-            k2: 0.0,
-        };
-        let gb = rasterize(
-            &positions,
-            &triangles,
-            &cam,
-            size,
-            size,
-            &RasterParams {
-                near: 0.5,
-                cull: Cull::None,
-            },
-        );
-        let mut atlas = UvAtlas {
-            size,
-            texels: Vec::new(),
-            triangle: Vec::new(),
-            bary: Vec::new(),
-        };
-        for (i, (&t, &b)) in gb.triangle.iter().zip(&gb.bary).enumerate() {
-            if t != NO_TRIANGLE {
-                atlas.texels.push(i as u32);
-                atlas.triangle.push(t);
-                atlas.bary.push(b);
-            }
-        }
-        atlas
+        UvAtlas::of_triangles(model, &region.triangle, size)
     }
 
-    pub fn len(&self) -> usize {
-        self.texels.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.texels.is_empty()
-    }
 }
 
 /// A grey-level UV map; `None` texels were never seen.
@@ -132,15 +72,6 @@ impl FaceTexture {
     }
 }
 
-/// The visibility test of a texel.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LiftParams {
-    /// A texel is seen when its depth is within this of the rendered depth (model units, mm).
-    pub depth_tolerance: f32,
-    /// ... and the cosine between its surface normal and the view ray is at least this.
-    pub min_cos_view: f32,
-}
-
 /// One frame as the texture sees it: the model's vertices in camera space, the camera, the
 /// frame, and the G-buffer of the whole mesh (the depth test's reference).
 pub struct FrameView<'a> {
@@ -148,37 +79,6 @@ pub struct FrameView<'a> {
     pub camera: &'a Camera,
     pub image: &'a GrayF32,
     pub gbuffer: &'a GBuffer,
-}
-
-/// The G-buffer of the model's camera-space mesh, back faces culled.
-pub fn render_depth(
-    model: &FaceModel,
-    vertices: &[[f32; 3]],
-    camera: &Camera,
-    width: usize,
-    height: usize,
-) -> GBuffer {
-    rasterize(
-        vertices,
-        &model.triangles,
-        camera,
-        width,
-        height,
-        &RasterParams {
-            near: 1.0,
-            cull: Cull::Back,
-        },
-    )
-}
-
-/// Whether a camera-space point projecting to `q` is the surface the G-buffer sees there.
-pub fn depth_visible(gb: &GBuffer, q: [f32; 2], z: f32, tolerance: f32) -> bool {
-    let (x, y) = (q[0].round(), q[1].round());
-    if !(x >= 0.0 && y >= 0.0 && (x as usize) < gb.width && (y as usize) < gb.height) {
-        return false;
-    }
-    let d = gb.depth[y as usize * gb.width + x as usize];
-    d.is_finite() && z - d <= tolerance
 }
 
 /// The frame's grey level at every region texel it shows (`None`: hidden, grazing, outside
@@ -190,30 +90,18 @@ pub fn lift(
     params: &LiftParams,
     excluded: Option<&[bool]>,
 ) -> Vec<Option<f32>> {
-    (0..atlas.len())
-        .map(|k| {
-            let tri = model.triangles[atlas.triangle[k] as usize];
-            if let Some(ex) = excluded {
-                if tri.iter().any(|&v| ex[v as usize]) {
-                    return None;
-                }
-            }
-            let [a, b, c] = tri.map(|v| view.vertices[v as usize]);
-            let w = atlas.bary[k];
-            let p = [0, 1, 2].map(|i| w[0] * a[i] + w[1] * b[i] + w[2] * c[i]);
-            // The outward normal faces the camera when it points against the view ray.
-            let n = cross(sub(b, a), sub(c, a));
-            let (nn, pn) = (dot(n, n).sqrt(), dot(p, p).sqrt());
-            if nn <= 0.0 || pn <= 0.0 || -dot(n, p) / (nn * pn) < params.min_cos_view {
-                return None;
-            }
-            let q = view.camera.project_checked(p)?;
-            if !depth_visible(view.gbuffer, q, p[2], params.depth_tolerance) {
-                return None;
-            }
-            view.image.sample(q[0], q[1])
-        })
-        .collect()
+    lift_pixels(
+        atlas,
+        model,
+        view.vertices,
+        view.camera,
+        view.gbuffer,
+        params,
+        excluded,
+    )
+    .into_iter()
+    .map(|q| q.and_then(|q| view.image.sample(q[0], q[1])))
+    .collect()
 }
 
 /// Accumulates lifted frames: the running mean (coarse pass) and, for frames marked good, the

@@ -1,0 +1,111 @@
+#!/usr/bin/env bash
+# Measurement only (never run by tests): does GSDM-SC trained on real LFPW faces plus faces
+# profiled from them (facesynth profile) beat the same method trained on the real faces alone?
+#
+#   scripts/synth-to-real.sh [--dataset DIR] [--work DIR] [--out DIR] [--threads N]
+#
+# One seeded 80/20 split of the LFPW folder (fraction 0.8, seed 7) and the landmark box x1.10
+# for every training and test face:
+#   1. profile the training share (configs/profile-lfpw.toml: 3 views per photo, yaw -75..75);
+#   2. a manifest joining the real training share (the sources listed in quality.csv) and the
+#      profiled faces;
+#   3. train configs/gsdm-sc-lfpw.toml on the real share only, and on the joined manifest
+#      (same keys; only the dataset, split and box rule differ), timed with /usr/bin/time;
+#   4. score both on the real held-out 20 % (faceeval ced), and on large-pose faces profiled
+#      from that held-out share at yaw 45-75 degrees (configs/profile-lfpw-test-45-75.toml).
+# Report: OUT/{real-test,large-pose-test}/ (faceeval's tables and CED plots), OUT/facts.csv.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+root="$(cd "$here/.." && pwd)"
+dataset="${FACECAP_DATA:-$root/../shared/data}/lfpw/trainset"
+work="$root/runs/synth-to-real"
+out="$root/reports/synth-to-real"
+threads=2
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --dataset) dataset="$2"; shift 2 ;;
+    --work) work="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --threads) threads="$2"; shift 2 ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    *) echo "synth-to-real.sh: unknown argument $1" >&2; exit 2 ;;
+  esac
+done
+bin="${FACECAP_BIN:-$root/target/release}"
+for b in facesynth facetrain faceeval; do
+  [ -x "$bin/$b" ] || (cd "$root" && cargo build --release -p facecap-cli --bin "$b")
+done
+dataset="$(cd "$dataset" && pwd)"
+mkdir -p "$work" "$out"
+rule="landmark-box-x1.10"
+facts="$out/facts.csv"
+[ -f "$facts" ] || echo "step,seconds,peak_mb,items" > "$facts"
+timed() { # timed NAME ITEMS CMD... : runs CMD under /usr/bin/time, appends a facts row
+  local name="$1" items="$2"; shift 2
+  /usr/bin/time -f "%e %M" -o "$work/$name.time" "$@"
+  read -r s kb < "$work/$name.time"
+  echo "$name,$s,$((kb / 1024)),$items" >> "$facts"
+}
+
+# 1. Profiled faces from the training share only.
+if [ ! -f "$work/profiled-train/manifest.csv" ]; then
+  timed profile-train 644 "$bin/facesynth" profile --quiet --dataset "$dataset" \
+    --config "$root/configs/profile-lfpw.toml" --out "$work/profiled-train" 2> "$work/profile-train.log"
+fi
+# 2. The joined training manifest: every real training photo (the sources quality.csv lists,
+#    dropped or not; boxes by the rule) and every profiled image (its manifest row and box).
+mkdir -p "$work/joined"
+python3 - "$work/profiled-train" "$work/joined/manifest.csv" <<'PY'
+import csv, os, sys
+prof, dst = sys.argv[1], sys.argv[2]
+sources = []
+with open(os.path.join(prof, "quality.csv")) as f:
+    for r in csv.DictReader(f):
+        if r["source"] not in sources:
+            sources.append(r["source"])
+with open(dst, "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
+    for s in sources:
+        w.writerow([s, os.path.splitext(s)[0] + ".pts", "train", "real", "", "", "", ""])
+    with open(os.path.join(prof, "manifest.csv")) as g:
+        for r in csv.DictReader(g):
+            w.writerow([os.path.join(prof, r["image"]), os.path.join(prof, r["pts"]), "train",
+                        r["subsets"], r["x"], r["y"], r["w"], r["h"]])
+print(f"joined manifest: {len(sources)} real + profiled rows", file=sys.stderr)
+PY
+real_n=$(awk -F, 'NR > 1 && $4 == "real"' "$work/joined/manifest.csv" | wc -l)
+joined_n=$(($(wc -l < "$work/joined/manifest.csv") - 1))
+
+# 3. The two models: the shipped GSDM-SC config with this run's dataset, split and box rule.
+cfg() { # cfg SPLIT PATH > file
+  awk -v rule="$rule" -v sp="$1" -v path="$2" '
+    /^[[:space:]]*(box_rule|split|path)[[:space:]]*=/ { next }
+    { print }
+    /^\[dataset\]/ { printf "box_rule = \"%s\"\nsplit = %s\npath = \"%s\"\n", rule, sp, path }
+  ' "$root/configs/gsdm-sc-lfpw.toml"
+}
+cfg '{ fraction = 0.8, seed = 7 }' "$dataset" > "$work/real.toml"
+cfg '"train"' "$work/joined/manifest.csv" > "$work/joined.toml"
+if [ ! -f "$work/real.bin" ]; then
+  RAYON_NUM_THREADS="$threads" timed train-real "$real_n" "$bin/facetrain" --quiet gsdm \
+    --config "$work/real.toml" --dataset "$dataset" --out "$work/real.bin" 2> "$work/train-real.log"
+fi
+if [ ! -f "$work/joined.bin" ]; then
+  RAYON_NUM_THREADS="$threads" timed train-joined "$joined_n" "$bin/facetrain" --quiet gsdm \
+    --config "$work/joined.toml" --dataset "$work/joined/manifest.csv" --out "$work/joined.bin" \
+    2> "$work/train-joined.log"
+fi
+
+# 4. Scores on the real held-out 20 %, then on large-pose faces profiled from it.
+"$bin/faceeval" ced --quiet --dataset "$dataset" --holdout-fraction 0.8 --seed 7 --box-rule "$rule" \
+  --model "real-only=$work/real.bin" --model "real+profiled=$work/joined.bin" \
+  --out "$out/real-test" --title "GSDM-SC on the real LFPW held-out 20 % (seed 7, landmark box x1.10)"
+if [ ! -f "$work/profiled-test/manifest.csv" ]; then
+  timed profile-test 161 "$bin/facesynth" profile --quiet --dataset "$dataset" \
+    --config "$root/configs/profile-lfpw-test-45-75.toml" --out "$work/profiled-test" 2> "$work/profile-test.log"
+fi
+"$bin/faceeval" ced --quiet --dataset "$work/profiled-test" --box-rule "$rule" \
+  --model "real-only=$work/real.bin" --model "real+profiled=$work/joined.bin" \
+  --out "$out/large-pose-test" \
+  --title "GSDM-SC on faces profiled from the held-out 20 % at yaw 45-75 degrees"

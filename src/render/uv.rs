@@ -1,0 +1,153 @@
+//! The model's UV chart as a texel atlas and the per-texel visibility of a view: the shared
+//! geometry of texture lifting, used by the dense tracker's grey texture
+//! (`runtime::dense::texture`) and by `facesynth profile`'s colour texture.
+
+use super::{cross, dot, rasterize, sub, Cull, GBuffer, RasterParams, NO_TRIANGLE};
+use crate::face3d::{Camera, FaceModel};
+
+/// Where each texel of the atlas sits on the surface: the model triangle and barycentric
+/// weights that cover it in UV space (the UV chart drawn with the library's rasteriser).
+#[derive(Clone, Debug)]
+pub struct UvAtlas {
+    pub size: usize,
+    /// Row-major texel indices of the atlas's texels.
+    pub texels: Vec<u32>,
+    pub triangle: Vec<u32>,
+    pub bary: Vec<[f32; 3]>,
+}
+
+impl UvAtlas {
+    /// The atlas of the triangles marked in `keep` (one flag per model triangle; the whole mesh
+    /// for `facesynth profile`, which textures the head, not only the tracked region).
+    pub fn of_triangles(model: &FaceModel, keep: &[bool], size: usize) -> UvAtlas {
+        // UV (u right, v down) drawn as a plane at z = 1 through a unit camera: pixel = uv * size.
+        let positions: Vec<[f32; 3]> = model
+            .uv
+            .iter()
+            .map(|t| [t[0] * size as f32 - 0.5, t[1] * size as f32 - 0.5, 1.0])
+            .collect();
+        let triangles: Vec<[u32; 3]> = model
+            .triangles
+            .iter()
+            .zip(keep)
+            .map(|(t, &keep)| if keep { *t } else { [0, 0, 0] })
+            .collect();
+        let cam = Camera {
+            fx: 1.0,
+            fy: 1.0,
+            cx: 0.0,
+            cy: 0.0,
+            k1: 0.0,
+            k2: 0.0,
+        };
+        let gb = rasterize(
+            &positions,
+            &triangles,
+            &cam,
+            size,
+            size,
+            &RasterParams {
+                near: 0.5,
+                cull: Cull::None,
+            },
+        );
+        let mut atlas = UvAtlas {
+            size,
+            texels: Vec::new(),
+            triangle: Vec::new(),
+            bary: Vec::new(),
+        };
+        for (i, (&t, &b)) in gb.triangle.iter().zip(&gb.bary).enumerate() {
+            if t != NO_TRIANGLE {
+                atlas.texels.push(i as u32);
+                atlas.triangle.push(t);
+                atlas.bary.push(b);
+            }
+        }
+        atlas
+    }
+
+    pub fn len(&self) -> usize {
+        self.texels.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.texels.is_empty()
+    }
+}
+
+/// The visibility test of a texel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LiftParams {
+    /// A texel is seen when its depth is within this of the rendered depth (model units, mm).
+    pub depth_tolerance: f32,
+    /// ... and the cosine between its surface normal and the view ray is at least this.
+    pub min_cos_view: f32,
+}
+
+/// The G-buffer of the model's camera-space mesh, back faces culled.
+pub fn render_depth(
+    model: &FaceModel,
+    vertices: &[[f32; 3]],
+    camera: &Camera,
+    width: usize,
+    height: usize,
+) -> GBuffer {
+    rasterize(
+        vertices,
+        &model.triangles,
+        camera,
+        width,
+        height,
+        &RasterParams {
+            near: 1.0,
+            cull: Cull::Back,
+        },
+    )
+}
+
+/// Whether a camera-space point projecting to `q` is the surface the G-buffer sees there.
+pub fn depth_visible(gb: &GBuffer, q: [f32; 2], z: f32, tolerance: f32) -> bool {
+    let (x, y) = (q[0].round(), q[1].round());
+    if !(x >= 0.0 && y >= 0.0 && (x as usize) < gb.width && (y as usize) < gb.height) {
+        return false;
+    }
+    let d = gb.depth[y as usize * gb.width + x as usize];
+    d.is_finite() && z - d <= tolerance
+}
+
+/// Where the frame shows every atlas texel: its pixel, or `None` when hidden (depth test),
+/// grazing or back-facing, outside the frame, or on a vertex listed in `excluded`. The same
+/// visibility serves grey lifting here and colour lifting in `facesynth profile`.
+pub fn lift_pixels(
+    atlas: &UvAtlas,
+    model: &FaceModel,
+    vertices: &[[f32; 3]],
+    camera: &Camera,
+    gbuffer: &GBuffer,
+    params: &LiftParams,
+    excluded: Option<&[bool]>,
+) -> Vec<Option<[f32; 2]>> {
+    (0..atlas.len())
+        .map(|k| {
+            let tri = model.triangles[atlas.triangle[k] as usize];
+            if let Some(ex) = excluded {
+                if tri.iter().any(|&v| ex[v as usize]) {
+                    return None;
+                }
+            }
+            let [a, b, c] = tri.map(|v| vertices[v as usize]);
+            let w = atlas.bary[k];
+            let p = [0, 1, 2].map(|i| w[0] * a[i] + w[1] * b[i] + w[2] * c[i]);
+            // The outward normal faces the camera when it points against the view ray.
+            let n = cross(sub(b, a), sub(c, a));
+            let (nn, pn) = (dot(n, n).sqrt(), dot(p, p).sqrt());
+            if nn <= 0.0 || pn <= 0.0 || -dot(n, p) / (nn * pn) < params.min_cos_view {
+                return None;
+            }
+            let q = camera.project_checked(p)?;
+            depth_visible(gbuffer, q, p[2], params.depth_tolerance).then_some(q)
+        })
+        .collect()
+}
+
