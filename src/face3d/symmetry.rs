@@ -50,8 +50,9 @@ impl MirrorMap {
                             };
                             for &j in list {
                                 let r = verts[j as usize];
-                                let d = ((r[0] - q[0]).powi(2) + (r[1] - q[1]).powi(2) + (r[2] - q[2]).powi(2))
-                                    .sqrt();
+                                let d =
+                                    ((r[0] - q[0]).powi(2) + (r[1] - q[1]).powi(2) + (r[2] - q[2]).powi(2))
+                                        .sqrt();
                                 let better = match best {
                                     Some((bd, _)) => d < bd,
                                     None => true,

@@ -150,4 +150,3 @@ pub fn lift_pixels(
         })
         .collect()
 }
-

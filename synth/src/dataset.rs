@@ -155,7 +155,11 @@ pub fn write_sample<S: Serialize>(
     landmarks: &facecap::Shape,
     sidecar: impl FnOnce(String) -> S,
 ) -> Result<ManifestRow> {
-    let folder = if sample.split == "train" { "trainset" } else { "testset" };
+    let folder = if sample.split == "train" {
+        "trainset"
+    } else {
+        "testset"
+    };
     let stem = &sample.stem;
     let dir = out.join(folder);
     let png = dir.join(format!("{stem}.png"));

@@ -107,7 +107,10 @@ fn a_synthetic_face_re_rendered_at_its_own_pose_keeps_its_annotation() {
 fn lfpw_faces_re_rendered_at_their_own_pose_keep_their_annotation() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/lfpw/trainset");
     if !dir.is_dir() {
-        eprintln!("SKIPPED: {} not found (the LFPW check needs ../shared)", dir.display());
+        eprintln!(
+            "SKIPPED: {} not found (the LFPW check needs ../shared)",
+            dir.display()
+        );
         return;
     }
     let ds = Dataset::open(&dir, &DatasetOptions::new()).expect("LFPW opens");
@@ -120,7 +123,10 @@ fn lfpw_faces_re_rendered_at_their_own_pose_keep_their_annotation() {
         errors.push(e);
     }
     let mean = errors.iter().sum::<f64>() / errors.len() as f64;
-    eprintln!("mean own-pose NME on {} LFPW faces: {mean:.4} (tolerance {OWN_POSE_NME_LFPW})", errors.len());
+    eprintln!(
+        "mean own-pose NME on {} LFPW faces: {mean:.4} (tolerance {OWN_POSE_NME_LFPW})",
+        errors.len()
+    );
     assert!(mean < OWN_POSE_NME_LFPW, "{mean}");
 }
 
@@ -227,7 +233,8 @@ fn the_mirror_map_pairs_the_landmark_vertices_of_both_sides() {
         // A duplicated vertex (slit copy) sits on the same point; compare positions.
         let mean = p.model().mean_face();
         let q = got.map(|g| mean[g]).expect("mirrored");
-        let d = ((q[0] - mean[vb][0]).powi(2) + (q[1] - mean[vb][1]).powi(2) + (q[2] - mean[vb][2]).powi(2)).sqrt();
+        let d = ((q[0] - mean[vb][0]).powi(2) + (q[1] - mean[vb][1]).powi(2) + (q[2] - mean[vb][2]).powi(2))
+            .sqrt();
         assert!(d < 1e-3, "landmarks {a}/{b}: {d}");
     }
 }
@@ -242,7 +249,10 @@ fn crop_frames_round_trip() {
     }
     // The box centre lands on the crop's centre.
     let c = f.to_crop([60.0, 45.0]);
-    assert!((c[0] - 127.5).abs() < 1e-3 && (c[1] - 127.5).abs() < 1e-3, "{c:?}");
+    assert!(
+        (c[0] - 127.5).abs() < 1e-3 && (c[1] - 127.5).abs() < 1e-3,
+        "{c:?}"
+    );
 }
 
 #[test]
@@ -285,7 +295,10 @@ fn a_profiled_folder_loads_as_a_dataset_with_quality_flags_and_a_sheet() {
     }
     let q = std::fs::read_to_string(out.join("quality.csv")).expect("quality.csv");
     assert_eq!(q.lines().count(), 1 + 6);
-    assert!(q.lines().next().is_some_and(|h| h.contains("invented_share") && h.contains("fit_residual_nme")));
+    assert!(q
+        .lines()
+        .next()
+        .is_some_and(|h| h.contains("invented_share") && h.contains("fit_residual_nme")));
     assert!(out.join("sheet.png").is_file());
     // An interrupted run (the in-progress mark left behind) does not load as complete.
     std::fs::write(out.join(facecap::io::SYNTH_IN_PROGRESS), b"x").expect("mark");

@@ -46,7 +46,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.out.display(),
             spec.config.views.count,
             spec.config.views.yaw,
-            if spec.config.views.both_sides { " (either side)" } else { "" },
+            if spec.config.views.both_sides {
+                " (either side)"
+            } else {
+                ""
+            },
             args.config.display()
         );
     }

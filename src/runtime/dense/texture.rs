@@ -10,15 +10,14 @@
 use super::image::GrayF32;
 use super::region::FaceRegion;
 use crate::face3d::{Camera, FaceModel};
-use crate::render::GBuffer;
 pub use crate::render::uv::{depth_visible, lift_pixels, render_depth, LiftParams, UvAtlas};
+use crate::render::GBuffer;
 
 impl UvAtlas {
     /// The atlas of the dense region's triangles.
     pub fn new(model: &FaceModel, region: &FaceRegion, size: usize) -> UvAtlas {
         UvAtlas::of_triangles(model, &region.triangle, size)
     }
-
 }
 
 /// A grey-level UV map; `None` texels were never seen.

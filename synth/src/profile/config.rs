@@ -155,9 +155,7 @@ pub struct CompositeSection {
 
 impl Default for CompositeSection {
     fn default() -> Self {
-        CompositeSection {
-            cover_dilation: 0.03,
-        }
+        CompositeSection { cover_dilation: 0.03 }
     }
 }
 
@@ -254,7 +252,10 @@ impl ProfileConfig {
             if !(r[0].is_finite() && r[1].is_finite()) || r[0] > r[1] || r[0] < lo || r[1] > hi {
                 return Err(bad(
                     key,
-                    format!("[{}, {}] must be an ordered range within [{lo}, {hi}]", r[0], r[1]),
+                    format!(
+                        "[{}, {}] must be an ordered range within [{lo}, {hi}]",
+                        r[0], r[1]
+                    ),
                 ));
             }
             Ok(())
@@ -266,18 +267,28 @@ impl ProfileConfig {
             Ok(())
         };
         let source = match &self.source.split {
-            SourceSplit::Named(s) => SourceSelection::Named(
-                s.parse()
-                    .map_err(|_| bad("source.split", format!("`{s}`: expected train, test, all or {{ fraction, seed, part }}")))?,
-            ),
+            SourceSplit::Named(s) => SourceSelection::Named(s.parse().map_err(|_| {
+                bad(
+                    "source.split",
+                    format!("`{s}`: expected train, test, all or {{ fraction, seed, part }}"),
+                )
+            })?),
             SourceSplit::Seeded { fraction, seed, part } => {
                 if !(*fraction > 0.0 && *fraction < 1.0) {
-                    return Err(bad("source.split.fraction", format!("{fraction}: must be in (0, 1)")));
+                    return Err(bad(
+                        "source.split.fraction",
+                        format!("{fraction}: must be in (0, 1)"),
+                    ));
                 }
                 let train = match part.as_str() {
                     "train" => true,
                     "test" => false,
-                    other => return Err(bad("source.split.part", format!("`{other}`: expected train or test"))),
+                    other => {
+                        return Err(bad(
+                            "source.split.part",
+                            format!("`{other}`: expected train or test"),
+                        ))
+                    }
                 };
                 SourceSelection::Seeded {
                     fraction: *fraction,
@@ -288,16 +299,25 @@ impl ProfileConfig {
         };
         let f = &self.fit;
         if f.n_id == 0 || f.n_exp == 0 {
-            return Err(bad("fit.n_id", format!("n_id {} and n_exp {} must be positive", f.n_id, f.n_exp)));
+            return Err(bad(
+                "fit.n_id",
+                format!("n_id {} and n_exp {} must be positive", f.n_id, f.n_exp),
+            ));
         }
         within("fit.fov_deg", f.fov_deg, 5.0, 120.0)?;
         within("crop.margin", self.crop.margin, 1.0, 6.0)?;
         if !(32..=4096).contains(&self.crop.size) {
-            return Err(bad("crop.size", format!("{} must be within [32, 4096]", self.crop.size)));
+            return Err(bad(
+                "crop.size",
+                format!("{} must be within [32, 4096]", self.crop.size),
+            ));
         }
         let v = &self.views;
         if v.count == 0 || v.count > 1000 {
-            return Err(bad("views.count", format!("{} must be within [1, 1000]", v.count)));
+            return Err(bad(
+                "views.count",
+                format!("{} must be within [1, 1000]", v.count),
+            ));
         }
         if v.both_sides {
             range("views.yaw", v.yaw, 0.0, 90.0)?;
@@ -309,14 +329,32 @@ impl ProfileConfig {
         within("views.expression_jitter", v.expression_jitter, 0.0, 2.0)?;
         let t = &self.texture;
         if !(64..=4096).contains(&t.size) {
-            return Err(bad("texture.size", format!("{} must be within [64, 4096]", t.size)));
+            return Err(bad(
+                "texture.size",
+                format!("{} must be within [64, 4096]", t.size),
+            ));
         }
         within("texture.depth_tolerance", t.depth_tolerance, 0.0, 100.0)?;
         within("texture.min_cos_view", t.min_cos_view, 0.0, 1.0)?;
         within("texture.draw_min_known", t.draw_min_known, 0.0, 1.0)?;
-        within("composite.cover_dilation", self.composite.cover_dilation, 0.0, 0.5)?;
-        within("quality.max_fit_residual", self.quality.max_fit_residual, 0.0, 10.0)?;
-        within("quality.max_invented_share", self.quality.max_invented_share, 0.0, 1.0)?;
+        within(
+            "composite.cover_dilation",
+            self.composite.cover_dilation,
+            0.0,
+            0.5,
+        )?;
+        within(
+            "quality.max_fit_residual",
+            self.quality.max_fit_residual,
+            0.0,
+            10.0,
+        )?;
+        within(
+            "quality.max_invented_share",
+            self.quality.max_invented_share,
+            0.0,
+            1.0,
+        )?;
         let split = match self.output.split.as_str() {
             "train" => "train",
             "test" => "test",
@@ -355,8 +393,11 @@ mod tests {
         assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("views.yaw"));
         let c = ProfileConfig::parse("[output]\nsplit = \"val\"\n", p).expect("parses");
         assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("output.split"));
-        let c = ProfileConfig::parse("[source]\nsplit = { fraction = 0.8, seed = 7, part = \"dev\" }\n", p)
-            .expect("parses");
+        let c = ProfileConfig::parse(
+            "[source]\nsplit = { fraction = 0.8, seed = 7, part = \"dev\" }\n",
+            p,
+        )
+        .expect("parses");
         assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("source.split.part"));
         let c = ProfileConfig::parse("[quality]\nmax_invented_share = 1.5\n", p).expect("parses");
         assert_eq!(

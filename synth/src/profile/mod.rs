@@ -348,11 +348,7 @@ impl Profiler {
         let mask: Vec<bool> = cover.triangle.iter().map(|&t| t != NO_TRIANGLE).collect();
         let r = (self.spec.config.composite.cover_dilation * size as f32).round() as usize;
         let hole = dilate(&mask, size, size, r);
-        let mut background: Vec<[f32; 3]> = photo
-            .crop
-            .pixels()
-            .map(|p| p.0.map(|v| v as f32))
-            .collect();
+        let mut background: Vec<[f32; 3]> = photo.crop.pixels().map(|p| p.0.map(|v| v as f32)).collect();
         let known: Vec<bool> = hole.iter().map(|&h| !h).collect();
         push_pull(&mut background, &known, size, size);
         TexturedFace {
@@ -372,10 +368,7 @@ impl Profiler {
         let (mut total, mut known) = (vec![0u32; n], vec![0u32; n]);
         for (&t, &tri) in self.atlas.texels.iter().zip(&self.atlas.triangle) {
             total[tri as usize] += 1;
-            if matches!(
-                tex.source[t as usize],
-                TexelSource::Seen | TexelSource::Mirrored
-            ) {
+            if matches!(tex.source[t as usize], TexelSource::Seen | TexelSource::Mirrored) {
                 known[tri as usize] += 1;
             }
         }
@@ -484,13 +477,15 @@ impl Profiler {
             *px = Rgb(c.map(|v| v.round().clamp(0.0, 255.0) as u8));
         }
         let landmarks = model.landmarks_2d(&photo.identity, &view.expression, &pose, &photo.camera);
-        let landmark_vertices = model.landmark_vertices(&photo.identity, &view.expression, &pose, &photo.camera);
+        let landmark_vertices =
+            model.landmark_vertices(&photo.identity, &view.expression, &pose, &photo.camera);
         let full = render_depth(model, &verts, &photo.camera, size, size);
         let visible = landmark_vertices
             .iter()
             .zip(landmarks.points())
             .map(|(&v, q)| {
-                let inside = q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= (size - 1) as f32 && q[1] <= (size - 1) as f32;
+                let inside =
+                    q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= (size - 1) as f32 && q[1] <= (size - 1) as f32;
                 inside && depth_visible(&full, q, verts[v][2], LANDMARK_VISIBILITY_TOLERANCE)
             })
             .collect();
@@ -597,7 +592,11 @@ pub struct ProfileSummary {
 pub fn select_sources(dataset: &Dataset, spec: &ProfileSpec) -> Result<Vec<usize>> {
     let mut idx = match spec.source {
         SourceSelection::Named(_) => (0..dataset.len()).collect(),
-        SourceSelection::Seeded { fraction, seed, train } => {
+        SourceSelection::Seeded {
+            fraction,
+            seed,
+            train,
+        } => {
             let (a, b) = dataset.split_seeded(fraction, seed)?;
             if train {
                 a
@@ -637,7 +636,13 @@ fn csv_bytes(rows: &[QualityRow], path: &Path) -> Result<Vec<u8>> {
 
 impl Profiler {
     /// Profiles photo `index` (its sample `s`) and writes its kept views into `folder`.
-    fn profile_one(&self, folder: &DatasetFolder, index: usize, s: &Sample, with_tiles: bool) -> Result<PhotoOutcome> {
+    fn profile_one(
+        &self,
+        folder: &DatasetFolder,
+        index: usize,
+        s: &Sample,
+        with_tiles: bool,
+    ) -> Result<PhotoOutcome> {
         let cfg = &self.spec.config;
         let source_name = s.image_path.display().to_string();
         let mut out = PhotoOutcome {
@@ -681,7 +686,9 @@ impl Profiler {
             }
         };
         let resid = (fit.residual_px, fit.residual_nme);
-        if !(fit.residual_nme <= cfg.quality.max_fit_residual as f64) {
+        // A NaN residual (no eye-corner distance) is dropped too.
+        let acceptable = fit.residual_nme <= cfg.quality.max_fit_residual as f64;
+        if !acceptable {
             drop_photo(
                 &mut out,
                 format!(
@@ -715,8 +722,13 @@ impl Profiler {
                 filled_share: v.shares.filled,
                 invented_share: v.shares.invented(),
             };
-            let kept = v.shares.invented() <= cfg.quality.max_invented_share as f64 && v.shares.face_pixels > 0;
-            let folder_name = if self.spec.split == "train" { "trainset" } else { "testset" };
+            let kept =
+                v.shares.invented() <= cfg.quality.max_invented_share as f64 && v.shares.face_pixels > 0;
+            let folder_name = if self.spec.split == "train" {
+                "trainset"
+            } else {
+                "testset"
+            };
             out.quality.push(QualityRow {
                 image: if kept {
                     format!("{folder_name}/{stem}.png")
@@ -769,29 +781,31 @@ impl Profiler {
                 subsets,
                 bbox,
             };
-            let row = write_sample(folder.out(), &files, &v.image, &v.landmarks, |image| ProfileSidecar {
-                image,
-                split: files.split.into(),
-                subsets: files.subsets.clone(),
-                bbox: [bbox.x, bbox.y, bbox.width, bbox.height],
-                visible: v.visible.clone(),
-                landmark_vertices: v.landmark_vertices.clone(),
-                source: SourceRecord {
-                    image: s.image_path.clone(),
-                    pts: s.pts_path.clone(),
-                    key: s.key.clone(),
-                },
-                crop: photo.frame,
-                view_index: k,
-                view: params.clone(),
-                source_yaw: yaw0,
-                source_pitch: pitch0,
-                source_roll: roll0,
-                rotation: v.rotation,
-                translation: v.translation,
-                camera: photo.camera,
-                identity: photo.identity.clone(),
-                quality: quality.clone(),
+            let row = write_sample(folder.out(), &files, &v.image, &v.landmarks, |image| {
+                ProfileSidecar {
+                    image,
+                    split: files.split.into(),
+                    subsets: files.subsets.clone(),
+                    bbox: [bbox.x, bbox.y, bbox.width, bbox.height],
+                    visible: v.visible.clone(),
+                    landmark_vertices: v.landmark_vertices.clone(),
+                    source: SourceRecord {
+                        image: s.image_path.clone(),
+                        pts: s.pts_path.clone(),
+                        key: s.key.clone(),
+                    },
+                    crop: photo.frame,
+                    view_index: k,
+                    view: params.clone(),
+                    source_yaw: yaw0,
+                    source_pitch: pitch0,
+                    source_roll: roll0,
+                    rotation: v.rotation,
+                    translation: v.translation,
+                    camera: photo.camera,
+                    identity: photo.identity.clone(),
+                    quality: quality.clone(),
+                }
             })?;
             out.rows.push(row);
             if with_tiles {

@@ -67,9 +67,7 @@ impl ColourTexture {
         let (ax, ay) = (x - x0 as f32, y - y0 as f32);
         let t = |xx: usize, yy: usize| self.rgb[yy * n + xx];
         let (a, b, c, d) = (t(x0, y0), t(x1, y0), t(x0, y1), t(x1, y1));
-        [0, 1, 2].map(|k| {
-            (a[k] * (1.0 - ax) + b[k] * ax) * (1.0 - ay) + (c[k] * (1.0 - ax) + d[k] * ax) * ay
-        })
+        [0, 1, 2].map(|k| (a[k] * (1.0 - ax) + b[k] * ax) * (1.0 - ay) + (c[k] * (1.0 - ax) + d[k] * ax) * ay)
     }
 
     /// The source of the texel nearest a UV coordinate.
@@ -102,8 +100,8 @@ impl ColourTexture {
         ] {
             let i = yy * n + xx;
             if self.source[i] == TexelSource::Seen {
-                for k in 0..3 {
-                    sum[k] += w * self.rgb[i][k];
+                for (s, c) in sum.iter_mut().zip(self.rgb[i]) {
+                    *s += w * c;
                 }
                 wsum += w;
             }
