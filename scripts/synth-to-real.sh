@@ -109,3 +109,9 @@ fi
   --model "real-only=$work/real.bin" --model "real+profiled=$work/joined.bin" \
   --out "$out/large-pose-test" \
   --title "GSDM-SC on faces profiled from the held-out 20 % at yaw 45-75 degrees"
+# At 45-75 degrees the pupils close up in the image, so inter-pupil errors blow up; the box
+# normaliser (sqrt of the landmark box area) stays meaningful there.
+"$bin/faceeval" ced --quiet --dataset "$work/profiled-test" --box-rule "$rule" --norm bbox \
+  --model "real-only=$work/real.bin" --model "real+profiled=$work/joined.bin" \
+  --out "$out/large-pose-test-bbox" \
+  --title "GSDM-SC on faces profiled from the held-out 20 % at yaw 45-75 degrees (box-normalised)"

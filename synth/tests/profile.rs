@@ -18,11 +18,12 @@ use std::sync::OnceLock;
 
 /// Mean landmark error of a face re-rendered at its own fitted pose, as a share of the
 /// outer-eye-corner distance, per synthetic face drawn from the profiler's own model (measured
-/// 0.005-0.009 on the four faces here; the error is the fit's residual).
-const OWN_POSE_NME_SYNTH: f64 = 0.015;
-/// The mean over six real LFPW faces (measured 0.031: the model does not reach every real
-/// annotation, and the residual of the fit is all of the error).
-const OWN_POSE_NME_LFPW: f64 = 0.045;
+/// 0.0020-0.0042 on the four faces here: the inner landmarks are anchored on the annotation, so
+/// the error is the jaw line's fit residual; the fit residual over all 68 is 0.005-0.009).
+const OWN_POSE_NME_SYNTH: f64 = 0.008;
+/// The mean over six real LFPW faces (measured 0.0097, against a fit residual of 0.031: the
+/// model's silhouette does not reach every annotated jaw line).
+const OWN_POSE_NME_LFPW: f64 = 0.02;
 /// Seen texels' mean absolute colour error against the true albedo, 8-bit levels (measured
 /// 0.42: bilinear resampling of the rendered photo and 8-bit rounding).
 const SEEN_ALBEDO_ERROR: f64 = 1.5;
@@ -50,9 +51,21 @@ fn nme(a: &Shape, b: &Shape) -> f64 {
     sum / a.len() as f64 / iod
 }
 
-/// Re-renders `photo` at its own fitted pose and expression; returns the landmark NME against
-/// the annotation and against the fitter's own projection.
-fn own_pose_errors(photo: &image::RgbImage, annotation: &Shape) -> (f64, f64, f64) {
+/// Errors of a face re-rendered at its own fitted pose and expression.
+struct OwnPose {
+    /// All 68 landmarks against the annotation (NME, outer eye corners).
+    to_annotation: f64,
+    /// Largest pixel distance of an anchored (inner) landmark from its annotation.
+    inner_px: f64,
+    /// Share of the inner landmarks anchored (the rest fall off the fitted mesh and follow the
+    /// model's vertex).
+    anchored: f64,
+    /// Largest pixel distance of a jaw-line landmark from the fit's own projection.
+    contour_px: f64,
+    residual: f64,
+}
+
+fn own_pose_errors(photo: &image::RgbImage, annotation: &Shape) -> OwnPose {
     let p = profiler();
     let fit = p.fit_photo(photo, annotation).expect("fit");
     let (yaw, pitch, roll) = fit.pose.euler();
@@ -68,12 +81,34 @@ fn own_pose_errors(photo: &image::RgbImage, annotation: &Shape) -> (f64, f64, f6
     let annotation_crop = fit.landmarks.clone();
     let face = p.texture(fit);
     let v = p.render_view(&face, &view);
-    (
-        nme(&v.landmarks, &annotation_crop),
-        nme(&v.landmarks, &projected),
-        face.photo.residual_nme,
-    )
+    let dist = |a: [f32; 2], b: [f32; 2]| (((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)) as f64).sqrt();
+    let contour = &p.model().landmarks.contour_landmarks;
+    let (mut inner_px, mut contour_px) = (0.0f64, 0.0f64);
+    let (mut inner, mut anchored) = (0usize, 0usize);
+    for l in 0..v.landmarks.len() {
+        if contour.contains(&l) {
+            contour_px = contour_px.max(dist(v.landmarks.point(l), projected.point(l)));
+        } else {
+            inner += 1;
+            if face.anchors[l].is_some() {
+                anchored += 1;
+                inner_px = inner_px.max(dist(v.landmarks.point(l), annotation_crop.point(l)));
+            }
+        }
+    }
+    OwnPose {
+        to_annotation: nme(&v.landmarks, &annotation_crop),
+        inner_px,
+        anchored: anchored as f64 / inner.max(1) as f64,
+        contour_px,
+        residual: face.photo.residual_nme,
+    }
 }
+
+/// Anchored landmarks land back on their annotation to rounding (crop pixels).
+const ANCHOR_PX: f64 = 0.01;
+/// At least this share of the 51 inner landmarks must fall on the fitted mesh.
+const MIN_ANCHORED: f64 = 0.9;
 
 #[test]
 fn a_synthetic_face_re_rendered_at_its_own_pose_keeps_its_annotation() {
@@ -90,15 +125,28 @@ fn a_synthetic_face_re_rendered_at_its_own_pose_keeps_its_annotation() {
     let mut worst = 0.0f64;
     for seed in 0..4 {
         let r = scene::shoot(seed, &face, &ranges).expect("render");
-        let (to_annotation, to_projection, residual) = own_pose_errors(&r.image, &r.landmarks);
+        let e = own_pose_errors(&r.image, &r.landmarks);
         eprintln!(
-            "synthetic seed {seed}: own-pose NME {to_annotation:.4} (fit residual {residual:.4}), \
-             against the fit's projection {to_projection:.2e}"
+            "synthetic seed {seed}: own-pose NME {:.4} (fit residual {:.4}); {:.0} % of the inner \
+             landmarks anchored, {:.1e} px from the annotation; jaw line {:.1e} px from the fit's \
+             projection",
+            e.to_annotation,
+            e.residual,
+            100.0 * e.anchored,
+            e.inner_px,
+            e.contour_px
         );
-        // The re-rendered landmarks are the fit's projection (same model, pose and contour rule).
-        assert!(to_projection < 1e-3, "seed {seed}: {to_projection}");
-        assert!(to_annotation < OWN_POSE_NME_SYNTH, "seed {seed}: {to_annotation}");
-        worst = worst.max(to_annotation);
+        assert!(e.anchored >= MIN_ANCHORED, "seed {seed}: {}", e.anchored);
+        // Inner landmarks are the annotation's surface points; the jaw line is the model's
+        // contour rule at the same pose (the fit's own projection).
+        assert!(e.inner_px < ANCHOR_PX, "seed {seed}: {}", e.inner_px);
+        assert!(e.contour_px < 1e-2, "seed {seed}: {}", e.contour_px);
+        assert!(
+            e.to_annotation < OWN_POSE_NME_SYNTH,
+            "seed {seed}: {}",
+            e.to_annotation
+        );
+        worst = worst.max(e.to_annotation);
     }
     eprintln!("worst own-pose NME on synthetic faces: {worst:.4} (tolerance {OWN_POSE_NME_SYNTH})");
 }
@@ -117,10 +165,20 @@ fn lfpw_faces_re_rendered_at_their_own_pose_keep_their_annotation() {
     let mut errors = Vec::new();
     for s in ds.samples.iter().take(6) {
         let photo = facecap::io::load_rgb(&s.image_path).expect("photo");
-        let (e, to_projection, residual) = own_pose_errors(&photo, &s.shape);
-        eprintln!("{}: own-pose NME {e:.4} (fit residual {residual:.4})", s.key);
-        assert!(to_projection < 1e-3, "{}: {to_projection}", s.key);
-        errors.push(e);
+        let e = own_pose_errors(&photo, &s.shape);
+        eprintln!(
+            "{}: own-pose NME {:.4} (fit residual {:.4}), {:.0} % of the inner landmarks anchored, \
+             {:.1e} px",
+            s.key,
+            e.to_annotation,
+            e.residual,
+            100.0 * e.anchored,
+            e.inner_px
+        );
+        assert!(e.anchored >= MIN_ANCHORED, "{}: {}", s.key, e.anchored);
+        assert!(e.inner_px < ANCHOR_PX, "{}: {}", s.key, e.inner_px);
+        assert!(e.contour_px < 1e-2, "{}: {}", s.key, e.contour_px);
+        errors.push(e.to_annotation);
     }
     let mean = errors.iter().sum::<f64>() / errors.len() as f64;
     eprintln!(

@@ -99,6 +99,12 @@ pub struct ViewsSection {
     /// Expression change: Gaussian steps of this many half-widths of the fitter's expression box
     /// added to the fitted coefficients (0 keeps the photo's expression).
     pub expression_jitter: f32,
+    /// Inner landmarks (all but the jaw line) follow the surface point the annotation marks,
+    /// found by casting the annotated pixel onto the fitted mesh, instead of the model's landmark
+    /// vertex: a view at the photo's own pose then reproduces the annotation exactly, and every
+    /// view keeps the annotators' convention rather than the model's. The jaw line always follows
+    /// the model's silhouette (contour rule).
+    pub anchor_landmarks: bool,
 }
 
 impl Default for ViewsSection {
@@ -112,6 +118,7 @@ impl Default for ViewsSection {
             pitch: [-10.0, 10.0],
             roll: [-10.0, 10.0],
             expression_jitter: 0.0,
+            anchor_landmarks: true,
         }
     }
 }

@@ -119,6 +119,68 @@ pub struct TexturedFace {
     pub drawn: Vec<bool>,
     /// The crop with the original head's region filled from its surroundings.
     pub background: Vec<[f32; 3]>,
+    /// Per landmark: the surface point (triangle vertices, barycentric weights) the annotation
+    /// marks, for the inner landmarks when `views.anchor_landmarks` is on and the annotation
+    /// falls on the fitted mesh; `None` follows the model's landmark vertex (and the contour
+    /// rule for the jaw line).
+    pub anchors: Vec<Option<SurfaceAnchor>>,
+}
+
+/// A point on the mesh surface: `sum w_i V[v_i]`, which moves with the mesh.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceAnchor {
+    pub vertices: [u32; 3],
+    pub weights: [f32; 3],
+}
+
+impl SurfaceAnchor {
+    pub fn point(&self, verts: &[[f32; 3]]) -> [f32; 3] {
+        let [a, b, c] = self.vertices.map(|v| verts[v as usize]);
+        let w = self.weights;
+        [0, 1, 2].map(|k| w[0] * a[k] + w[1] * b[k] + w[2] * c[k])
+    }
+
+    /// The anchor of the surface that the G-buffer shows at pixel `q`: the covering triangle and
+    /// the perspective-correct weights that project exactly onto `q` (screen-space weights
+    /// `l_i` of the projected corners give `w_i = (l_i / z_i) / sum_j (l_j / z_j)`).
+    fn at_pixel(
+        model: &FaceModel,
+        verts: &[[f32; 3]],
+        camera: &Camera,
+        gb: &facecap::render::GBuffer,
+        q: [f32; 2],
+    ) -> Option<SurfaceAnchor> {
+        let (x, y) = (q[0].round(), q[1].round());
+        if !(x >= 0.0 && y >= 0.0 && (x as usize) < gb.width && (y as usize) < gb.height) {
+            return None;
+        }
+        let t = gb.triangle[y as usize * gb.width + x as usize];
+        if t == NO_TRIANGLE {
+            return None;
+        }
+        let tri = model.triangles[t as usize];
+        let p = tri.map(|v| verts[v as usize]);
+        let s = p.map(|v| camera.project(v));
+        let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
+        if area.abs() < 1e-9 {
+            return None;
+        }
+        let edge = |a: [f32; 2], b: [f32; 2]| (b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0]);
+        let l = [
+            edge(s[1], s[2]) / area,
+            edge(s[2], s[0]) / area,
+            edge(s[0], s[1]) / area,
+        ];
+        let r = [l[0] / p[0][2], l[1] / p[1][2], l[2] / p[2][2]];
+        let sum = r[0] + r[1] + r[2];
+        if !(sum.abs() > 1e-12) {
+            return None;
+        }
+        Some(SurfaceAnchor {
+            vertices: tri,
+            weights: r.map(|v| v / sum),
+        })
+    }
 }
 
 /// The pose and expression of one new view.
@@ -332,6 +394,18 @@ impl Profiler {
         }
         let drawn = self.drawn_triangles(&tex);
         fill_rest(&mut tex);
+        let contour = &model.landmarks.contour_landmarks;
+        let anchors = photo
+            .landmarks
+            .points()
+            .enumerate()
+            .map(|(l, q)| {
+                let inner = !contour.contains(&l);
+                (self.spec.config.views.anchor_landmarks && inner)
+                    .then(|| SurfaceAnchor::at_pixel(model, &verts, &photo.camera, &gb, q))
+                    .flatten()
+            })
+            .collect();
         // The original head's region: where the drawn part of the fitted mesh covers the crop.
         let tris = masked_triangles(model, &drawn);
         let cover = rasterize(
@@ -356,6 +430,7 @@ impl Profiler {
             texture: tex,
             drawn,
             background,
+            anchors,
         }
     }
 
@@ -476,17 +551,44 @@ impl Profiler {
             };
             *px = Rgb(c.map(|v| v.round().clamp(0.0, 255.0) as u8));
         }
-        let landmarks = model.landmarks_2d(&photo.identity, &view.expression, &pose, &photo.camera);
-        let landmark_vertices =
+        let model_landmarks = model.landmarks_2d(&photo.identity, &view.expression, &pose, &photo.camera);
+        let mut landmark_vertices =
             model.landmark_vertices(&photo.identity, &view.expression, &pose, &photo.camera);
+        // Camera-space point of each landmark: the annotation's surface anchor, else the vertex.
+        let anchor = |l: usize| face.anchors.get(l).copied().flatten();
+        let points: Vec<[f32; 3]> = (0..landmark_vertices.len())
+            .map(|l| match anchor(l) {
+                Some(a) => a.point(&verts),
+                None => verts[landmark_vertices[l]],
+            })
+            .collect();
+        let pts: Vec<[f32; 2]> = points
+            .iter()
+            .zip(model_landmarks.points())
+            .enumerate()
+            .map(|(l, (&p, m))| match anchor(l) {
+                Some(_) => photo.camera.project_checked(p).unwrap_or(m),
+                None => m,
+            })
+            .collect();
+        let landmarks = Shape::from_points(&pts);
+        for (l, slot) in landmark_vertices.iter_mut().enumerate() {
+            if let Some(a) = anchor(l) {
+                // The sidecar's vertex of an anchored landmark: its heaviest corner.
+                let k = (0..3)
+                    .max_by(|&i, &j| a.weights[i].total_cmp(&a.weights[j]))
+                    .unwrap_or(0);
+                *slot = a.vertices[k] as usize;
+            }
+        }
         let full = render_depth(model, &verts, &photo.camera, size, size);
-        let visible = landmark_vertices
+        let visible = points
             .iter()
             .zip(landmarks.points())
-            .map(|(&v, q)| {
+            .map(|(p, q)| {
                 let inside =
                     q[0] >= 0.0 && q[1] >= 0.0 && q[0] <= (size - 1) as f32 && q[1] <= (size - 1) as f32;
-                inside && depth_visible(&full, q, verts[v][2], LANDMARK_VISIBILITY_TOLERANCE)
+                inside && depth_visible(&full, q, p[2], LANDMARK_VISIBILITY_TOLERANCE)
             })
             .collect();
         let on = counts.iter().sum::<usize>();
