@@ -3,10 +3,12 @@
 # profiled from them (facesynth profile) beat the same method trained on the real faces alone?
 #
 #   scripts/synth-to-real.sh [--dataset DIR] [--work DIR] [--out DIR] [--threads N]
+#                            [--profile-config FILE]
 #
 # One seeded 80/20 split of the LFPW folder (fraction 0.8, seed 7) and the landmark box x1.10
 # for every training and test face:
-#   1. profile the training share (configs/profile-lfpw.toml: 3 views per photo, yaw -75..75);
+#   1. profile the training share (--profile-config, default configs/profile-lfpw.toml: 3 views
+#      per photo, yaw -75..75);
 #   2. a manifest joining the real training share (the sources listed in quality.csv) and the
 #      profiled faces;
 #   3. train configs/gsdm-sc-lfpw.toml on the real share only, and on the joined manifest
@@ -21,13 +23,15 @@ dataset="${FACECAP_DATA:-$root/../shared/data}/lfpw/trainset"
 work="$root/runs/synth-to-real"
 out="$root/reports/synth-to-real"
 threads=2
+profile_config="$root/configs/profile-lfpw.toml"
 while [ $# -gt 0 ]; do
   case "$1" in
     --dataset) dataset="$2"; shift 2 ;;
     --work) work="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
-    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+    --profile-config) profile_config="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"; shift 2 ;;
+    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
     *) echo "synth-to-real.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -50,7 +54,7 @@ timed() { # timed NAME ITEMS CMD... : runs CMD under /usr/bin/time, appends a fa
 # 1. Profiled faces from the training share only.
 if [ ! -f "$work/profiled-train/manifest.csv" ]; then
   timed profile-train 644 "$bin/facesynth" profile --quiet --dataset "$dataset" \
-    --config "$root/configs/profile-lfpw.toml" --out "$work/profiled-train" 2> "$work/profile-train.log"
+    --config "$profile_config" --out "$work/profiled-train" 2> "$work/profile-train.log"
 fi
 # 2. The joined training manifest: every real training photo (the sources quality.csv lists,
 #    dropped or not; boxes by the rule) and every profiled image (its manifest row and box).
