@@ -173,7 +173,7 @@ impl SurfaceAnchor {
         ];
         let r = [l[0] / p[0][2], l[1] / p[1][2], l[2] / p[2][2]];
         let sum = r[0] + r[1] + r[2];
-        if !(sum.abs() > 1e-12) {
+        if sum.is_nan() || sum.abs() <= 1e-12 {
             return None;
         }
         Some(SurfaceAnchor {
