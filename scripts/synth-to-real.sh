@@ -3,7 +3,7 @@
 # profiled from them (facesynth profile) beat the same method trained on the real faces alone?
 #
 #   scripts/synth-to-real.sh [--dataset DIR] [--work DIR] [--out DIR] [--threads N]
-#                            [--profile-config FILE]
+#                            [--profile-config FILE] [--train-config FILE]
 #
 # One seeded 80/20 split of the LFPW folder (fraction 0.8, seed 7) and the landmark box x1.10
 # for every training and test face:
@@ -11,7 +11,7 @@
 #      per photo, yaw -75..75);
 #   2. a manifest joining the real training share (the sources listed in quality.csv) and the
 #      profiled faces;
-#   3. train configs/gsdm-sc-lfpw.toml on the real share only, and on the joined manifest
+#   3. train --train-config (default configs/gsdm-sc-lfpw.toml) on the real share only, and on the joined manifest
 #      (same keys; only the dataset, split and box rule differ), timed with /usr/bin/time;
 #   4. score both on the real held-out 20 % (faceeval ced), and on large-pose faces profiled
 #      from that held-out share at yaw 45-75 degrees (configs/profile-lfpw-test-45-75.toml).
@@ -24,6 +24,7 @@ work="$root/runs/synth-to-real"
 out="$root/reports/synth-to-real"
 threads=2
 profile_config="$root/configs/profile-lfpw.toml"
+train_config="$root/configs/gsdm-sc-lfpw.toml"
 while [ $# -gt 0 ]; do
   case "$1" in
     --dataset) dataset="$2"; shift 2 ;;
@@ -31,7 +32,8 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
     --profile-config) profile_config="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"; shift 2 ;;
-    -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+    --train-config) train_config="$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"; shift 2 ;;
+    -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
     *) echo "synth-to-real.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
@@ -87,7 +89,7 @@ cfg() { # cfg SPLIT PATH > file
     /^[[:space:]]*(box_rule|split|path)[[:space:]]*=/ { next }
     { print }
     /^\[dataset\]/ { printf "box_rule = \"%s\"\nsplit = %s\npath = \"%s\"\n", rule, sp, path }
-  ' "$root/configs/gsdm-sc-lfpw.toml"
+  ' "$train_config"
 }
 cfg '{ fraction = 0.8, seed = 7 }' "$dataset" > "$work/real.toml"
 cfg '"train"' "$work/joined/manifest.csv" > "$work/joined.toml"

@@ -36,6 +36,9 @@ pub struct ColourTexture {
 /// Bilinear colour of an image at a 0-based pixel position; `None` outside the pixel centres.
 pub fn sample_rgb(img: &RgbImage, x: f32, y: f32) -> Option<[f32; 3]> {
     let (w, h) = (img.width() as usize, img.height() as usize);
+    if w == 0 || h == 0 {
+        return None;
+    }
     if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
         return None;
     }
