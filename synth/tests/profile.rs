@@ -362,3 +362,45 @@ fn a_profiled_folder_loads_as_a_dataset_with_quality_flags_and_a_sheet() {
     std::fs::write(out.join(facecap::io::SYNTH_IN_PROGRESS), b"x").expect("mark");
     assert!(Dataset::open(&out, &DatasetOptions::new()).is_err());
 }
+
+#[test]
+fn with_jaw_offsets_the_jaw_line_at_the_own_pose_is_the_annotation() {
+    let path = Path::new("jaw.toml");
+    let cfg = ProfileConfig::parse("[views]\njaw_offset_fade_deg = 45.0\n", path).expect("parses");
+    let p = Profiler::new(cfg.check(path).expect("checks")).expect("profiler");
+    let face = MorphableFace::new(50, 25, facecap_synth::config::DEFAULT_MODEL_SEED).expect("face");
+    let ranges = SceneRanges {
+        yaw_deg: [-30.0, 30.0],
+        occluder_probability: 0.0,
+        ..SceneRanges::default()
+    };
+    let r = scene::shoot(3, &face, &ranges).expect("render");
+    let fit = p.fit_photo(&r.image, &r.landmarks).expect("fit");
+    let annotation = fit.landmarks.clone();
+    let (yaw, pitch, roll) = fit.pose.euler();
+    let own = ViewParams {
+        yaw,
+        pitch,
+        roll,
+        expression: fit.expression.clone(),
+    };
+    let far = ViewParams {
+        yaw: yaw + 50.0,
+        ..own.clone()
+    };
+    let textured = p.texture(fit);
+    let at_own = p.render_view(&textured, &own);
+    let at_far = p.render_view(&textured, &far);
+    let plain = profiler().render_view(&textured, &far);
+    for l in p.model().landmarks.contour_landmarks.clone() {
+        let (a, q) = (annotation.point(l), at_own.landmarks.point(l));
+        let d = ((a[0] - q[0]).powi(2) + (a[1] - q[1]).powi(2)).sqrt();
+        assert!(d < 0.01, "jaw landmark {l}: {d} px from the annotation");
+        // 50 degrees away (past the 45-degree fade) the jaw is the model's silhouette again.
+        assert_eq!(
+            at_far.landmarks.point(l),
+            plain.landmarks.point(l),
+            "landmark {l}"
+        );
+    }
+}

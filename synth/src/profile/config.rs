@@ -105,6 +105,11 @@ pub struct ViewsSection {
     /// view keeps the annotators' convention rather than the model's. The jaw line always follows
     /// the model's silhouette (contour rule).
     pub anchor_landmarks: bool,
+    /// Jaw-line convention: the photo's annotated-minus-model offset of each jaw point is added
+    /// to the view's model jaw point, scaled by `max(0, 1 - angle / jaw_offset_fade_deg)` where
+    /// `angle` is the head's rotation from the photo's pose (degrees), so near the photo's pose
+    /// the jaw keeps the annotators' line and far from it the model's silhouette. 0: off.
+    pub jaw_offset_fade_deg: f32,
 }
 
 impl Default for ViewsSection {
@@ -119,6 +124,7 @@ impl Default for ViewsSection {
             roll: [-10.0, 10.0],
             expression_jitter: 0.0,
             anchor_landmarks: true,
+            jaw_offset_fade_deg: 0.0,
         }
     }
 }
@@ -334,6 +340,7 @@ impl ProfileConfig {
         range("views.pitch", v.pitch, -45.0, 45.0)?;
         range("views.roll", v.roll, -45.0, 45.0)?;
         within("views.expression_jitter", v.expression_jitter, 0.0, 2.0)?;
+        within("views.jaw_offset_fade_deg", v.jaw_offset_fade_deg, 0.0, 180.0)?;
         let t = &self.texture;
         if !(64..=4096).contains(&t.size) {
             return Err(bad(

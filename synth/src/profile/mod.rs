@@ -124,6 +124,9 @@ pub struct TexturedFace {
     /// falls on the fitted mesh; `None` follows the model's landmark vertex (and the contour
     /// rule for the jaw line).
     pub anchors: Vec<Option<SurfaceAnchor>>,
+    /// Per landmark: annotation minus the model's landmark at the photo's pose for the jaw line
+    /// (zero for the others), crop pixels; see `views.jaw_offset_fade_deg`.
+    pub jaw_offsets: Vec<[f32; 2]>,
 }
 
 /// A point on the mesh surface: `sum w_i V[v_i]`, which moves with the mesh.
@@ -406,6 +409,22 @@ impl Profiler {
                     .flatten()
             })
             .collect();
+        let model_at_photo =
+            model.landmarks_2d(&photo.identity, &photo.expression, &photo.pose, &photo.camera);
+        let jaw_offsets = photo
+            .landmarks
+            .points()
+            .zip(model_at_photo.points())
+            .enumerate()
+            .map(|(l, (a, m))| {
+                let d = [a[0] - m[0], a[1] - m[1]];
+                if contour.contains(&l) && d[0].is_finite() && d[1].is_finite() {
+                    d
+                } else {
+                    [0.0, 0.0]
+                }
+            })
+            .collect();
         // The original head's region: where the drawn part of the fitted mesh covers the crop.
         let tris = masked_triangles(model, &drawn);
         let cover = rasterize(
@@ -431,6 +450,7 @@ impl Profiler {
             drawn,
             background,
             anchors,
+            jaw_offsets,
         }
     }
 
@@ -571,6 +591,23 @@ impl Profiler {
                 None => m,
             })
             .collect();
+        // The jaw line's annotation offset, faded with the rotation away from the photo's pose.
+        let fade = self.spec.config.views.jaw_offset_fade_deg;
+        let pts: Vec<[f32; 2]> = if fade > 0.0 {
+            let angle = (pose.rotation * photo.pose.rotation.inverse())
+                .angle()
+                .to_degrees();
+            let w = (1.0 - angle / fade).max(0.0);
+            pts.iter()
+                .enumerate()
+                .map(|(l, q)| {
+                    let d = face.jaw_offsets.get(l).copied().unwrap_or([0.0; 2]);
+                    [q[0] + w * d[0], q[1] + w * d[1]]
+                })
+                .collect()
+        } else {
+            pts
+        };
         let landmarks = Shape::from_points(&pts);
         for (l, slot) in landmark_vertices.iter_mut().enumerate() {
             if let Some(a) = anchor(l) {
