@@ -89,6 +89,18 @@ pub fn region_errors(est: &[f32], truth: &[f32], labels: &[u8], scored: &[bool])
     r
 }
 
+/// `est` times the one factor that makes its median ratio to `truth` over the scored face
+/// pixels 1, and that factor. Monocular landmarks fix a face's distance only up to its size
+/// (a larger face further away projects almost alike), so a depth map from tracked poses
+/// carries the person's size error; scoring after this factor separates it from the method's.
+pub fn scale_aligned(est: &[f32], truth: &[f32], labels: &[u8], scored: &[bool]) -> (Vec<f32>, f64) {
+    let ratios = (0..truth.len())
+        .filter(|&i| scored[i] && labels[i] == LABEL_FACE && est[i] > 0.0)
+        .map(|i| truth[i] as f64 / est[i] as f64);
+    let s = crate::stats::median(ratios).unwrap_or(1.0);
+    (est.iter().map(|&e| (e as f64 * s) as f32).collect(), s)
+}
+
 /// The three methods on one cluster.
 #[derive(Clone, Debug, Serialize)]
 pub struct ClusterScore {
@@ -99,6 +111,11 @@ pub struct ClusterScore {
     pub model: RegionErrors,
     pub dtam: RegionErrors,
     pub prior: RegionErrors,
+    /// The same after one scale factor per map ([`scale_aligned`]), and the factors.
+    pub model_scaled: RegionErrors,
+    pub dtam_scaled: RegionErrors,
+    pub prior_scaled: RegionErrors,
+    pub scales: [f64; 3],
     pub dtam_ms: f64,
     pub prior_ms: f64,
     pub volume_ms: f64,
@@ -113,6 +130,9 @@ pub struct VideoScore {
     pub model: RegionErrors,
     pub dtam: RegionErrors,
     pub prior: RegionErrors,
+    pub model_scaled: RegionErrors,
+    pub dtam_scaled: RegionErrors,
+    pub prior_scaled: RegionErrors,
 }
 
 /// Panels of the first cluster: depth (truth, model, DTAM, prior) and errors.
@@ -191,6 +211,11 @@ pub fn score_video(
         RegionErrors::default(),
         RegionErrors::default(),
     );
+    let mut scaled_totals = [
+        RegionErrors::default(),
+        RegionErrors::default(),
+        RegionErrors::default(),
+    ];
     for plan in &chosen {
         let t0 = std::time::Instant::now();
         let prep = prepare(plan, &views, &luma, model, spec)?;
@@ -226,6 +251,18 @@ pub fn score_video(
         tm.merge(&m);
         td.merge(&d);
         tp.merge(&p);
+        let mut scales = [1.0; 3];
+        let mut scaled = [
+            RegionErrors::default(),
+            RegionErrors::default(),
+            RegionErrors::default(),
+        ];
+        for (k, est) in [&model_mm, &dtam_mm, &prior_mm].into_iter().enumerate() {
+            let (aligned, s) = scale_aligned(est, &truth, &labels, &scored);
+            scales[k] = s;
+            scaled[k] = region_errors(&aligned, &truth, &labels, &scored);
+            scaled_totals[k].merge(&scaled[k]);
+        }
         if panels.is_none() {
             let (w, h) = (prep.size[0], prep.size[1]);
             let (near, far) = (prep.range.near, prep.range.far);
@@ -256,6 +293,10 @@ pub fn score_video(
             model: m,
             dtam: d,
             prior: p,
+            model_scaled: scaled[0],
+            dtam_scaled: scaled[1],
+            prior_scaled: scaled[2],
+            scales,
             dtam_ms,
             prior_ms,
             volume_ms,
@@ -269,6 +310,9 @@ pub fn score_video(
             model: tm,
             dtam: td,
             prior: tp,
+            model_scaled: scaled_totals[0],
+            dtam_scaled: scaled_totals[1],
+            prior_scaled: scaled_totals[2],
         },
         panels,
     ))
@@ -290,5 +334,25 @@ mod tests {
         assert_eq!(r.accessories().n, 2);
         assert!((r.accessories().rmse() - (4.5f64).sqrt()).abs() < 1e-12);
         assert_eq!(r.overall().n, 4);
+    }
+
+    #[test]
+    fn scale_alignment_removes_one_size_factor_and_only_that() {
+        let truth = [600.0f32, 610.0, 620.0, 630.0, 900.0];
+        let labels = [LABEL_FACE, LABEL_FACE, LABEL_FACE, LABEL_FACE, LABEL_HAIR];
+        let scored = [true, true, true, true, true];
+        // A map 20 % short everywhere plus a bump on one pixel: the factor is 1 / 0.8 from the
+        // median, and only the bump is left.
+        let mut est: Vec<f32> = truth.iter().map(|t| 0.8 * t).collect();
+        est[3] += 8.0;
+        let (aligned, s) = scale_aligned(&est, &truth, &labels, &scored);
+        assert!((s - 1.25).abs() < 1e-6, "{s}");
+        for i in [0, 1, 2, 4] {
+            assert!((aligned[i] - truth[i]).abs() < 1e-3, "{i}: {}", aligned[i]);
+        }
+        assert!((aligned[3] - truth[3] - 10.0).abs() < 1e-3);
+        // Pixels off the face do not vote.
+        let (_, s) = scale_aligned(&[1.0, 1.0, 1.0, 1.0, 1.0], &truth, &[0; 5], &scored);
+        assert_eq!(s, 1.0);
     }
 }

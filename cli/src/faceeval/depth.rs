@@ -44,12 +44,13 @@ pub fn run(args: &DepthArgs) -> Result<()> {
     let mut md = String::from(
         "# Depth reconstruction on the synthetic benchmark videos (thesis Table 5.2 analogue)\n\n",
     );
-    writeln!(md, "Depth RMSE in mm against the rendered ground truth on each scored cluster's reference frame, the same pixels for every method (the head's pixels inside the face model's silhouette grown by {} px). `model` is the tracked face model alone (off its silhouette: the nearest silhouette depth).\n", spec.params.domain_margin_px)?;
+    writeln!(md, "Depth RMSE in mm against the rendered ground truth on each scored cluster's reference frame, the same pixels for every method (the head's pixels inside the face model's silhouette grown by {} px). `model` is the tracked face model alone (off its silhouette: the nearest silhouette depth). The 'one scale per map' rows multiply each map by the factor that makes its median ratio to the truth on the face 1: monocular landmarks fix a face's distance only up to its size.\n", spec.params.domain_margin_px)?;
     let mut all = (
         RegionErrors::default(),
         RegionErrors::default(),
         RegionErrors::default(),
     );
+    let mut scaled = all;
     let mut json = Vec::new();
     for v in &args.videos {
         let (video, track) = v
@@ -90,10 +91,13 @@ pub fn run(args: &DepthArgs) -> Result<()> {
         )?;
         writeln!(
             md,
-            "{}\n{}\n{}\n",
+            "{}\n{}\n{}\n{}\n{}\n{}\n",
             row("model alone", &score.model),
             row("generic DTAM", &score.dtam),
-            row("face prior", &score.prior)
+            row("face prior", &score.prior),
+            row("model alone, one scale per map", &score.model_scaled),
+            row("generic DTAM, one scale per map", &score.dtam_scaled),
+            row("face prior, one scale per map", &score.prior_scaled)
         )?;
         if let Some(p) = panels {
             let dir = args.out.join(&name);
@@ -105,15 +109,21 @@ pub fn run(args: &DepthArgs) -> Result<()> {
         all.0.merge(&score.model);
         all.1.merge(&score.dtam);
         all.2.merge(&score.prior);
+        scaled.0.merge(&score.model_scaled);
+        scaled.1.merge(&score.dtam_scaled);
+        scaled.2.merge(&score.prior_scaled);
         json.push((name, score));
     }
     writeln!(md, "## All videos (pooled pixels)\n\n| method | overall | face | accessories | glasses | hair |\n|---|---:|---:|---:|---:|---:|")?;
     writeln!(
         md,
-        "{}\n{}\n{}",
+        "{}\n{}\n{}\n{}\n{}\n{}",
         row("model alone", &all.0),
         row("generic DTAM", &all.1),
-        row("face prior", &all.2)
+        row("face prior", &all.2),
+        row("model alone, one scale per map", &scaled.0),
+        row("generic DTAM, one scale per map", &scaled.1),
+        row("face prior, one scale per map", &scaled.2)
     )?;
     write_atomic_bytes(args.out.join("depth.md"), md.as_bytes())?;
     write_atomic_bytes(args.out.join("depth.json"), &serde_json::to_vec_pretty(&json)?)?;
