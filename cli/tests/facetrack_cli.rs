@@ -207,6 +207,30 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
         "{:?}",
         rec[9]
     );
+    // the same with the dense stage, which holds every tracked frame until the video ends: the
+    // skipped frames still sit at their place in track.jsonl
+    let (ok, err) = facetrack(
+        &[
+            "--quiet",
+            "--video",
+            "broken",
+            "--model",
+            "sdm.bin",
+            "--boxes-from",
+            "video",
+            "--out",
+            "broken-dense",
+            "--dense",
+        ],
+        r,
+    );
+    assert!(ok, "{err}");
+    let rec = records(&r.join("broken-dense"));
+    assert_eq!(rec.len(), 12);
+    let frames: Vec<u64> = rec.iter().map(|x| x["frame"].as_u64().unwrap()).collect();
+    assert_eq!(frames, (0..12).collect::<Vec<u64>>());
+    assert_eq!(rec[5]["status"], "unreadable");
+    assert_eq!(rec[8]["status"], "unreadable");
 
     // an empty folder, a missing model, a bad option: clear errors naming what is wrong
     std::fs::create_dir_all(r.join("empty")).unwrap();

@@ -146,6 +146,9 @@ pub struct TrackWriter {
     jsonl: BufWriter<File>,
     partial: PathBuf,
     records: Vec<FrameRecord>,
+    /// Unreadable frames wait here until every earlier frame is written: tracked frames leave
+    /// the tracker (smoothing window, dense stage) later than a skipped frame is known.
+    pending: Vec<FrameRecord>,
 }
 
 impl TrackWriter {
@@ -170,6 +173,7 @@ impl TrackWriter {
             jsonl: BufWriter::new(file),
             partial,
             records: Vec::new(),
+            pending: Vec::new(),
         })
     }
 
@@ -187,6 +191,20 @@ impl TrackWriter {
     }
 
     fn push_record(&mut self, record: FrameRecord) -> Result<()> {
+        let before: Vec<FrameRecord> = {
+            let (earlier, later) = std::mem::take(&mut self.pending)
+                .into_iter()
+                .partition(|r| r.frame < record.frame);
+            self.pending = later;
+            earlier
+        };
+        for r in before {
+            self.write_record(r)?;
+        }
+        self.write_record(record)
+    }
+
+    fn write_record(&mut self, record: FrameRecord) -> Result<()> {
         let line = serde_json::to_string(&record).map_err(|e| Error::Dataset {
             path: self.partial.clone(),
             msg: format!("cannot encode a track record: {e}"),
@@ -245,7 +263,9 @@ impl TrackWriter {
 
     /// Records a frame that could not be read (the track goes on).
     pub fn write_unreadable(&mut self, index: usize, name: &str, error: &str) -> Result<()> {
-        self.push_record(FrameRecord::unreadable(index, name, error))
+        self.pending.push(FrameRecord::unreadable(index, name, error));
+        self.pending.sort_by_key(|r| r.frame);
+        Ok(())
     }
 
     /// Renames `track.jsonl` into place and writes `summary.json`.
@@ -254,6 +274,9 @@ impl TrackWriter {
         adaptation: &[AdaptEvent],
         summary: serde_json::Value,
     ) -> Result<Vec<FrameRecord>> {
+        for r in std::mem::take(&mut self.pending) {
+            self.write_record(r)?;
+        }
         self.jsonl.flush().map_err(|e| Error::io(&self.partial, e))?;
         let file = self
             .jsonl
