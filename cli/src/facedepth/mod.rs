@@ -62,19 +62,11 @@ pub fn run(args: &Args) -> Result<()> {
         "auto" => Backend::Auto,
         other => bail!("--backend {other}: expected cpu, gpu or auto"),
     };
-    let video_dir = if args.video.is_dir() {
-        args.video.clone()
-    } else {
-        args.video
-            .parent()
-            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
-    };
-    let face = if args.face_model.is_some() || video_dir.join("facesynth.toml").is_file() {
-        crate::facetrain::scdm::face_model_for(args.face_model.as_deref(), &video_dir)?
-    } else {
-        facecap_synth::morphable::face_model(50, 25, args.synth_seed)
-            .with_context(|| format!("building the procedural face model (seed {})", args.synth_seed))?
-    };
+    let face = crate::facetrain::scdm::face_model_for_video(
+        &args.video,
+        args.face_model.as_deref(),
+        args.synth_seed,
+    )?;
     let vd = reconstruct_video(&args.video, &args.track, &face, &spec, backend).with_context(|| {
         format!(
             "reconstructing {} from the track in {}",

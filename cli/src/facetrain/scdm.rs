@@ -61,6 +61,24 @@ pub fn face_model_for(explicit: Option<&Path>, dataset_root: &Path) -> Result<Fa
     })
 }
 
+/// The face model of a video (a frame folder or a file): the file `explicit` names, else the
+/// one its `facesynth.toml` was rendered with, else the procedural model of `synth_seed`.
+pub fn face_model_for_video(video: &Path, explicit: Option<&Path>, synth_seed: u64) -> Result<FaceModel> {
+    let dir = if video.is_dir() {
+        video.to_path_buf()
+    } else {
+        video
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+    };
+    if explicit.is_some() || dir.join("facesynth.toml").is_file() {
+        face_model_for(explicit, &dir)
+    } else {
+        facecap_synth::morphable::face_model(50, 25, synth_seed)
+            .with_context(|| format!("building the procedural face model (seed {synth_seed})"))
+    }
+}
+
 fn train(resolved: &ResolvedScdm) -> Result<()> {
     let t0 = Instant::now();
     let cfg = &resolved.config;
