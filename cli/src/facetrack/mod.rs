@@ -95,7 +95,11 @@ pub fn dense_params(args: &Args) -> Result<Option<facecap::runtime::dense::Dense
     if let Some(n) = args.dense_iterations {
         p.dense_iterations = n;
     }
-    Ok(Some(p.check().context("dense options")?))
+    let source = args
+        .dense_config
+        .as_ref()
+        .map_or_else(|| "the dense options".to_string(), |c| c.display().to_string());
+    Ok(Some(p.check().with_context(|| source)?))
 }
 
 /// The tracking options: the TOML file (if any), then the flags, validated.
