@@ -336,3 +336,44 @@ fn noise_free_frames_are_reproduced_and_the_identity_recovered_on_the_landmarks(
         "scales {scales:?}"
     );
 }
+
+#[test]
+fn a_stronger_identity_prior_keeps_the_identity_nearer_the_mean_and_bad_weights_are_refused() {
+    let model = model();
+    let c = &model.core;
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let person = mixed_rows(&[c.identity_row(3), c.identity_row(11)]);
+    let truths: Vec<Truth> = (0..6).map(|_| frame(&model, &mut rng, &person)).collect();
+    let cam = PinholeCamera::from(&camera());
+    let solve = |weight: f64| {
+        let fitter = LandmarkFitter::new(model.clone(), &FitParams::new())
+            .unwrap()
+            .with_identity_prior(weight)
+            .unwrap();
+        let fits: Vec<_> = truths
+            .iter()
+            .map(|t| fitter.fit_frame(&t.shape, &cam, None, None).unwrap())
+            .collect();
+        let pairs: Vec<_> = fits.iter().zip(&truths).map(|(f, t)| (f, &t.shape)).collect();
+        let mean = fitter.core().mean_identity.clone();
+        let u = fitter.solve_identity_jointly(&pairs, &mean).unwrap().identity;
+        u.iter()
+            .zip(&mean)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let (weak, strong) = (solve(0.01), solve(3.0));
+    assert!(
+        weak > 0.0 && strong < 0.5 * weak,
+        "distance from the mean: {weak} (0.01), {strong} (3.0)"
+    );
+    for bad in [-0.1, f64::NAN, f64::INFINITY] {
+        let err = LandmarkFitter::new(model.clone(), &FitParams::new())
+            .unwrap()
+            .with_identity_prior(bad)
+            .err()
+            .expect("refused");
+        assert!(err.to_string().contains("identity_prior"), "{err}");
+    }
+}

@@ -171,6 +171,16 @@ impl LandmarkFitter {
         Ok(fitter)
     }
 
+    /// The same fitter with another identity prior weight (checked like the fit config's).
+    pub fn with_identity_prior(mut self, weight: f64) -> Result<Self> {
+        let params = FitParams {
+            identity_prior: weight,
+            ..self.spec.params.clone()
+        };
+        self.spec = params.check()?;
+        Ok(self)
+    }
+
     pub fn model(&self) -> &FaceModel {
         &self.model
     }

@@ -58,6 +58,12 @@ pub struct AdaptParams {
     /// default: from ground-truth landmarks of a synthetic video it comes within 2.5 % of the
     /// truth, but the landmark model's errors (about 7 % NME) bias it by +40-75 % there.
     pub solve_focal: bool,
+    /// Weight of the identity's pull toward the model's mean identity in the online estimate
+    /// (the fit config's `identity_prior` is for fitting given landmarks). Tracked landmarks
+    /// carry the landmark model's errors, which are biased and shared across frames, so the
+    /// estimate needs a stronger prior than the fit of clean landmarks: 0.3 was chosen on the
+    /// depth benchmark videos (docs/tracking.md) and checked on the tracking videos.
+    pub identity_prior: f64,
     /// A good frame joins the base when the base reconstructs its parameters (rotation,
     /// expression, aligned landmarks) with a relative error above this (Sec. 4.1.2).
     pub novelty: f64,
@@ -77,6 +83,7 @@ impl Default for AdaptParams {
         AdaptParams {
             enabled: true,
             solve_focal: false,
+            identity_prior: 0.3,
             novelty: 0.05,
             new_frames: 8,
             max_frames: 32,
@@ -265,6 +272,13 @@ impl TrackParams {
             ));
         }
         check_share("adapt.freeze_focal_share", a.freeze_focal_share, false)?;
+        if !(a.identity_prior.is_finite() && a.identity_prior >= 0.0) {
+            return Err(Error::invalid(
+                "adapt.identity_prior",
+                a.identity_prior,
+                "must be finite and >= 0",
+            ));
+        }
         Ok(TrackSpec { params: self.clone() })
     }
 }
@@ -293,6 +307,13 @@ mod tests {
         let mut bad = TrackParams::default();
         bad.adapt.max_frames = 1;
         assert!(bad.check().unwrap_err().to_string().contains("adapt.max_frames"));
+        let mut bad = TrackParams::default();
+        bad.adapt.identity_prior = -0.3;
+        assert!(bad
+            .check()
+            .unwrap_err()
+            .to_string()
+            .contains("adapt.identity_prior"));
         let err = TrackParams::from_toml("smoothing = \"sideways\"", "t.toml").unwrap_err();
         assert!(err.to_string().contains("t.toml"), "{err}");
         let err = TrackParams::from_toml("blur_ration = 0.3", "t.toml").unwrap_err();

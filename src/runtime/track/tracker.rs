@@ -227,6 +227,8 @@ impl Tracker {
             });
         }
         let p = &spec.params;
+        // only Algorithm 1's identity solves read the identity prior; per-frame fits hold it
+        let fitter = fitter.with_identity_prior(p.adapt.identity_prior)?;
         let focal = p.initial_focal.unwrap_or(width as f64);
         let camera = PinholeCamera::centred(focal, width, height);
         let identity = fitter.core().mean_identity.clone();
