@@ -12,16 +12,17 @@ for v in videos:
     for m in json.load(open(v / "tracks.json"))["methods"]:
         by.setdefault(m["method"], []).append(m)
 print(f"Mean over {len(videos)} videos ({', '.join(v.name for v in videos)}).\n")
-print("| method | " + " | ".join(k[1] for k in keys) + " | worst recovery (frames) |")
-print("|---|" + "---:|" * (len(keys) + 1))
+print("| method | " + " | ".join(k[1] for k in keys) + " | worst recovery (frames) | worst re-acquisition (frames) |")
+print("|---|" + "---:|" * (len(keys) + 2))
 for method, ms in by.items():
     cells = []
     for k, _, s in keys:
         vals = [m[k] for m in ms if m[k] is not None and not (isinstance(m[k], float) and math.isnan(m[k]))]
         cells.append(f"{s * sum(vals) / len(vals):.3f}" if vals else "-")
-    rec = [r for m in ms for r in m["recovery_frames"]]
-    worst = "-" if not rec else ("never" if any(r is None for r in rec) else str(max(rec)))
-    print(f"| {method} | " + " | ".join(cells) + f" | {worst} |")
+    def worst(key):
+        rec = [r for m in ms for r in m.get(key, [])]
+        return "-" if not rec else ("never" if any(r is None for r in rec) else str(max(rec)))
+    print(f"| {method} | " + " | ".join(cells) + f" | {worst('recovery_frames')} | {worst('reacquire_frames')} |")
 print()
 for v in videos:
     print(f"- {v.name}: [{v.name}/tracks.md]({v.name}/tracks.md)")

@@ -166,6 +166,10 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
     let rec = t["recovery_frames"].as_array().unwrap();
     assert_eq!(rec.len(), 1, "{rec:?}");
     assert!(rec[0].as_u64().is_some_and(|n| n <= 3), "{rec:?}");
+    // re-acquisition cannot come after the first accurate frame
+    let back = t["reacquire_frames"].as_array().unwrap();
+    assert_eq!(back.len(), 1, "{back:?}");
+    assert!(back[0].as_u64().unwrap() <= rec[0].as_u64().unwrap(), "{back:?} {rec:?}");
 
     // bad input: an unreadable frame in the middle and one of another size are skipped and
     // reported, tracking goes on

@@ -164,6 +164,10 @@ pub struct TrackScores {
     /// For every return of the face into the image: frames until a prediction below the
     /// failure NME (`None`: never within the video).
     pub recovery_frames: Vec<Option<usize>>,
+    /// For every return: frames until the method reports the face at all (re-acquisition),
+    /// whatever its error. Apart from `recovery_frames` where the landmark model itself is above
+    /// the failure NME at the returning pose.
+    pub reacquire_frames: Vec<Option<usize>>,
     /// Per-frame NME (NaN where not predicted or the face is out).
     #[serde(skip)]
     pub per_frame_nme: Vec<f64>,
@@ -359,10 +363,10 @@ pub fn score_track(
     // recovery after every return of the face into the image
     for i in 1..truth.len() {
         if truth[i].face_in_frame && !truth[i - 1].face_in_frame {
-            let back = (i..truth.len())
-                .take_while(|&k| truth[k].face_in_frame)
-                .position(|k| s.per_frame_nme[k].is_finite() && s.per_frame_nme[k] <= FAILURE_NME);
+            let visible = || (i..truth.len()).take_while(|&k| truth[k].face_in_frame);
+            let back = visible().position(|k| s.per_frame_nme[k].is_finite() && s.per_frame_nme[k] <= FAILURE_NME);
             s.recovery_frames.push(back);
+            s.reacquire_frames.push(visible().position(|k| s.per_frame_nme[k].is_finite()));
         }
     }
     Ok(s)

@@ -56,17 +56,19 @@ pub fn scores_table(title: &str, scores: &[TrackScores]) -> Table {
             "identity (mm)",
             "mean face (mm)",
             "recovery (frames)",
+            "re-acquired (frames)",
         ]
         .map(String::from)
         .to_vec(),
     );
     for s in scores {
-        let recovery = s
-            .recovery_frames
-            .iter()
-            .map(|r| r.map_or_else(|| "never".to_string(), |n| n.to_string()))
-            .collect::<Vec<_>>()
-            .join(" ");
+        let events = |v: &[Option<usize>]| {
+            let cells: Vec<String> = v
+                .iter()
+                .map(|r| r.map_or_else(|| "never".to_string(), |n| n.to_string()))
+                .collect();
+            Cell::Text(if cells.is_empty() { "-".into() } else { cells.join(" ") })
+        };
         t.push(vec![
             Cell::Text(s.method.clone()),
             Cell::Count(s.frames),
@@ -81,7 +83,8 @@ pub fn scores_table(title: &str, scores: &[TrackScores]) -> Table {
             num(s.mesh_error_mm, 2),
             num(s.identity_mesh_mm, 2),
             num(s.mean_face_mesh_mm, 2),
-            Cell::Text(if recovery.is_empty() { "-".into() } else { recovery }),
+            events(&s.recovery_frames),
+            events(&s.reacquire_frames),
         ]);
     }
     t
