@@ -31,7 +31,8 @@ struct Range {
 
 fn level_energy(base: u32, l: u32, d: f32, step: f32) -> f32 {
     let x = f32(l) * step;
-    return p.lambda * costs[base + l] + (d - x) * (d - x) / (2.0 * p.theta);
+    // as the CPU twin: one reciprocal of 2 theta, not a division per level
+    return p.lambda * costs[base + l] + (d - x) * (d - x) * (0.5 / p.theta);
 }
 
 @compute @workgroup_size(16, 16, 1)

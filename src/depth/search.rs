@@ -61,8 +61,11 @@ fn min_max(c: &[f32], l0: usize, l1: usize) -> (f32, f32) {
 #[inline]
 pub fn level_span(lo: f32, hi: f32, levels: usize) -> (usize, usize) {
     let n = (levels - 1) as f32;
-    let l0 = (lo.clamp(0.0, 1.0) * n).ceil() as usize;
-    let l1 = (hi.clamp(0.0, 1.0) * n).floor() as usize;
+    // on values >= 0 the cast truncates, which is floor; without SSE4.1 `ceil` and `floor` are
+    // library calls, a measurable share of the search
+    let (a, b) = (lo.clamp(0.0, 1.0) * n, hi.clamp(0.0, 1.0) * n);
+    let l0 = a as usize + usize::from((a as usize as f32) < a);
+    let l1 = b as usize;
     if l0 <= l1 {
         (l0, l1.min(levels - 1))
     } else {
@@ -128,9 +131,11 @@ pub fn search_pixel(c: &[f32], d: f32, r: &PixelRange, s: &SearchStep) -> f32 {
         }
     }
     let (l0, l1) = level_span(lo, hi, levels);
+    // one division per pixel rather than per level (theta = inf: the data term alone)
+    let coupling = 0.5 / s.theta;
     let energy = |l: usize| {
         let x = l as f32 * step;
-        s.lambda * c[l] + (d - x) * (d - x) / (2.0 * s.theta)
+        s.lambda * c[l] + (d - x) * (d - x) * coupling
     };
     let mut best = l0;
     let mut e_best = energy(l0);

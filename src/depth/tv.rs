@@ -100,6 +100,9 @@ pub struct PrimalDual {
     pub d: Vec<f32>,
     pub qx: Vec<f32>,
     pub qy: Vec<f32>,
+    /// Scratch for `G q`, kept so an iteration allocates nothing.
+    gqx: Vec<f32>,
+    gqy: Vec<f32>,
 }
 
 impl PrimalDual {
@@ -111,6 +114,8 @@ impl PrimalDual {
             d: d.data.clone(),
             qx: vec![0.0; d.len()],
             qy: vec![0.0; d.len()],
+            gqx: vec![0.0; d.len()],
+            gqy: vec![0.0; d.len()],
         }
     }
 }
@@ -190,12 +195,22 @@ pub fn primal_dual_step(
                 }
             });
     }
-    let gqx: Vec<f32> = pd.qx.iter().zip(g).map(|(q, g)| q * g).collect();
-    let gqy: Vec<f32> = pd.qy.iter().zip(g).map(|(q, g)| q * g).collect();
+    let (gqx, gqy) = (&mut pd.gqx, &mut pd.gqy);
+    gqx.par_chunks_mut(w)
+        .zip(gqy.par_chunks_mut(w))
+        .zip(pd.qx.par_chunks(w).zip(pd.qy.par_chunks(w)))
+        .zip(g.par_chunks(w))
+        .for_each(|(((ax, ay), (qx, qy)), g)| {
+            for x in 0..ax.len() {
+                ax[x] = qx[x] * g[x];
+                ay[x] = qy[x] * g[x];
+            }
+        });
+    let (gqx, gqy) = (&pd.gqx, &pd.gqy);
     pd.d.par_chunks_mut(w).enumerate().for_each(|(y, dr)| {
         for (x, d) in dr.iter_mut().enumerate() {
             let i = y * w + x;
-            *d = primal_step_at(*d, &gqx, &gqy, alpha[i], w, h, x, y, tau, theta);
+            *d = primal_step_at(*d, gqx, gqy, alpha[i], w, h, x, y, tau, theta);
         }
     });
 }
