@@ -169,7 +169,10 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
     // re-acquisition cannot come after the first accurate frame
     let back = t["reacquire_frames"].as_array().unwrap();
     assert_eq!(back.len(), 1, "{back:?}");
-    assert!(back[0].as_u64().unwrap() <= rec[0].as_u64().unwrap(), "{back:?} {rec:?}");
+    assert!(
+        back[0].as_u64().unwrap() <= rec[0].as_u64().unwrap(),
+        "{back:?} {rec:?}"
+    );
 
     // bad input: an unreadable frame in the middle and one of another size are skipped and
     // reported, tracking goes on

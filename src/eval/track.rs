@@ -364,9 +364,11 @@ pub fn score_track(
     for i in 1..truth.len() {
         if truth[i].face_in_frame && !truth[i - 1].face_in_frame {
             let visible = || (i..truth.len()).take_while(|&k| truth[k].face_in_frame);
-            let back = visible().position(|k| s.per_frame_nme[k].is_finite() && s.per_frame_nme[k] <= FAILURE_NME);
+            let back =
+                visible().position(|k| s.per_frame_nme[k].is_finite() && s.per_frame_nme[k] <= FAILURE_NME);
             s.recovery_frames.push(back);
-            s.reacquire_frames.push(visible().position(|k| s.per_frame_nme[k].is_finite()));
+            s.reacquire_frames
+                .push(visible().position(|k| s.per_frame_nme[k].is_finite()));
         }
     }
     Ok(s)

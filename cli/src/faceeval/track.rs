@@ -67,7 +67,11 @@ pub fn scores_table(title: &str, scores: &[TrackScores]) -> Table {
                 .iter()
                 .map(|r| r.map_or_else(|| "never".to_string(), |n| n.to_string()))
                 .collect();
-            Cell::Text(if cells.is_empty() { "-".into() } else { cells.join(" ") })
+            Cell::Text(if cells.is_empty() {
+                "-".into()
+            } else {
+                cells.join(" ")
+            })
         };
         t.push(vec![
             Cell::Text(s.method.clone()),
