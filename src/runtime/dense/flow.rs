@@ -37,6 +37,7 @@ pub fn lk_point(
     let r = params.radius as i32;
     let mut d = [0.0f32; 2];
     let levels = template.len().min(target.len());
+    let (mut grid, mut window) = (Vec::new(), Vec::new());
     for level in (0..levels).rev() {
         let s = 1.0 / (1u32 << level) as f32;
         let (tl, gl) = (&template[level], &target[level]);
@@ -47,20 +48,20 @@ pub fn lk_point(
         let mut tv = Vec::with_capacity(n);
         let mut tg = Vec::with_capacity(n);
         let (mut a, mut b, mut cc) = (0.0f32, 0.0f32, 0.0f32);
+        // the template's window with a one-pixel rim: central differences from the same samples
+        tl.sample_window(c[0], c[1], r as usize + 1, &mut grid);
+        let side = 2 * r as usize + 3;
         let mut ok = true;
-        'win: for dy in -r..=r {
-            for dx in -r..=r {
-                let (x, y) = (c[0] + dx as f32, c[1] + dy as f32);
-                let (Some(v), Some(xm), Some(xp), Some(ym), Some(yp)) = (
-                    tl.sample(x, y),
-                    tl.sample(x - 1.0, y),
-                    tl.sample(x + 1.0, y),
-                    tl.sample(x, y - 1.0),
-                    tl.sample(x, y + 1.0),
-                ) else {
+        'win: for wy in 1..side - 1 {
+            for wx in 1..side - 1 {
+                let at = |dx: isize, dy: isize| {
+                    grid[(wy as isize + dy) as usize * side + (wx as isize + dx) as usize]
+                };
+                let (v, xm, xp, ym, yp) = (at(0, 0), at(-1, 0), at(1, 0), at(0, -1), at(0, 1));
+                if !(v.is_finite() && xm.is_finite() && xp.is_finite() && ym.is_finite() && yp.is_finite()) {
                     ok = false;
                     break 'win;
-                };
+                }
                 let g = [0.5 * (xp - xm), 0.5 * (yp - ym)];
                 a += g[0] * g[0];
                 b += g[0] * g[1];
@@ -74,17 +75,15 @@ pub fn lk_point(
             return None;
         }
         for _ in 0..params.iterations {
+            gl.sample_window(c[0] + dl[0], c[1] + dl[1], r as usize, &mut window);
             let (mut ex, mut ey) = (0.0f32, 0.0f32);
-            let mut k = 0;
-            for dy in -r..=r {
-                for dx in -r..=r {
-                    let (x, y) = (c[0] + dx as f32 + dl[0], c[1] + dy as f32 + dl[1]);
-                    let v = gl.sample(x, y)?;
-                    let e = v - tv[k];
-                    ex += tg[k][0] * e;
-                    ey += tg[k][1] * e;
-                    k += 1;
+            for ((&v, t), g) in window.iter().zip(&tv).zip(&tg) {
+                if !v.is_finite() {
+                    return None;
                 }
+                let e = v - t;
+                ex += g[0] * e;
+                ey += g[1] * e;
             }
             // Inverse compositional step: the template's structure tensor is fixed.
             let step = [(cc * ex - b * ey) / det, (a * ey - b * ex) / det];

@@ -38,7 +38,8 @@ impl GrayF32 {
         if !(x >= 0.0 && y >= 0.0) {
             return None;
         }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        // x, y >= 0: the cast truncates, which is floor (and not a libm call)
+        let (x0, y0) = (x as usize, y as usize);
         if x0 + 1 >= self.width || y0 + 1 >= self.height {
             // The last row / column itself is still sampled (no neighbour needed).
             if x0 < self.width && y0 < self.height && x == x0 as f32 && y == y0 as f32 {
@@ -57,6 +58,36 @@ impl GrayF32 {
         );
         let v = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
         v.is_finite().then_some(v)
+    }
+
+    /// Bilinear values of the `(2 r + 1)^2` unit-spaced window centred at `(x, y)`, row-major,
+    /// into `out`: [`GrayF32::sample`] at every position (NaN where it gives `None`), with the
+    /// bilinear weights found once, since they are the same at integer offsets.
+    pub fn sample_window(&self, x: f32, y: f32, r: usize, out: &mut Vec<f32>) {
+        out.clear();
+        let n = 2 * r + 1;
+        let (lx, ly) = (x - r as f32, y - r as f32);
+        let inside =
+            lx >= 0.0 && ly >= 0.0 && (lx as usize) + n < self.width && (ly as usize) + n < self.height;
+        if !inside {
+            // near the border, position by position (also the exact last-row / column case)
+            for dy in 0..n {
+                for dx in 0..n {
+                    out.push(self.sample(lx + dx as f32, ly + dy as f32).unwrap_or(f32::NAN));
+                }
+            }
+            return;
+        }
+        let (x0, y0) = (lx as usize, ly as usize);
+        let (fx, fy) = (lx - x0 as f32, ly - y0 as f32);
+        for dy in 0..n {
+            let row = &self.data[(y0 + dy) * self.width + x0..];
+            let next = &self.data[(y0 + dy + 1) * self.width + x0..];
+            for dx in 0..n {
+                let (a, b, c, d) = (row[dx], row[dx + 1], next[dx], next[dx + 1]);
+                out.push((a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy);
+            }
+        }
     }
 
     /// Half-resolution copy (2x2 box filter): one level of an image pyramid.
@@ -127,6 +158,22 @@ mod tests {
         assert!((g[0] - 3.0).abs() < 1e-5 && (g[1] - 2.0).abs() < 1e-5);
         assert!(f.image.sample(-0.1, 2.0).is_none());
         assert!(f.image.sample(11.5, 2.0).is_none());
+        // the window sampler agrees with sampling position by position, inside and at borders
+        let mut w = Vec::new();
+        for &(x, y) in &[(4.25f32, 5.5f32), (1.3, 1.7), (10.2, 8.6), (0.4, 3.0)] {
+            f.image.sample_window(x, y, 1, &mut w);
+            let mut k = 0;
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let one = f.image.sample(x + dx as f32, y + dy as f32);
+                    match one {
+                        Some(v) => assert!((w[k] - v).abs() < 1e-4, "({x}, {y}) {dx} {dy}: {} {v}", w[k]),
+                        None => assert!(w[k].is_nan(), "({x}, {y}) {dx} {dy}: {}", w[k]),
+                    }
+                    k += 1;
+                }
+            }
+        }
         // Pixels (2..4, 2..4) hold 10, 13, 12, 15.
         assert_eq!(f.image.half().get(1, 1), 12.5);
     }

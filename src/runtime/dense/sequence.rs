@@ -612,15 +612,14 @@ fn bounds_of(pixels: &[Option<[f32; 2]>], visible: &[bool], w: usize, h: usize, 
 /// Mean absolute difference between the rendering's window at `q` and the frame's window at
 /// `q + f` (the rendering already carries gain and bias); `INFINITY` when undefined.
 fn patch_difference(rendered: &GrayF32, frame: &GrayF32, q: [f32; 2], f: [f32; 2], radius: usize) -> f32 {
-    let r = radius as i32;
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    rendered.sample_window(q[0], q[1], radius, &mut a);
+    frame.sample_window(q[0] + f[0], q[1] + f[1], radius, &mut b);
     let (mut s, mut n) = (0.0f32, 0);
-    for dy in -r..=r {
-        for dx in -r..=r {
-            let (x, y) = (q[0] + dx as f32, q[1] + dy as f32);
-            if let (Some(a), Some(b)) = (rendered.sample(x, y), frame.sample(x + f[0], y + f[1])) {
-                s += (a - b).abs();
-                n += 1;
-            }
+    for (x, y) in a.iter().zip(&b) {
+        if x.is_finite() && y.is_finite() {
+            s += (x - y).abs();
+            n += 1;
         }
     }
     if n == 0 {
