@@ -1,7 +1,8 @@
 //! The fast detection paths against straightforward reference implementations kept here: the
 //! separable face crop and the clamp-free pyramid are bit-identical, the f16 projection equals
 //! the f32 one, and a small trained cascade saved in f16 predicts what the plain per-stage
-//! update (`CascadeStage::update` on the expanded weights) predicts.
+//! update (`CascadeStage::update` on the expanded weights) predicts; the tracker's appearance
+//! score read off the detection's own crop equals the score computed from a fresh one.
 
 mod drawn_faces;
 
@@ -313,4 +314,40 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
             b.detect_with_history(&f.image, &f.bbox).unwrap()
         );
     }
+}
+
+#[test]
+fn the_appearance_score_is_the_mean_feature_distance_at_the_final_landmarks() {
+    let det = LandmarkDetector::new(train(PartitionKind::SignCorrelation, 70)).unwrap();
+    let model = det.model();
+    let star = &model.cascade.phi_star;
+    let mut rng = ChaCha8Rng::seed_from_u64(71);
+    let (mut face_scores, mut noise_scores) = (Vec::new(), Vec::new());
+    for _ in 0..6 {
+        let f = draw_random(&mut rng);
+        let (shape, score) = det.detect_with_appearance(&f.image, &f.bbox).unwrap();
+        assert_eq!(shape, det.detect(&f.image, &f.bbox).unwrap());
+        // the score the plain way: the reference crop, the HOG at the final shape there
+        let (data, to_crop) = reference_crop(&model.crop, &f.image, &f.bbox);
+        let side = model.crop.side();
+        let img = PreparedImage::from_gray(side, side, data).unwrap();
+        let mut phi = vec![0.0; det.features().dim()];
+        det.features()
+            .extract(&img, &shape.transformed(&to_crop), &mut phi)
+            .unwrap();
+        let num: f64 = phi.iter().zip(star).map(|(a, b)| ((a - b) as f64).powi(2)).sum();
+        let den: f64 = star.iter().map(|b| (*b as f64).powi(2)).sum();
+        let want = (num / den).sqrt();
+        let got = score.expect("a cascade has phi_star");
+        assert!((got - want).abs() < 1e-4 * want.max(1.0), "{got} against {want}");
+        face_scores.push(got);
+        let noise = noise_image(&mut rng, f.image.width(), f.image.height());
+        noise_scores.push(det.detect_with_appearance(&noise, &f.bbox).unwrap().1.unwrap());
+    }
+    // noise does not look like the faces the model was trained on
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    assert!(
+        mean(&noise_scores) > 1.2 * mean(&face_scores),
+        "faces {face_scores:?}, noise {noise_scores:?}"
+    );
 }

@@ -89,6 +89,27 @@ impl LandmarkDetector {
         Ok(shape.transformed(&to_crop.inverse()))
     }
 
+    /// [`LandmarkDetector::detect`] and how unlike a face the crop looks under the final
+    /// landmarks: the relative distance of the shape-indexed HOG there to the model's mean
+    /// feature at the truth (`phi_star`, Eq. 3.2), on the same crop the cascade read. The
+    /// tracker's fit residual misses a cascade that slid onto background or a clamped image
+    /// border, because it still returns a face-like shape there; the features do not look like
+    /// a face. `None` for the score when `phi_star` is zero.
+    pub fn detect_with_appearance(&self, image: &GrayImage, bbox: &BBox) -> Result<(Shape, Option<f64>)> {
+        let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
+        let shape = self.run(&prepared, &box_in_crop, None)?;
+        let mut phi = vec![0.0f32; self.hog.dim()];
+        self.hog.extract(&prepared, &shape, &mut phi)?;
+        let star = &self.model.cascade.phi_star;
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (a, b) in phi.iter().zip(star) {
+            num += ((a - b) as f64).powi(2);
+            den += (*b as f64).powi(2);
+        }
+        let score = (den > 0.0).then(|| (num / den).sqrt());
+        Ok((shape.transformed(&to_crop.inverse()), score))
+    }
+
     /// Every stage's shape and domain (for per-stage error plots and the partition table).
     pub fn detect_with_history(&self, image: &GrayImage, bbox: &BBox) -> Result<Detection> {
         let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;

@@ -51,6 +51,15 @@ impl AnyDetector {
         }
     }
 
+    /// The final landmarks and, for a cascade, its appearance score
+    /// ([`LandmarkDetector::detect_with_appearance`]); SCDM does not expose its features.
+    pub fn detect_with_appearance(&self, image: &GrayImage, bbox: &BBox) -> Result<(Shape, Option<f64>)> {
+        match self {
+            AnyDetector::Cascade(d) => d.detect_with_appearance(image, bbox),
+            AnyDetector::Scdm(d) => Ok((d.detect(image, bbox)?.shape, None)),
+        }
+    }
+
     /// The initial shape and every stage's for a cascade; SCDM gives its final landmarks only
     /// (its stages move parameters, four blocks each, not one shape).
     pub fn detect_stages(&self, image: &GrayImage, bbox: &BBox) -> Result<Vec<Shape>> {

@@ -109,7 +109,7 @@ pub struct TrackParams {
     /// see `quality::failure_score`) exceeds this.
     pub failure_threshold: f64,
     /// A frame has failed when the HOG at its landmarks is further than this from the model's
-    /// mean face feature, relative to that feature's norm (`quality::appearance_score`;
+    /// mean face feature, relative to that feature's norm (`LandmarkDetector::detect_with_appearance`;
     /// cascades only).
     pub appearance_threshold: f64,
     /// A face with fewer than this share of its landmarks inside the frame is lost.

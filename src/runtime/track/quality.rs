@@ -1,8 +1,6 @@
 //! Per-frame quality: the blur measure of Sec. 4.2.2 and the tracking-failure score.
 
-use crate::features::PreparedImage;
 use crate::fit::FitResult;
-use crate::runtime::any::AnyDetector;
 use crate::{BBox, Shape};
 use image::GrayImage;
 
@@ -80,37 +78,6 @@ pub fn failure_score(fit: &FitResult, landmarks: &Shape) -> f64 {
     let b = landmarks.bbox();
     let size = (b.width as f64 * b.height as f64).sqrt().max(1.0);
     fit.rms_residual() / size
-}
-
-/// How unlike a face the image looks under the final landmarks: the relative distance of the
-/// shape-indexed HOG there to the model's mean feature at the truth (`phi_star`, Eq. 3.2). The
-/// fit residual misses a landmark model that slid onto background or a clamped image border,
-/// because the cascade still returns a face-like shape there; the features do not look like a
-/// face. `None` for model families that do not expose their features (SCDM).
-pub fn appearance_score(
-    detector: &AnyDetector,
-    image: &GrayImage,
-    bbox: &BBox,
-    shape: &Shape,
-) -> Option<f64> {
-    let AnyDetector::Cascade(d) = detector else {
-        return None;
-    };
-    let m = d.model();
-    let (data, to_crop) = m.crop.sample(image, bbox);
-    let side = m.crop.side();
-    let prepared = PreparedImage::from_gray(side, side, data).ok()?;
-    let mut phi = vec![0.0f32; d.features().dim()];
-    d.features()
-        .extract(&prepared, &shape.transformed(&to_crop), &mut phi)
-        .ok()?;
-    let star = &m.cascade.phi_star;
-    let (mut num, mut den) = (0.0f64, 0.0f64);
-    for (a, b) in phi.iter().zip(star) {
-        num += ((a - b) as f64).powi(2);
-        den += (*b as f64).powi(2);
-    }
-    (den > 0.0).then(|| (num / den).sqrt())
 }
 
 #[cfg(test)]

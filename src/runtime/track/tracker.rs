@@ -4,7 +4,7 @@
 
 use super::adapt::{AdaptEvent, UserAdaptation};
 use super::params::{LandmarkOutput, SmoothingMode, TrackBox, TrackMode, TrackSpec};
-use super::quality::{appearance_score, failure_score, inside_share, laplacian_std};
+use super::quality::{failure_score, inside_share, laplacian_std};
 use super::smooth::{smooth_at, window};
 use crate::fit::core::PersonBlendshapes;
 use crate::fit::{FitResult, LandmarkFitter, PinholeCamera, Rigid};
@@ -313,7 +313,8 @@ impl Tracker {
         t: &mut StepTimes,
     ) -> Option<Attempt> {
         let t0 = Instant::now();
-        let shape = self.detector.detect(image, &bbox).ok()?;
+        // the appearance score comes from the crop the landmark model read
+        let (shape, looks) = self.detector.detect_with_appearance(image, &bbox).ok()?;
         t.landmarks_ms += millis(t0);
         let t1 = Instant::now();
         let fit = self
@@ -329,7 +330,6 @@ impl Tracker {
         t.fit_ms += millis(t1);
         let fit = fit?;
         let p = &self.spec.params;
-        let looks = appearance_score(&self.detector, image, &bbox, &shape);
         // the failure score: the worse of the fit residual and the appearance, each in units
         // of its threshold
         let score = (failure_score(&fit, &shape) / p.failure_threshold)
