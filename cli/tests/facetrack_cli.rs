@@ -186,8 +186,8 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
     image::RgbImage::new(64, 48)
         .save(broken.join("frame_00008.png"))
         .unwrap();
-    let (ok, err) = facetrack(
-        &[
+    let track_broken = |out: &str, extra: &[&str]| {
+        let mut args = vec![
             "--quiet",
             "--video",
             "broken",
@@ -196,10 +196,12 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
             "--boxes-from",
             "video",
             "--out",
-            "broken-out",
-        ],
-        r,
-    );
+            out,
+        ];
+        args.extend_from_slice(extra);
+        facetrack(&args, r)
+    };
+    let (ok, err) = track_broken("broken-out", &[]);
     assert!(ok, "{err}");
     assert!(
         err.contains("frame_00005") && err.contains("frame_00008"),
@@ -216,21 +218,7 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
     );
     // the same with the dense stage, which holds every tracked frame until the video ends: the
     // skipped frames still sit at their place in track.jsonl
-    let (ok, err) = facetrack(
-        &[
-            "--quiet",
-            "--video",
-            "broken",
-            "--model",
-            "sdm.bin",
-            "--boxes-from",
-            "video",
-            "--out",
-            "broken-dense",
-            "--dense",
-        ],
-        r,
-    );
+    let (ok, err) = track_broken("broken-dense", &["--dense"]);
     assert!(ok, "{err}");
     let rec = records(&r.join("broken-dense"));
     assert_eq!(rec.len(), 12);

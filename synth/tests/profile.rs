@@ -10,7 +10,7 @@ use facecap::render::{rasterize, Cull, RasterParams, NO_TRIANGLE};
 use facecap::Shape;
 use facecap_synth::profile::config::ProfileConfig;
 use facecap_synth::profile::texture::{lift_colour, mirror_fill, TexelSource};
-use facecap_synth::profile::{profile_dataset, CropFrame, Profiler, ViewParams};
+use facecap_synth::profile::{profile_dataset, CropFrame, PhotoFit, Profiler, ViewParams};
 use facecap_synth::scene::morphable_face::MorphableFace;
 use facecap_synth::scene::{self, SceneRanges};
 use std::path::Path;
@@ -65,16 +65,21 @@ struct OwnPose {
     residual: f64,
 }
 
-fn own_pose_errors(photo: &image::RgbImage, annotation: &Shape) -> OwnPose {
-    let p = profiler();
-    let fit = p.fit_photo(photo, annotation).expect("fit");
+/// The view a photo was taken from: its fitted pose and expression.
+fn own_view(fit: &PhotoFit) -> ViewParams {
     let (yaw, pitch, roll) = fit.pose.euler();
-    let view = ViewParams {
+    ViewParams {
         yaw,
         pitch,
         roll,
         expression: fit.expression.clone(),
-    };
+    }
+}
+
+fn own_pose_errors(photo: &image::RgbImage, annotation: &Shape) -> OwnPose {
+    let p = profiler();
+    let fit = p.fit_photo(photo, annotation).expect("fit");
+    let view = own_view(&fit);
     let projected = p
         .model()
         .landmarks_2d(&fit.identity, &fit.expression, &fit.pose, &fit.camera);
@@ -377,15 +382,9 @@ fn with_jaw_offsets_the_jaw_line_at_the_own_pose_is_the_annotation() {
     let r = scene::shoot(3, &face, &ranges).expect("render");
     let fit = p.fit_photo(&r.image, &r.landmarks).expect("fit");
     let annotation = fit.landmarks.clone();
-    let (yaw, pitch, roll) = fit.pose.euler();
-    let own = ViewParams {
-        yaw,
-        pitch,
-        roll,
-        expression: fit.expression.clone(),
-    };
+    let own = own_view(&fit);
     let far = ViewParams {
-        yaw: yaw + 50.0,
+        yaw: own.yaw + 50.0,
         ..own.clone()
     };
     let textured = p.texture(fit);
