@@ -240,7 +240,10 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
         ],
         r,
     );
-    assert!(!ok && err.contains("failure_threshold"), "{err}");
+    assert!(
+        !ok && err.contains("failure_threshold") && err.contains("bad.toml"),
+        "{err}"
+    );
     assert!(!r.join("x/track.jsonl").exists());
 
     // an interrupted run (no final track.jsonl) is refused by the evaluator

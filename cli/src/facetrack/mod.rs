@@ -95,11 +95,14 @@ pub fn dense_params(args: &Args) -> Result<Option<facecap::runtime::dense::Dense
     if let Some(n) = args.dense_iterations {
         p.dense_iterations = n;
     }
-    let source = args
-        .dense_config
-        .as_ref()
-        .map_or_else(|| "the dense options".to_string(), |c| c.display().to_string());
-    Ok(Some(p.check().with_context(|| source)?))
+    Ok(Some(p.check().with_context(|| {
+        options_source("dense options", args.dense_config.as_deref())
+    })?))
+}
+
+/// What a value error of an options file names: the file, or the options when there is none.
+fn options_source(what: &str, path: Option<&Path>) -> String {
+    path.map_or_else(|| what.to_string(), |p| format!("{what} in {}", p.display()))
 }
 
 /// The tracking options: the TOML file (if any), then the flags, validated.
@@ -123,7 +126,8 @@ pub fn track_params(args: &Args) -> Result<TrackParams> {
             other => bail!("--smoothing {other}: expected off, causal or two-sided"),
         };
     }
-    p.check().context("tracking options")?;
+    p.check()
+        .with_context(|| options_source("tracking options", args.config.as_deref()))?;
     Ok(p)
 }
 
@@ -137,7 +141,8 @@ fn fit_params(path: Option<&Path>) -> Result<FitParams> {
         }
         None => FitParams::default(),
     };
-    p.check().context("fitting options")?;
+    p.check()
+        .with_context(|| options_source("fitting options", path))?;
     Ok(p)
 }
 
