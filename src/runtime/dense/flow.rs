@@ -26,6 +26,19 @@ pub fn pyramid(img: &GrayF32, levels: usize) -> Vec<GrayF32> {
     out
 }
 
+/// Buffers of the window computations, reused from one point to the next (the occlusion test
+/// runs them for every visible vertex of every frame).
+#[derive(Debug, Default)]
+pub struct Windows {
+    grid: Vec<f32>,
+    window: Vec<f32>,
+    values: Vec<f32>,
+    gradients: Vec<[f32; 2]>,
+    /// Free for callers comparing two windows.
+    pub a: Vec<f32>,
+    pub b: Vec<f32>,
+}
+
 /// The flow `d` that moves the template's window at `p` onto the target: `target(p + d + x)
 /// ~ template(p + x)`. `None` where the window is undefined or textureless.
 pub fn lk_point(
@@ -33,23 +46,29 @@ pub fn lk_point(
     target: &[GrayF32],
     p: [f32; 2],
     params: &LkParams,
+    scratch: &mut Windows,
 ) -> Option<[f32; 2]> {
     let r = params.radius as i32;
     let mut d = [0.0f32; 2];
     let levels = template.len().min(target.len());
-    let (mut grid, mut window) = (Vec::new(), Vec::new());
+    let Windows {
+        grid,
+        window,
+        values: tv,
+        gradients: tg,
+        ..
+    } = scratch;
     for level in (0..levels).rev() {
         let s = 1.0 / (1u32 << level) as f32;
         let (tl, gl) = (&template[level], &target[level]);
         // Pixel centres scale as (x + 0.5) s - 0.5.
         let c = [(p[0] + 0.5) * s - 0.5, (p[1] + 0.5) * s - 0.5];
         let mut dl = [d[0] * s, d[1] * s];
-        let n = ((2 * r + 1) * (2 * r + 1)) as usize;
-        let mut tv = Vec::with_capacity(n);
-        let mut tg = Vec::with_capacity(n);
+        tv.clear();
+        tg.clear();
         let (mut a, mut b, mut cc) = (0.0f32, 0.0f32, 0.0f32);
         // the template's window with a one-pixel rim: central differences from the same samples
-        tl.sample_window(c[0], c[1], r as usize + 1, &mut grid);
+        tl.sample_window(c[0], c[1], r as usize + 1, grid);
         let side = 2 * r as usize + 3;
         let mut ok = true;
         'win: for wy in 1..side - 1 {
@@ -75,9 +94,9 @@ pub fn lk_point(
             return None;
         }
         for _ in 0..params.iterations {
-            gl.sample_window(c[0] + dl[0], c[1] + dl[1], r as usize, &mut window);
+            gl.sample_window(c[0] + dl[0], c[1] + dl[1], r as usize, window);
             let (mut ex, mut ey) = (0.0f32, 0.0f32);
-            for ((&v, t), g) in window.iter().zip(&tv).zip(&tg) {
+            for ((&v, t), g) in window.iter().zip(tv.iter()).zip(tg.iter()) {
                 if !v.is_finite() {
                     return None;
                 }
@@ -104,9 +123,10 @@ pub fn forward_backward(
     frame: &[GrayF32],
     p: [f32; 2],
     params: &LkParams,
+    scratch: &mut Windows,
 ) -> Option<([f32; 2], f32)> {
-    let f = lk_point(rendered, frame, p, params)?;
-    let b = lk_point(frame, rendered, [p[0] + f[0], p[1] + f[1]], params)?;
+    let f = lk_point(rendered, frame, p, params, scratch)?;
+    let b = lk_point(frame, rendered, [p[0] + f[0], p[1] + f[1]], params, scratch)?;
     let e = ((f[0] + b[0]).powi(2) + (f[1] + b[1]).powi(2)).sqrt();
     Some((f, e))
 }
@@ -144,7 +164,7 @@ mod tests {
         };
         let mut n = 0;
         for &p in &[[20.0, 20.0], [30.5, 25.0], [40.0, 30.0]] {
-            let (f, fb) = forward_backward(&a, &b, p, &params).expect("flow");
+            let (f, fb) = forward_backward(&a, &b, p, &params, &mut Windows::default()).expect("flow");
             assert!(
                 (f[0] - 2.6).abs() < 0.1 && (f[1] + 1.3).abs() < 0.1,
                 "flow {f:?} at {p:?}"
@@ -155,6 +175,6 @@ mod tests {
         assert_eq!(n, 3);
         // A flat window has no flow.
         let flat = pyramid(&GrayF32::new(w, h, 100.0), 2);
-        assert!(lk_point(&flat, &b, [30.0, 30.0], &params).is_none());
+        assert!(lk_point(&flat, &b, [30.0, 30.0], &params, &mut Windows::default()).is_none());
     }
 }

@@ -3,7 +3,7 @@
 //! pass's good frames, then track again), with the per-frame occlusion test of Algorithm 2,
 //! lines 4-7.
 
-use super::flow::{forward_backward, pyramid, LkParams};
+use super::flow::{forward_backward, pyramid, LkParams, Windows};
 use super::image::{GradientFrame, GrayF32};
 use super::params::DenseSpec;
 use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
@@ -298,15 +298,23 @@ impl<'a> DenseTracker<'a> {
                 let bounds = bounds_of(&pixels, &visible, gb.width, gb.height, 8 * (1 << occ.levels));
                 let rendered = self.render_texture(&gb, texture, &p, bounds);
                 let rend_pyr = pyramid(&rendered, occ.levels);
+                let mut windows = Windows::default();
                 for i in 0..n {
                     occluded[i] = false;
                     settled[i] = false;
                     let Some(q) = pixels[i].filter(|_| visible[i]) else {
                         continue;
                     };
-                    match forward_backward(&rend_pyr, frame_pyr, q, &lk) {
+                    match forward_backward(&rend_pyr, frame_pyr, q, &lk, &mut windows) {
                         Some((f, fb)) => {
-                            let d = patch_difference(&rendered, &frame.image, q, f, occ.window_radius);
+                            let d = patch_difference(
+                                &rendered,
+                                &frame.image,
+                                q,
+                                f,
+                                occ.window_radius,
+                                &mut windows,
+                            );
                             let len = (f[0] * f[0] + f[1] * f[1]).sqrt() as f64;
                             flows.push(len);
                             occluded[i] = fb as f64 > occ.max_forward_backward
@@ -317,8 +325,14 @@ impl<'a> DenseTracker<'a> {
                         // No flow where the rendering's window has no texture (most of a
                         // synthetic face's skin): the window difference in place decides.
                         None => {
-                            let d =
-                                patch_difference(&rendered, &frame.image, q, [0.0, 0.0], occ.window_radius);
+                            let d = patch_difference(
+                                &rendered,
+                                &frame.image,
+                                q,
+                                [0.0, 0.0],
+                                occ.window_radius,
+                                &mut windows,
+                            );
                             occluded[i] = d.is_finite() && d as f64 > occ.max_patch_difference;
                         }
                     }
@@ -611,12 +625,19 @@ fn bounds_of(pixels: &[Option<[f32; 2]>], visible: &[bool], w: usize, h: usize, 
 
 /// Mean absolute difference between the rendering's window at `q` and the frame's window at
 /// `q + f` (the rendering already carries gain and bias); `INFINITY` when undefined.
-fn patch_difference(rendered: &GrayF32, frame: &GrayF32, q: [f32; 2], f: [f32; 2], radius: usize) -> f32 {
-    let (mut a, mut b) = (Vec::new(), Vec::new());
-    rendered.sample_window(q[0], q[1], radius, &mut a);
-    frame.sample_window(q[0] + f[0], q[1] + f[1], radius, &mut b);
+fn patch_difference(
+    rendered: &GrayF32,
+    frame: &GrayF32,
+    q: [f32; 2],
+    f: [f32; 2],
+    radius: usize,
+    scratch: &mut Windows,
+) -> f32 {
+    let Windows { a, b, .. } = scratch;
+    rendered.sample_window(q[0], q[1], radius, a);
+    frame.sample_window(q[0] + f[0], q[1] + f[1], radius, b);
     let (mut s, mut n) = (0.0f32, 0);
-    for (x, y) in a.iter().zip(&b) {
+    for (x, y) in a.iter().zip(b.iter()) {
         if x.is_finite() && y.is_finite() {
             s += (x - y).abs();
             n += 1;
