@@ -6,6 +6,7 @@
 //! keeping facecap's convention (centre of the top-left pixel at (0, 0)) on every level.
 
 use crate::{Error, Result};
+use std::sync::OnceLock;
 
 /// Levels stop once a side would drop below this many pixels.
 const MIN_LEVEL_SIDE: usize = 8;
@@ -104,9 +105,22 @@ impl Plane {
 }
 
 /// A grayscale image (intensities in [0, 1] when made from 8-bit data) with its pyramid.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// The coarser levels are reduced on first use: a cascade whose samples stay about one pixel
+/// apart (every single-scale model) reads only level 0, and building the rest cost it 7 % of
+/// its detection time.
+#[derive(Clone, Debug)]
 pub struct PreparedImage {
-    levels: Vec<Plane>,
+    base: Plane,
+    /// Levels 1.. (how many is fixed by the size); each is reduced from the one above.
+    coarser: Vec<OnceLock<Plane>>,
+}
+
+impl PartialEq for PreparedImage {
+    /// Every level is a function of level 0.
+    fn eq(&self, other: &Self) -> bool {
+        self.base == other.base && self.coarser.len() == other.coarser.len()
+    }
 }
 
 impl PreparedImage {
@@ -141,16 +155,15 @@ impl PreparedImage {
                 "pixel values must be finite",
             ));
         }
-        let mut levels = vec![Plane { width, height, data }];
-        while levels.len() < max_levels.max(1) {
-            let last = &levels[levels.len() - 1];
-            if last.width / 2 < MIN_LEVEL_SIDE || last.height / 2 < MIN_LEVEL_SIDE {
-                break;
-            }
-            let next = last.reduce();
-            levels.push(next);
+        // The sizes `reduce` gives: every side halves (rounding down) per level.
+        let (mut w, mut h, mut n) = (width, height, 1usize);
+        while n < max_levels.max(1) && w / 2 >= MIN_LEVEL_SIDE && h / 2 >= MIN_LEVEL_SIDE {
+            (w, h, n) = (w / 2, h / 2, n + 1);
         }
-        Ok(PreparedImage { levels })
+        Ok(PreparedImage {
+            base: Plane { width, height, data },
+            coarser: (1..n).map(|_| OnceLock::new()).collect(),
+        })
     }
 
     /// From an 8-bit grayscale image, intensities scaled to [0, 1].
@@ -168,20 +181,23 @@ impl PreparedImage {
     }
 
     pub fn width(&self) -> usize {
-        self.levels[0].width
+        self.base.width
     }
 
     pub fn height(&self) -> usize {
-        self.levels[0].height
+        self.base.height
     }
 
     pub fn n_levels(&self) -> usize {
-        self.levels.len()
+        1 + self.coarser.len()
     }
 
     /// Level `k` (0 = full resolution); `k` is clamped to the coarsest level.
     pub fn level(&self, k: usize) -> &Plane {
-        &self.levels[k.min(self.levels.len() - 1)]
+        match k.min(self.coarser.len()) {
+            0 => &self.base,
+            k => self.coarser[k - 1].get_or_init(|| self.level(k - 1).reduce()),
+        }
     }
 
     /// The level to sample when samples are `step` level-0 pixels apart: the coarsest level
@@ -192,7 +208,7 @@ impl PreparedImage {
             return 0;
         }
         let k = step.log2().floor() as usize;
-        k.min(self.levels.len() - 1)
+        k.min(self.coarser.len())
     }
 }
 
