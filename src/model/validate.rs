@@ -32,6 +32,32 @@ pub trait ModelContent {
     fn kind_mismatch(&self, kind: &str) -> Option<String>;
 }
 
+/// Why the stages' rules (`names`, in order) do not fit a `kind` model whose rule is `rule`:
+/// every stage uses `rule`, except that a GSDM may stop partitioning after its first stage
+/// (`partition_stages`) and use the global map (`none`) from there on, never domains again.
+fn stage_rule_mismatch(kind: &str, rule: &str, names: &[&str]) -> Option<String> {
+    let global_from = names.iter().position(|&n| n != rule).unwrap_or(names.len());
+    let tail_ok = rule != "none" && global_from > 0 && names[global_from..].iter().all(|&n| n == "none");
+    if global_from == names.len() || tail_ok {
+        return None;
+    }
+    // The first stage out of place: the first non-`rule` one, or in a global tail the first
+    // stage that is not global.
+    let k = if rule == "none" || global_from == 0 {
+        global_from
+    } else {
+        global_from
+            + names[global_from..]
+                .iter()
+                .position(|&n| n != "none")
+                .unwrap_or(0)
+    };
+    Some(format!(
+        "stage {k} uses the `{}` rule, a `{kind}` model uses `{rule}` (or the global map `none` after its first partitioned stages)",
+        names[k]
+    ))
+}
+
 /// Checks a decoded `model` against its `file`; returns it when valid, else an error naming the
 /// file. Both model readers end with this call.
 pub fn validated<M: ModelContent>(file: &ModelFile, model: M) -> Result<M> {
@@ -104,13 +130,16 @@ impl ModelContent for CascadeModel {
             "gsdm-sc" => "sign-correlation",
             other => return Some(format!("`{other}` is not a landmark cascade")),
         };
+        let names: Vec<&str> = self
+            .cascade
+            .stages
+            .iter()
+            .map(|st| st.rule.kind().name())
+            .collect();
+        if let Some(why) = stage_rule_mismatch(kind, rule, &names) {
+            return Some(why);
+        }
         for (k, st) in self.cascade.stages.iter().enumerate() {
-            if st.rule.kind().name() != rule {
-                return Some(format!(
-                    "stage {k} uses the `{}` rule, a `{kind}` model uses `{rule}`",
-                    st.rule.kind().name()
-                ));
-            }
             // The bound of the config's `components` (CcaParams::check): 2^r domains.
             if let DomainRule::SignCorrelation { r, .. } = &st.rule {
                 if !(1..=8).contains(r) {
@@ -172,5 +201,34 @@ impl ModelContent for ScdmModel {
             return Some("no stages".into());
         }
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stage_rule_mismatch;
+
+    #[test]
+    fn a_gsdm_may_end_on_global_stages_but_not_start_on_them_or_partition_again() {
+        let sc = "sign-correlation";
+        let ok = |names: &[&str]| stage_rule_mismatch("gsdm-sc", sc, names);
+        assert_eq!(ok(&[sc, sc, sc]), None);
+        assert_eq!(ok(&[sc, "none", "none"]), None);
+        let first = ok(&["none", sc]).unwrap();
+        assert!(first.starts_with("stage 0 uses the `none` rule"), "{first}");
+        let again = ok(&[sc, "none", sc]).unwrap();
+        assert!(
+            again.starts_with("stage 2 uses the `sign-correlation` rule"),
+            "{again}"
+        );
+        let other = ok(&[sc, "pca"]).unwrap();
+        assert!(other.starts_with("stage 1 uses the `pca` rule"), "{other}");
+        // SDM has no partitioned stages to end.
+        assert_eq!(stage_rule_mismatch("sdm", "none", &["none", "none"]), None);
+        let sdm = stage_rule_mismatch("sdm", "none", &["none", sc]).unwrap();
+        assert!(
+            sdm.starts_with("stage 1 uses the `sign-correlation` rule"),
+            "{sdm}"
+        );
     }
 }

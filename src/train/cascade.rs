@@ -324,10 +324,15 @@ impl DescentVariant for ShapeIncrements<'_> {
         (dx, n)
     }
 
-    fn fit_step(&mut self, _stage: usize, _step: usize, data: &StepData) -> Result<Self::Step> {
+    fn fit_step(&mut self, stage: usize, _step: usize, data: &StepData) -> Result<Self::Step> {
         let p = &self.spec.params;
         let (rows, m, n) = (self.samples.len(), data.features, data.target_dim);
-        let partition = match p.partition.kind {
+        let kind = if p.partition.partitions(stage) {
+            p.partition.kind
+        } else {
+            PartitionKind::None
+        };
+        let partition = match kind {
             PartitionKind::None => PartitionFit {
                 rule: crate::model::domain::DomainRule::Single,
                 assignment: vec![0; rows],
@@ -574,6 +579,38 @@ mod tests {
             "{:?}",
             report.stages[0].nme
         );
+    }
+
+    #[test]
+    fn partition_stages_leaves_the_later_stages_on_the_global_map() {
+        let (f, samples, mean) = linear_problem(60);
+        let params = |partitioned_stages| CascadeParams {
+            stages: 3,
+            partition: PartitionParams {
+                kind: PartitionKind::SignCorrelation,
+                min_domain_samples: 2,
+                partitioned_stages,
+                ..PartitionParams::default()
+            },
+            ridge: RidgeParams::new().lambda(1e-3),
+            feature_components: 6,
+            pca_samples: 50,
+            ..CascadeParams::default()
+        };
+        let (all, _) = CascadeTrainer::new(params(None).check().unwrap())
+            .fit(&f, &mean, &samples)
+            .unwrap();
+        let (first, report) = CascadeTrainer::new(params(Some(1)).check().unwrap())
+            .fit(&f, &mean, &samples)
+            .unwrap();
+        let kinds = |c: &Cascade| c.stages.iter().map(|s| s.rule.kind()).collect::<Vec<_>>();
+        let sc = PartitionKind::SignCorrelation;
+        assert_eq!(kinds(&all), vec![sc; 3]);
+        assert_eq!(kinds(&first), vec![sc, PartitionKind::None, PartitionKind::None]);
+        // The partitioned first stage is the same fit either way.
+        assert_eq!(all.stages[0].global, first.stages[0].global);
+        assert!(report.stages[1].canonical_correlations.is_empty());
+        assert!(params(Some(0)).check().is_err());
     }
 
     #[test]

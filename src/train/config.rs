@@ -175,6 +175,9 @@ pub struct TrainConfig {
     pub remove_similarity: bool,
     #[serde(default = "default_min_domain")]
     pub min_domain_samples: usize,
+    /// Partition only the first this-many stages; the rest use the global map. Default: all.
+    #[serde(default)]
+    pub partition_stages: Option<usize>,
     #[serde(default = "default_holdout")]
     pub holdout_fraction: f64,
     #[serde(default = "default_seed")]
@@ -342,6 +345,7 @@ impl TrainConfig {
                 },
                 remove_similarity: self.remove_similarity,
                 min_domain_samples: self.min_domain_samples,
+                partitioned_stages: self.partition_stages,
             },
             ridge: RidgeParams {
                 lambda,

@@ -30,6 +30,9 @@ pub struct PartitionParams {
     pub remove_similarity: bool,
     /// Domains with fewer training samples use the stage's global map.
     pub min_domain_samples: usize,
+    /// Only the first this-many stages are partitioned; later ones use the global map (SDM).
+    /// `None`: every stage.
+    pub partitioned_stages: Option<usize>,
 }
 
 impl Default for PartitionParams {
@@ -39,6 +42,7 @@ impl Default for PartitionParams {
             cca: CcaParams::default(),
             remove_similarity: true,
             min_domain_samples: 40,
+            partitioned_stages: None,
         }
     }
 }
@@ -53,7 +57,19 @@ impl PartitionParams {
                 "must be >= 2",
             ));
         }
+        if self.partitioned_stages == Some(0) {
+            return Err(Error::invalid(
+                "partition_stages",
+                0,
+                "must be >= 1 (partition = \"none\" trains SDM)",
+            ));
+        }
         Ok(self.clone())
+    }
+
+    /// Whether stage `stage` (0-based) fits descent domains.
+    pub fn partitions(&self, stage: usize) -> bool {
+        self.kind != PartitionKind::None && self.partitioned_stages.is_none_or(|n| stage < n)
     }
 }
 
