@@ -3,13 +3,18 @@
 # trained and tested in one run on the same seeded split of one folder and the same face boxes.
 #
 #   scripts/bench-dlib.sh [--box-rule RULE] [--dataset DIR] [--fraction F] [--seed S]
-#                         [--threads N] [--out DIR] CONFIG.toml [CONFIG.toml ...]
+#                         [--threads N] [--rounds R] [--out DIR] CONFIG.toml [CONFIG.toml ...]
 #
 #   --box-rule  `derived` (the project's jittered square, the default) or `landmark-box-x1.10`
 #               (the tight landmark box x1.10 about its centre: the box the published baselines
 #               are given). The same boxes train and test every method.
 #   --threads   training threads of every method (facecap's rayon pool, dlib's num_threads);
 #               detection is always timed on one thread.
+#   --rounds    timing rounds after all training (default 3): each round times every facecap
+#               model (`facetrain predict`) and dlib on the held-out faces in turn, one thread;
+#               the table gives each method's median over the rounds, timing.csv every round.
+#               On a shared machine one pass per method, at different times, is not a
+#               comparison; interleaved rounds are. 0 keeps the single pass after training.
 #   --out       report folder (default: a temporary folder, removed at the end).
 #
 # For each facecap config: `facetrain` trains it on the training share (its `dataset.box_rule`
@@ -28,6 +33,7 @@ dataset="${FACECAP_DATA:-$root/../shared/data}/lfpw/trainset"
 fraction="0.8"
 seed="7"
 threads="1"
+rounds="3"
 out=""
 configs=()
 while [ $# -gt 0 ]; do
@@ -37,8 +43,9 @@ while [ $# -gt 0 ]; do
     --fraction) fraction="$2"; shift 2 ;;
     --seed) seed="$2"; shift 2 ;;
     --threads) threads="$2"; shift 2 ;;
+    --rounds) rounds="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
-    -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
     -*) echo "bench-dlib.sh: unknown option $1" >&2; exit 2 ;;
     *) configs+=("$1"); shift ;;
   esac
@@ -101,11 +108,28 @@ done
 
 echo "== dlib ERT: training ($threads threads, box rule $box_rule)" >&2
 "$venv/bin/python" "$here/dlib_ert.py" --faces "$faces" --threads "$threads" \
-  --out "$work/pred-dlib" --facts "$facts" >&2
+  --out "$work/pred-dlib" --facts "$facts" --keep-model "$work/dlib_ert.dat" >&2
 preds+=(--pred "dlib-ERT=$work/pred-dlib")
+
+timing="$out/timing.csv"
+echo "round,method,ms_per_face" > "$timing"
+for r in $(seq 1 "$rounds"); do
+  echo "== timing round $r of $rounds (1 thread)" >&2
+  for cfg in "${configs[@]}"; do
+    name="$(basename "$cfg" .toml)"
+    ms=$(RAYON_NUM_THREADS=1 "$facetrain" --quiet predict --model "$work/$name.bin" --dataset "$dataset" \
+      --holdout-fraction "$fraction" --seed "$seed" --box-rule "$box_rule" --out "$work/time-$name" \
+      | sed -n 's/.*median \([0-9.]*\) ms per face.*/\1/p')
+    echo "$r,$name,$ms" >> "$timing"
+  done
+  ms=$("$venv/bin/python" "$here/dlib_ert.py" --time "$work/dlib_ert.dat" --faces "$faces" \
+    --out "$work" --facts "$facts")
+  echo "$r,dlib-ERT,$ms" >> "$timing"
+done
+[ "$rounds" -gt 0 ] || { rm -f "$timing"; timing=""; }
 
 "$faceeval" ced --quiet --dataset "$dataset" --holdout-fraction "$fraction" --seed "$seed" \
   --box-rule "$box_rule" "${preds[@]}" --out "$out" \
   --title "facecap against dlib ERT: LFPW $fraction/$seed split, box rule $box_rule" >&2
 "$venv/bin/python" "$here/dlib_ert.py" --table --facts "$facts" --scores "$out" \
-  --box-rule "$box_rule" --out "$out"
+  --box-rule "$box_rule" --out "$out" ${timing:+--timing "$timing"}

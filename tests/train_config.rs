@@ -14,6 +14,7 @@ const SHIPPED: [&str; 9] = [
     "sdm-lfpw",
     "gsdm-pca-lfpw",
     "gsdm-sc-lfpw",
+    "gsdm-sc-lfpw-accurate",
 ];
 
 #[test]
