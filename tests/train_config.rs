@@ -4,7 +4,7 @@
 use facecap::train::config::TrainConfig;
 use std::path::Path;
 
-const SHIPPED: [&str; 9] = [
+const SHIPPED: [&str; 10] = [
     "sdm-synth",
     "gsdm-pca-synth",
     "gsdm-sc-synth",
