@@ -50,6 +50,7 @@ while [ $# -gt 0 ]; do
     *) configs+=("$1"); shift ;;
   esac
 done
+[[ "$rounds" =~ ^[0-9]+$ ]] || { echo "bench-dlib.sh: --rounds takes a whole number, got '$rounds'" >&2; exit 2; }
 [ ${#configs[@]} -gt 0 ] || { echo "usage: bench-dlib.sh [options] CONFIG.toml [...] (see --help)" >&2; exit 2; }
 
 work="$(mktemp -d)"

@@ -36,21 +36,14 @@ pub trait ModelContent {
 /// every stage uses `rule`, except that a GSDM may stop partitioning after its first stage
 /// (`partition_stages`) and use the global map (`none`) from there on, never domains again.
 fn stage_rule_mismatch(kind: &str, rule: &str, names: &[&str]) -> Option<String> {
-    let global_from = names.iter().position(|&n| n != rule).unwrap_or(names.len());
-    let tail_ok = rule != "none" && global_from > 0 && names[global_from..].iter().all(|&n| n == "none");
-    if global_from == names.len() || tail_ok {
-        return None;
-    }
-    // The first stage out of place: the first non-`rule` one, or in a global tail the first
-    // stage that is not global.
-    let k = if rule == "none" || global_from == 0 {
-        global_from
+    let partitioned = names.iter().take_while(|&&n| n == rule).count();
+    let global_tail_allowed = rule != "none" && partitioned > 0;
+    let k = if global_tail_allowed {
+        partitioned + names[partitioned..].iter().position(|&n| n != "none")?
+    } else if partitioned < names.len() {
+        partitioned
     } else {
-        global_from
-            + names[global_from..]
-                .iter()
-                .position(|&n| n != "none")
-                .unwrap_or(0)
+        return None;
     };
     Some(format!(
         "stage {k} uses the `{}` rule, a `{kind}` model uses `{rule}` (or the global map `none` after its first partitioned stages)",

@@ -86,6 +86,20 @@ impl CascadeParams {
             return Err(Error::invalid("stages", self.stages, "must be in 1..=20"));
         }
         self.partition.check()?;
+        if let Some(n) = self
+            .partition
+            .partition_stages
+            .filter(|&n| n == 0 || n > self.stages)
+        {
+            return Err(Error::invalid(
+                "partition_stages",
+                n,
+                format!(
+                    "must be in 1..={} (`stages`; partition = \"none\" trains SDM)",
+                    self.stages
+                ),
+            ));
+        }
         if self.feature_components > 4096 {
             return Err(Error::invalid(
                 "feature_components",
@@ -584,12 +598,12 @@ mod tests {
     #[test]
     fn partition_stages_leaves_the_later_stages_on_the_global_map() {
         let (f, samples, mean) = linear_problem(60);
-        let params = |partitioned_stages| CascadeParams {
+        let params = |partition_stages| CascadeParams {
             stages: 3,
             partition: PartitionParams {
                 kind: PartitionKind::SignCorrelation,
                 min_domain_samples: 2,
-                partitioned_stages,
+                partition_stages,
                 ..PartitionParams::default()
             },
             ridge: RidgeParams::new().lambda(1e-3),
@@ -611,6 +625,11 @@ mod tests {
         assert_eq!(all.stages[0].global, first.stages[0].global);
         assert!(report.stages[1].canonical_correlations.is_empty());
         assert!(params(Some(0)).check().is_err());
+        let too_many = params(Some(4)).check().unwrap_err().to_string();
+        assert!(
+            too_many.contains("partition_stages") && too_many.contains('3'),
+            "{too_many}"
+        );
     }
 
     #[test]

@@ -345,7 +345,7 @@ impl TrainConfig {
                 },
                 remove_similarity: self.remove_similarity,
                 min_domain_samples: self.min_domain_samples,
-                partitioned_stages: self.partition_stages,
+                partition_stages: self.partition_stages,
             },
             ridge: RidgeParams {
                 lambda,

@@ -32,7 +32,7 @@ pub struct PartitionParams {
     pub min_domain_samples: usize,
     /// Only the first this-many stages are partitioned; later ones use the global map (SDM).
     /// `None`: every stage.
-    pub partitioned_stages: Option<usize>,
+    pub partition_stages: Option<usize>,
 }
 
 impl Default for PartitionParams {
@@ -42,7 +42,7 @@ impl Default for PartitionParams {
             cca: CcaParams::default(),
             remove_similarity: true,
             min_domain_samples: 40,
-            partitioned_stages: None,
+            partition_stages: None,
         }
     }
 }
@@ -57,19 +57,12 @@ impl PartitionParams {
                 "must be >= 2",
             ));
         }
-        if self.partitioned_stages == Some(0) {
-            return Err(Error::invalid(
-                "partition_stages",
-                0,
-                "must be >= 1 (partition = \"none\" trains SDM)",
-            ));
-        }
         Ok(self.clone())
     }
 
     /// Whether stage `stage` (0-based) fits descent domains.
     pub fn partitions(&self, stage: usize) -> bool {
-        self.kind != PartitionKind::None && self.partitioned_stages.is_none_or(|n| stage < n)
+        self.kind != PartitionKind::None && self.partition_stages.is_none_or(|n| stage < n)
     }
 }
 
