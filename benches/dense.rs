@@ -115,12 +115,7 @@ fn main() -> anyhow::Result<()> {
     for _ in 0..rounds {
         for (i, (p, g, lm)) in shots.iter().enumerate() {
             // Start a little off the truth, as a landmark track would.
-            let mut start = FrameParams {
-                pose: rigid(p),
-                expression: e64(p),
-                gain: 1.0,
-                bias: 0.0,
-            };
+            let mut start = FrameParams::new(rigid(p), e64(p));
             start.pose.translation += Vector3::new(1.0, -1.0, 3.0);
             let t = Instant::now();
             let frame = GradientFrame::new(g);

@@ -83,6 +83,12 @@ pub struct LiftParams {
     pub depth_tolerance: f32,
     /// ... and the cosine between its surface normal and the view ray is at least this.
     pub min_cos_view: f32,
+    /// ... and, when above 0, every pixel within this many pixels of it shows the same surface
+    /// ([`away_from_edges`]): a bilinear sample or a Sobel gradient taken at a silhouette mixes
+    /// in the background or the surface behind.
+    pub edge_margin: u32,
+    /// The depth step (mm) between neighbouring pixels that counts as an edge.
+    pub edge_depth_jump: f32,
 }
 
 /// The G-buffer of the model's camera-space mesh, back faces culled.
@@ -116,6 +122,23 @@ pub fn depth_visible(gb: &GBuffer, q: [f32; 2], z: f32, tolerance: f32) -> bool 
     d.is_finite() && z - d <= tolerance
 }
 
+/// Whether every pixel within `margin` of `q` (a square) is covered by the mesh at a depth
+/// within `jump` of `z`: the point is not on or beside a silhouette or an occluding contour.
+pub fn away_from_edges(gb: &GBuffer, q: [f32; 2], z: f32, margin: u32, jump: f32) -> bool {
+    let m = margin as i64;
+    let (x, y) = (q[0].round() as i64, q[1].round() as i64);
+    if x < m || y < m || x + m >= gb.width as i64 || y + m >= gb.height as i64 {
+        return false;
+    }
+    (y - m..=y + m).all(|yy| {
+        let row = yy as usize * gb.width;
+        (x - m..=x + m).all(|xx| {
+            let d = gb.depth[row + xx as usize];
+            d.is_finite() && (d - z).abs() <= jump
+        })
+    })
+}
+
 /// Where the frame shows every atlas texel: its pixel, or `None` when hidden (depth test),
 /// grazing or back-facing, outside the frame, or on a vertex listed in `excluded`. The same
 /// visibility serves grey lifting here and colour lifting in `facesynth profile`.
@@ -146,7 +169,49 @@ pub fn lift_pixels(
                 return None;
             }
             let q = camera.project_checked(p)?;
-            depth_visible(gbuffer, q, p[2], params.depth_tolerance).then_some(q)
+            let seen = depth_visible(gbuffer, q, p[2], params.depth_tolerance)
+                && (params.edge_margin == 0
+                    || away_from_edges(gbuffer, q, p[2], params.edge_margin, params.edge_depth_jump));
+            seen.then_some(q)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 12 x 10 buffer: a surface at depth 100 over columns 2..10, and a step to 130 from
+    /// column 7 on.
+    fn buffer() -> GBuffer {
+        let mut gb = GBuffer::empty(12, 10);
+        for y in 1..9 {
+            for x in 2..10 {
+                gb.depth[y * 12 + x] = if x >= 7 { 130.0 } else { 100.0 };
+            }
+        }
+        gb
+    }
+
+    #[test]
+    fn edges_are_the_background_and_depth_steps_within_the_margin() {
+        let gb = buffer();
+        // Column 4: two pixels from the background (column 1) and from the step (column 7).
+        assert!(away_from_edges(&gb, [4.0, 4.0], 100.0, 2, 10.0));
+        assert!(
+            !away_from_edges(&gb, [3.0, 4.0], 100.0, 2, 10.0),
+            "background at column 1"
+        );
+        assert!(
+            !away_from_edges(&gb, [5.0, 4.0], 100.0, 2, 10.0),
+            "step at column 7"
+        );
+        // A step smaller than the jump is the same surface.
+        assert!(away_from_edges(&gb, [5.0, 4.0], 100.0, 2, 40.0));
+        // Margin 0 is the pixel itself; rows 0 and 9 are background.
+        assert!(away_from_edges(&gb, [3.0, 1.0], 100.0, 0, 10.0));
+        assert!(!away_from_edges(&gb, [4.0, 1.0], 100.0, 1, 10.0));
+        // The frame border counts as an edge.
+        assert!(!away_from_edges(&gb, [0.4, 4.0], 100.0, 1, 10.0));
+    }
 }

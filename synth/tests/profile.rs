@@ -252,6 +252,8 @@ fn lifting_a_rendered_face_recovers_its_albedo_on_the_seen_half_and_by_symmetry(
     let params = LiftParams {
         depth_tolerance: 4.0,
         min_cos_view: 0.3,
+        edge_margin: 0,
+        edge_depth_jump: f32::INFINITY,
     };
     let mut tex = lift_colour(atlas, model, &verts, &camera, &depth, &params, &photo);
     let error_of = |tex: &facecap_synth::profile::texture::ColourTexture, which: TexelSource| {

@@ -21,6 +21,10 @@ pub struct OcclusionParams {
     /// ... or the window's mean absolute grey-level difference between rendering (gain and
     /// bias applied) and frame, after the flow, exceeds this.
     pub max_patch_difference: f64,
+    /// After the first pass, a vertex's limit is instead its own median window difference
+    /// over the video plus this (grey levels): persistent misfit (shading, highlights) is not
+    /// occlusion, a sudden rise is. 0 keeps the fixed limit throughout.
+    pub patch_excess: f64,
     /// Vertices whose flow is shorter than this (pixels) are settled: left out of the second and
     /// later inner solves (the negligible-displacement rule). 0 keeps every vertex.
     pub min_displacement: f64,
@@ -40,6 +44,7 @@ impl Default for OcclusionParams {
             max_forward_backward: 1.0,
             max_flow: 4.0,
             max_patch_difference: 14.0,
+            patch_excess: 8.0,
             min_displacement: 0.02,
             flow_threshold: 0.3,
             inner_iterations: 2,
@@ -68,6 +73,11 @@ pub struct DenseParams {
     pub depth_tolerance: f64,
     /// ... and the cosine between surface normal and view ray at least this (grazing angles out).
     pub min_cos_view: f64,
+    /// ... and every pixel within this many pixels of it shows the same surface, no depth step
+    /// above `edge_depth_jump` (mm): at a silhouette the bilinear sample and the Sobel gradient
+    /// mix in the background and pull the pose towards the outline. 0 turns the test off.
+    pub edge_margin: usize,
+    pub edge_depth_jump: f64,
     /// Huber threshold of Eq. 5.3, grey levels.
     pub huber: f64,
     pub pose_steps: usize,
@@ -91,6 +101,11 @@ pub struct DenseParams {
     pub smoothing_window: usize,
     /// Levenberg damping (share of the normal equations' diagonal).
     pub damping: f64,
+    /// The per-frame shading term (a directional light relative to the texture's baked one,
+    /// `photometric.rs`) and the weight of its prior `|light|^2` (grey levels squared per
+    /// unit: a light of 0.1 changes the shading by 10 %).
+    pub shading: bool,
+    pub light_prior: f64,
     pub occlusion: OcclusionParams,
 }
 
@@ -105,6 +120,8 @@ impl Default for DenseParams {
             texture_min_count: 2,
             depth_tolerance: 3.0,
             min_cos_view: 0.3,
+            edge_margin: 2,
+            edge_depth_jump: 10.0,
             huber: 12.0,
             pose_steps: 6,
             expression_steps: 4,
@@ -118,6 +135,8 @@ impl Default for DenseParams {
             smoothing_strength: 2.0,
             smoothing_window: 10,
             damping: 1e-3,
+            shading: true,
+            light_prior: 500.0,
             occlusion: OcclusionParams::default(),
         }
     }
@@ -195,6 +214,14 @@ impl DenseParams {
                 "must be in [0, 1)",
             ));
         }
+        if self.edge_margin > 8 {
+            return Err(Error::invalid(
+                "edge_margin",
+                self.edge_margin,
+                "must be 0..=8 pixels",
+            ));
+        }
+        positive("edge_depth_jump", self.edge_depth_jump)?;
         positive("huber", self.huber)?;
         non_negative("coarse_sigma", self.coarse_sigma)?;
         non_negative("beta", self.beta)?;
@@ -218,6 +245,7 @@ impl DenseParams {
             ));
         }
         non_negative("damping", self.damping)?;
+        positive("light_prior", self.light_prior)?;
         let o = &self.occlusion;
         if o.window_radius == 0 || o.window_radius > 10 {
             return Err(Error::invalid(
@@ -235,6 +263,7 @@ impl DenseParams {
         positive("occlusion.max_forward_backward", o.max_forward_backward)?;
         positive("occlusion.max_flow", o.max_flow)?;
         positive("occlusion.max_patch_difference", o.max_patch_difference)?;
+        non_negative("occlusion.patch_excess", o.patch_excess)?;
         non_negative("occlusion.min_displacement", o.min_displacement)?;
         non_negative("occlusion.flow_threshold", o.flow_threshold)?;
         if o.inner_iterations == 0 {

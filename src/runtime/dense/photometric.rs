@@ -7,8 +7,11 @@
 //! The residual is sampled at projected vertex positions: the rendering `Phi` at a vertex is its
 //! texture value (the texture moves with the surface), so Eq. 5.9 at vertex `i` reads
 //! `rho_i = a T_i + b - F(pi(R X_i(e) + t))`, linearised through the 3x3 Sobel gradient of `F`.
-//! A per-frame gain `a` and bias `b` absorb global lighting changes (not in the thesis; solved
-//! with the pose).
+//! A per-frame gain `a` and bias `b` absorb global lighting changes, and a first-order shading
+//! term `l . n_i` (the vertex's camera-space normal `n_i = R n_i^model`, a directional light
+//! relative to the texture's baked one) the shading that moves over the face as it turns under
+//! a fixed light: `rho_i = T_i (a + l . R n_i) + b - F(...)` (not in the thesis; solved with
+//! the pose).
 //!
 //! [`vertex_term`] is the kernel (one vertex's residual and Jacobian row); everything else
 //! accumulates its output, so a GPU twin replaces only that loop.
@@ -19,8 +22,9 @@ use crate::fit::rigid::{log_so3, skew, Rigid};
 use crate::fit::PinholeCamera;
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, SVector, Vector3};
 
-/// Number of pose-step parameters: rotation increment (3), translation (3), gain, bias.
-pub const POSE_PARAMS: usize = 8;
+/// Number of pose-step parameters: rotation increment (3), translation (3), gain, bias, the
+/// relative light direction (3).
+pub const POSE_PARAMS: usize = 11;
 
 /// One tracked vertex's data that does not change within a frame's solve.
 #[derive(Clone, Debug)]
@@ -29,6 +33,8 @@ pub struct VertexData {
     pub basis: Vec<[f64; 3]>,
     /// The texture's grey level at the vertex.
     pub texture: f64,
+    /// The surface normal at the vertex in model space (unit; zero: no shading term).
+    pub normal: [f64; 3],
 }
 
 /// The frame's parameters: pose, expression, photometric gain and bias.
@@ -38,14 +44,34 @@ pub struct FrameParams {
     pub expression: Vec<f64>,
     pub gain: f64,
     pub bias: f64,
+    /// The relative light: the shading factor of a vertex is `gain + light . (R n)`.
+    pub light: [f64; 3],
+}
+
+impl FrameParams {
+    /// Pose and expression with no photometric correction (gain 1, bias 0, no light).
+    pub fn new(pose: Rigid, expression: Vec<f64>) -> FrameParams {
+        FrameParams {
+            pose,
+            expression,
+            gain: 1.0,
+            bias: 0.0,
+            light: [0.0; 3],
+        }
+    }
+
+    /// The shading factor at a camera-space normal.
+    pub fn shading(&self, n: [f64; 3]) -> f64 {
+        self.gain + self.light[0] * n[0] + self.light[1] * n[1] + self.light[2] * n[2]
+    }
 }
 
 /// One vertex's residual and Jacobian (Eq. 5.9).
 #[derive(Clone, Debug, PartialEq)]
 pub struct VertexTerm {
     pub residual: f64,
-    /// d residual / d (rotation increment, translation, gain, bias); the rotation increment
-    /// `w` acts as `R exp([w]x)` (Eq. 4.5).
+    /// d residual / d (rotation increment, translation, gain, bias, light); the rotation
+    /// increment `w` acts as `R exp([w]x)` (Eq. 4.5).
     pub pose: [f64; POSE_PARAMS],
     /// Where the vertex lands in the frame.
     pub pixel: [f64; 2],
@@ -60,7 +86,7 @@ pub fn model_point(v: &VertexData, e: &[f64]) -> Vector3<f64> {
     x
 }
 
-/// The kernel: residual `a T + b - F(pi(R X(e) + t))` of one vertex and its Jacobian with
+/// The kernel: residual `T (a + l . R n) + b - F(pi(R X(e) + t))` of one vertex and its Jacobian with
 /// respect to the pose step; with `exp_jac`, also the expression Jacobian (one per
 /// coefficient). `None` when the vertex projects outside the frame or behind the camera.
 pub fn vertex_term(
@@ -78,12 +104,16 @@ pub fn vertex_term(
     let grad = nalgebra::RowVector2::new(g[0] as f64, g[1] as f64);
     // d rho / d P (camera point): -grad F . d pi / d P
     let dr_dp = -(grad * jp);
-    // dP/dw = -R [X]x for R exp([w]x) X; dP/dt = I.
-    let dr_dw = -(dr_dp * r * skew(&x));
+    // dP/dw = -R [X]x for R exp([w]x) X; dP/dt = I. The normal turns the same way.
+    let nm = Vector3::new(v.normal[0], v.normal[1], v.normal[2]);
+    let nc = r * nm;
+    let light = nalgebra::RowVector3::new(p.light[0], p.light[1], p.light[2]);
+    let dr_dw = -(dr_dp * r * skew(&x)) - v.texture * (light * r * skew(&nm));
     let mut pose = [0.0; POSE_PARAMS];
     for k in 0..3 {
         pose[k] = dr_dw[k];
         pose[3 + k] = dr_dp[k];
+        pose[8 + k] = v.texture * nc[k];
     }
     pose[6] = v.texture;
     pose[7] = 1.0;
@@ -94,7 +124,7 @@ pub fn vertex_term(
         }
     }
     Some(VertexTerm {
-        residual: p.gain * v.texture + p.bias - f as f64,
+        residual: p.shading([nc.x, nc.y, nc.z]) * v.texture + p.bias - f as f64,
         pose,
         pixel: [q.x, q.y],
     })
@@ -117,9 +147,16 @@ pub struct SolveSettings {
     pub prior_expression: f64,
     /// Levenberg damping added to the normal equations' diagonal (relative).
     pub damping: f64,
+    /// Weight of `|light|^2` in the energy (grey levels squared per unit); infinite keeps the
+    /// light at zero (no shading term).
+    pub light_prior: f64,
     /// Per expression coefficient, the box `(lo, hi)` (Sec. 4.2.2, 5.2.1).
     pub expression_box: Vec<(f64, f64)>,
 }
+
+/// The largest rotation (radians) and translation (mm) of one pose step.
+const MAX_ROTATION_STEP: f64 = 0.02;
+const MAX_TRANSLATION_STEP: f64 = 5.0;
 
 /// The frame's robust energy: mean Huber loss over the vertices that project inside the frame,
 /// and how many did.
@@ -151,10 +188,16 @@ fn prior_energy(p: &FrameParams, target: &FrameParams, s: &SolveSettings) -> f64
         .zip(&target.expression)
         .map(|(a, b)| (a - b) * (a - b))
         .sum();
+    let light = if s.light_prior.is_finite() {
+        s.light_prior * p.light.iter().map(|l| l * l).sum::<f64>()
+    } else {
+        0.0
+    };
     s.beta
         * (s.prior_rotation * dw.norm_squared()
             + s.prior_translation * dt.norm_squared()
             + s.prior_expression * de)
+        + light
 }
 
 /// Gauss-Newton on the pose (with gain and bias), then on the expression (projected onto its
@@ -203,6 +246,21 @@ pub fn solve_frame(
         // The pull towards the target: rotation about the current rotation, translation.
         let dw = log_so3(&(target.pose.rotation.transpose() * p.pose.rotation));
         let dt = p.pose.translation - target.pose.translation;
+        // The light's prior (also what keeps it apart from the gain: on a face seen from the
+        // front n_z ~ -1 everywhere); an infinite weight pins it.
+        for k in 8..POSE_PARAMS {
+            if s.light_prior.is_finite() {
+                h[(k, k)] += s.light_prior;
+                g[k] += s.light_prior * p.light[k - 8];
+            } else {
+                for j in 0..POSE_PARAMS {
+                    h[(k, j)] = 0.0;
+                    h[(j, k)] = 0.0;
+                }
+                h[(k, k)] = 1.0;
+                g[k] = 0.0;
+            }
+        }
         for k in 0..3 {
             h[(k, k)] += s.beta * s.prior_rotation;
             g[k] += s.beta * s.prior_rotation * dw[k];
@@ -213,6 +271,11 @@ pub fn solve_frame(
         let gd = -DVector::from_column_slice(g.as_slice());
         // Levenberg-Marquardt: a rejected step is retried with ten times the damping.
         let accepted = lm_step(&hd, &gd, &mut lambda, |step| {
+            // A trust region: the photometric energy of smooth skin is flat enough that a
+            // Gauss-Newton step can leap into another basin and still lower it.
+            let (w, t) = (step.rows(0, 3).norm(), step.rows(3, 3).norm());
+            let scale = (MAX_ROTATION_STEP / w).min(MAX_TRANSLATION_STEP / t).min(1.0);
+            let step = step * scale;
             let cand = FrameParams {
                 pose: p.pose.perturbed(
                     &Vector3::new(step[0], step[1], step[2]),
@@ -221,6 +284,7 @@ pub fn solve_frame(
                 expression: p.expression.clone(),
                 gain: p.gain + step[6],
                 bias: p.bias + step[7],
+                light: [0, 1, 2].map(|k| p.light[k] + step[8 + k]),
             };
             let e = total(&cand);
             (e < energy).then_some((cand, e))

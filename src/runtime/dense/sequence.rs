@@ -9,7 +9,8 @@ use super::params::DenseSpec;
 use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
 use super::region::FaceRegion;
 use super::texture::{
-    depth_visible, lift, render_depth, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas,
+    away_from_edges, depth_visible, lift, render_depth, FaceTexture, FrameView, LiftParams, TextureBuilder,
+    UvAtlas,
 };
 use crate::face3d::{Blendshapes, Camera, FaceModel};
 use crate::fit::rigid::{exp_so3, log_so3, Rigid};
@@ -42,6 +43,9 @@ pub struct DenseFrame {
     pub occluded: Vec<bool>,
     /// Per tracked vertex: the pixel it projects to under the final parameters.
     pub pixels: Vec<[f32; 2]>,
+    /// Per tracked vertex: the occlusion test's window difference in the last inner solve
+    /// (grey levels; NaN where not measured), from which the next pass's baselines come.
+    pub patch_difference: Vec<f32>,
     /// Inner solves run.
     pub inner_iterations: usize,
 }
@@ -133,6 +137,8 @@ impl<'a> DenseTracker<'a> {
         LiftParams {
             depth_tolerance: self.spec.depth_tolerance as f32,
             min_cos_view: self.spec.min_cos_view as f32,
+            edge_margin: self.spec.edge_margin as u32,
+            edge_depth_jump: self.spec.edge_depth_jump as f32,
         }
     }
 
@@ -178,18 +184,21 @@ impl<'a> DenseTracker<'a> {
                         })
                         .collect(),
                     texture: t as f64,
+                    normal: [0.0; 3],
                 })
             })
             .collect()
     }
 
-    /// Renders the textured face (gain and bias applied) into a NaN image of the frame's size,
-    /// inside `bounds` (x0, y0, x1, y1) only.
+    /// Renders the textured face (gain, bias and shading applied; `normals` in camera space,
+    /// per model vertex) into a NaN image of the frame's size, inside `bounds` (x0, y0, x1,
+    /// y1) only.
     fn render_texture(
         &self,
         gb: &GBuffer,
         texture: &FaceTexture,
         p: &FrameParams,
+        normals: &[[f32; 3]],
         bounds: [usize; 4],
     ) -> GrayF32 {
         let mut out = GrayF32::new(gb.width, gb.height, f32::NAN);
@@ -208,7 +217,9 @@ impl<'a> DenseTracker<'a> {
                         .sum::<f32>()
                 });
                 if let Some(v) = texture.sample(uv) {
-                    out.data[i] = p.gain as f32 * v + p.bias as f32;
+                    let n = [0, 1, 2]
+                        .map(|c| (0..3).map(|k| b[k] * normals[tri[k] as usize][c]).sum::<f32>() as f64);
+                    out.data[i] = (p.shading(n) * v as f64 + p.bias) as f32;
                 }
             }
         }
@@ -230,6 +241,11 @@ impl<'a> DenseTracker<'a> {
             prior_translation: self.spec.prior_translation,
             prior_expression: self.spec.prior_expression,
             damping: self.spec.damping,
+            light_prior: if self.spec.shading {
+                self.spec.light_prior
+            } else {
+                f64::INFINITY
+            },
             expression_box: self.expression_box.clone(),
         }
     }
@@ -248,6 +264,26 @@ impl<'a> DenseTracker<'a> {
         target: &FrameParams,
         beta: f64,
     ) -> DenseFrame {
+        self.track_frame_with(frame, coarse, texture, verts, start, target, beta, None)
+    }
+
+    /// [`Self::track_frame`] with per-vertex baselines of the window difference (the vertex's
+    /// median over the video in the previous pass, [`patch_baselines`]): where one is known, a
+    /// vertex is occluded when its difference exceeds the baseline by `patch_excess`, so a
+    /// vertex the texture always misses a little (shading, specular) is not flagged in every
+    /// frame, while a hand passing over it still is.
+    #[allow(clippy::too_many_arguments)] // track_frame's inputs and the baselines
+    pub fn track_frame_with(
+        &self,
+        frame: &GradientFrame,
+        coarse: Option<&GradientFrame>,
+        texture: &FaceTexture,
+        verts: &[Option<VertexData>],
+        start: &FrameParams,
+        target: &FrameParams,
+        beta: f64,
+        baseline: Option<&[f32]>,
+    ) -> DenseFrame {
         let settings = self.settings(beta);
         let occ = &self.spec.occlusion;
         let lk = LkParams {
@@ -257,12 +293,13 @@ impl<'a> DenseTracker<'a> {
         };
         let cam32 = Camera::from(&self.camera);
         let n = verts.len();
-        let data: Vec<VertexData> = verts
+        let mut data: Vec<VertexData> = verts
             .iter()
             .map(|v| {
                 v.clone().unwrap_or(VertexData {
                     basis: Vec::new(),
                     texture: 0.0,
+                    normal: [0.0; 3],
                 })
             })
             .collect();
@@ -271,6 +308,11 @@ impl<'a> DenseTracker<'a> {
         let mut visible = vec![false; n];
         let mut occluded = vec![false; n];
         let mut settled = vec![false; n];
+        let mut differences = vec![f32::NAN; n];
+        let patch_limit = |i: usize| match baseline.map(|b| b[i]).filter(|b| b.is_finite()) {
+            Some(b) if occ.patch_excess > 0.0 => b as f64 + occ.patch_excess,
+            _ => occ.max_patch_difference,
+        };
         let mut inner = 0;
         let frame_pyr = occ.enabled.then(|| pyramid(&frame.image, occ.levels));
         for it in 0..occ.inner_iterations.max(1) {
@@ -278,6 +320,13 @@ impl<'a> DenseTracker<'a> {
             let mesh = self.camera_mesh(&p.pose, &p.expression);
             let gb = render_depth(self.model, &mesh, &cam32, frame.image.width, frame.image.height);
             let normals = crate::render::vertex_normals(&mesh, &self.model.triangles);
+            // The shading term needs model-space normals: n_model = R^T n_camera.
+            let rt = p.pose.rotation.transpose();
+            for (d, &v) in data.iter_mut().zip(&self.region.tracked) {
+                let n = normals[v];
+                let m = rt * nalgebra::Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+                d.normal = [m.x, m.y, m.z];
+            }
             let pixels: Vec<Option<[f32; 2]>> = self
                 .region
                 .tracked
@@ -290,18 +339,28 @@ impl<'a> DenseTracker<'a> {
                 let facing = -crate::render::dot(normals[v], pt) / len.max(1e-6);
                 visible[i] = known[i]
                     && facing >= self.spec.min_cos_view as f32
-                    && pixels[i]
-                        .is_some_and(|q| depth_visible(&gb, q, pt[2], self.spec.depth_tolerance as f32));
+                    && pixels[i].is_some_and(|q| {
+                        depth_visible(&gb, q, pt[2], self.spec.depth_tolerance as f32)
+                            && (self.spec.edge_margin == 0
+                                || away_from_edges(
+                                    &gb,
+                                    q,
+                                    pt[2],
+                                    self.spec.edge_margin as u32,
+                                    self.spec.edge_depth_jump as f32,
+                                ))
+                    });
             }
             let mut flows = Vec::new();
             if let Some(frame_pyr) = &frame_pyr {
                 let bounds = bounds_of(&pixels, &visible, gb.width, gb.height, 8 * (1 << occ.levels));
-                let rendered = self.render_texture(&gb, texture, &p, bounds);
+                let rendered = self.render_texture(&gb, texture, &p, &normals, bounds);
                 let rend_pyr = pyramid(&rendered, occ.levels);
                 let mut windows = Windows::default();
                 for i in 0..n {
                     occluded[i] = false;
                     settled[i] = false;
+                    differences[i] = f32::NAN;
                     let Some(q) = pixels[i].filter(|_| visible[i]) else {
                         continue;
                     };
@@ -317,9 +376,11 @@ impl<'a> DenseTracker<'a> {
                             );
                             let len = (f[0] * f[0] + f[1] * f[1]).sqrt() as f64;
                             flows.push(len);
+                            differences[i] = d;
                             occluded[i] = fb as f64 > occ.max_forward_backward
                                 || len > occ.max_flow
-                                || d as f64 > occ.max_patch_difference;
+                                || d as f64 > patch_limit(i);
+
                             settled[i] = len < occ.min_displacement;
                         }
                         // No flow where the rendering's window has no texture (most of a
@@ -333,7 +394,8 @@ impl<'a> DenseTracker<'a> {
                                 occ.window_radius,
                                 &mut windows,
                             );
-                            occluded[i] = d.is_finite() && d as f64 > occ.max_patch_difference;
+                            differences[i] = d;
+                            occluded[i] = d.is_finite() && d as f64 > patch_limit(i);
                         }
                     }
                 }
@@ -376,6 +438,7 @@ impl<'a> DenseTracker<'a> {
             visible,
             occluded,
             pixels,
+            patch_difference: differences,
             inner_iterations: inner,
         }
     }
@@ -428,12 +491,9 @@ impl<'a> DenseTracker<'a> {
         let mut params: Vec<Option<FrameParams>> = inputs[..n]
             .iter()
             .map(|d| {
-                d.start.as_ref().map(|(pose, e)| FrameParams {
-                    pose: *pose,
-                    expression: e.clone(),
-                    gain: 1.0,
-                    bias: 0.0,
-                })
+                d.start
+                    .as_ref()
+                    .map(|(pose, e)| FrameParams::new(*pose, e.clone()))
             })
             .collect();
         let landmark_fits = params.clone();
@@ -477,6 +537,7 @@ impl<'a> DenseTracker<'a> {
                 let targets = self.smooth(&params, beta / self.spec.beta.max(1e-12));
                 let verts = self.vertex_data_for(&texture);
                 let anchor = self.spec.landmark_anchor;
+                let baselines = (outer > 0 || inner > 0).then(|| patch_baselines(&results));
                 let tracked: Vec<DenseFrame> = (0..n)
                     .into_par_iter()
                     .map(|i| match (&params[i], &targets[i]) {
@@ -493,7 +554,7 @@ impl<'a> DenseTracker<'a> {
                             } else {
                                 beta
                             };
-                            self.track_frame(
+                            self.track_frame_with(
                                 &frame,
                                 coarse.as_ref(),
                                 &texture,
@@ -501,6 +562,7 @@ impl<'a> DenseTracker<'a> {
                                 &target,
                                 &target,
                                 weight,
+                                baselines.as_deref(),
                             )
                         }
                         _ => empty_frame(self.region.tracked.len()),
@@ -565,7 +627,31 @@ fn blend(a: &FrameParams, b: &FrameParams, w: f64) -> FrameParams {
             .collect(),
         gain: a.gain,
         bias: a.bias,
+        light: a.light,
     }
+}
+
+/// Per tracked vertex: the median of its window difference over the frames that measured it
+/// (NaN where fewer than 5 did).
+pub fn patch_baselines(frames: &[DenseFrame]) -> Vec<f32> {
+    let n = frames.iter().map(|f| f.patch_difference.len()).max().unwrap_or(0);
+    let mut column = Vec::with_capacity(frames.len());
+    (0..n)
+        .map(|i| {
+            column.clear();
+            column.extend(
+                frames
+                    .iter()
+                    .filter_map(|f| f.patch_difference.get(i).copied())
+                    .filter(|d| d.is_finite()),
+            );
+            if column.len() < 5 {
+                return f32::NAN;
+            }
+            let mid = column.len() / 2;
+            *column.select_nth_unstable_by(mid, f32::total_cmp).1
+        })
+        .collect()
 }
 
 fn empty_frame(n: usize) -> DenseFrame {
@@ -575,6 +661,7 @@ fn empty_frame(n: usize) -> DenseFrame {
         visible: vec![false; n],
         occluded: vec![false; n],
         pixels: vec![[f32::NAN; 2]; n],
+        patch_difference: vec![f32::NAN; n],
         inner_iterations: 0,
     }
 }
@@ -656,15 +743,13 @@ mod tests {
     use nalgebra::Vector3;
 
     fn params(w: [f64; 3], t: [f64; 3], e: [f64; 2]) -> FrameParams {
-        FrameParams {
-            pose: Rigid {
+        FrameParams::new(
+            Rigid {
                 rotation: exp_so3(&Vector3::from(w)),
                 translation: Vector3::from(t),
             },
-            expression: e.to_vec(),
-            gain: 1.0,
-            bias: 0.0,
-        }
+            e.to_vec(),
+        )
     }
 
     #[test]

@@ -363,6 +363,9 @@ impl Profiler {
         LiftParams {
             depth_tolerance: t.depth_tolerance,
             min_cos_view: t.min_cos_view,
+            // Profiling keeps the photo's own edge texels: the mirror and fill cover the rest.
+            edge_margin: 0,
+            edge_depth_jump: f32::INFINITY,
         }
     }
 
