@@ -150,21 +150,44 @@ impl<'a> DenseTracker<'a> {
         e: &[f64],
         excluded: Option<&[bool]>,
     ) -> Vec<Option<f32>> {
-        let verts = self.camera_mesh(pose, e);
+        self.lift_frame_with(image, &FrameParams::new(*pose, e.to_vec()), excluded)
+    }
+
+    /// [`Self::lift_frame`] with the frame's photometric correction undone: a texel's value is
+    /// `(F - b) / (a + l . n)` (`n` its camera-space normal), so the texture the next solve
+    /// reads is the one that frame's gain, bias and shading were fitted against.
+    pub fn lift_frame_with(
+        &self,
+        image: &GrayF32,
+        p: &FrameParams,
+        excluded: Option<&[bool]>,
+    ) -> Vec<Option<f32>> {
+        let verts = self.camera_mesh(&p.pose, &p.expression);
         let cam = Camera::from(&self.camera);
         let gb = render_depth(self.model, &verts, &cam, image.width, image.height);
-        lift(
-            &self.atlas,
-            self.model,
-            &FrameView {
-                vertices: &verts,
-                camera: &cam,
-                image,
-                gbuffer: &gb,
-            },
-            &self.lift_params(),
-            excluded,
-        )
+        let view = FrameView {
+            vertices: &verts,
+            camera: &cam,
+            image,
+            gbuffer: &gb,
+        };
+        let raw = lift(&self.atlas, self.model, &view, &self.lift_params(), excluded);
+        if p.gain == 1.0 && p.bias == 0.0 && p.light == [0.0; 3] {
+            return raw;
+        }
+        let normals = crate::render::vertex_normals(&verts, &self.model.triangles);
+        raw.into_iter()
+            .enumerate()
+            .map(|(k, v)| {
+                let v = v?;
+                let tri = self.model.triangles[self.atlas.triangle[k] as usize];
+                let w = self.atlas.bary[k];
+                let n =
+                    [0, 1, 2].map(|c| (0..3).map(|j| w[j] * normals[tri[j] as usize][c]).sum::<f32>() as f64);
+                let shade = p.shading(n);
+                (shade > 0.05).then(|| ((v as f64 - p.bias) / shade) as f32)
+            })
+            .collect()
     }
 
     /// The per-vertex solve data for the tracked vertices under `texture`; `None` where the
@@ -521,7 +544,7 @@ impl<'a> DenseTracker<'a> {
                             return None;
                         }
                         let excluded = use_median.then(|| self.excluded_vertices(&results[i]));
-                        Some(self.lift_frame(&grays[i], &p.pose, &p.expression, excluded.as_deref()))
+                        Some(self.lift_frame_with(&grays[i], p, excluded.as_deref()))
                     })
                     .collect();
                 let mut builder = TextureBuilder::new(&self.atlas);
