@@ -48,6 +48,7 @@ fn main() -> Result<()> {
             landmark_texture(&model, &video, dir, &spec)?
         };
         let (err, shared) = texture.mean_abs_difference(&truth);
+        let (err_affine, _) = texture.mean_abs_difference_affine(&truth);
         let occ = if dir.join("dense").join("vertices").is_dir() {
             Some(occlusion_scores(&video, dir)?)
         } else {
@@ -57,6 +58,7 @@ fn main() -> Result<()> {
             label.to_string(),
             serde_json::json!({
                 "texture_error": err,
+                "texture_error_affine": err_affine,
                 "texture_texels": shared,
                 "occlusion": occ.as_ref().map(|o| serde_json::json!({
                     "hand_precision": o.hand_frames.precision(),

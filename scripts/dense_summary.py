@@ -19,6 +19,7 @@ def rows(vs):
             m = dict(m)
             s = scores.get(m["method"], {})
             m["texture_error"] = s.get("texture_error")
+            m["texture_error_affine"] = s.get("texture_error_affine")
             occ = s.get("occlusion") or {}
             m["occ_p"], m["occ_r"] = occ.get("hand_precision"), occ.get("hand_recall")
             by.setdefault(m["method"], []).append(m)
@@ -34,9 +35,9 @@ for title, vs in [("all videos", videos), ("challenging subset", [v for v in vid
     if not vs:
         continue
     print(f"### {title} ({', '.join(v.name for v in vs)})\n")
-    print("| method | " + " | ".join(k[1] for k in keys) + " | texture (grey levels) | occlusion precision (hand frames) | occlusion recall (hand frames) |")
-    print("|---|" + "---:|" * (len(keys) + 3))
+    print("| method | " + " | ".join(k[1] for k in keys) + " | texture (grey levels) | texture after gain and bias fit | occlusion precision (hand frames) | occlusion recall (hand frames) |")
+    print("|---|" + "---:|" * (len(keys) + 4))
     for method, ms in rows(vs).items():
-        cells = [mean(ms, k, s) for k, _, s in keys] + [mean(ms, "texture_error"), mean(ms, "occ_p"), mean(ms, "occ_r")]
+        cells = [mean(ms, k, s) for k, _, s in keys] + [mean(ms, "texture_error"), mean(ms, "texture_error_affine"), mean(ms, "occ_p"), mean(ms, "occ_r")]
         print(f"| {method} | " + " | ".join(cells) + " |")
     print()

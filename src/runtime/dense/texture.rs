@@ -58,6 +58,31 @@ impl FaceTexture {
         self.value.iter().filter(|v| v.is_some()).count()
     }
 
+    /// [`Self::mean_abs_difference`] after the best affine map `a x + b` of this texture onto
+    /// `other` (least squares over the shared texels): the difference a per-frame gain and
+    /// bias cannot tell apart is left out, so textures with their lighting undone and raw
+    /// lifted ones compare on their content.
+    pub fn mean_abs_difference_affine(&self, other: &FaceTexture) -> (f64, usize) {
+        let pairs: Vec<(f64, f64)> = self
+            .value
+            .iter()
+            .zip(&other.value)
+            .filter_map(|(a, b)| Some((a.as_ref().copied()? as f64, b.as_ref().copied()? as f64)))
+            .collect();
+        let n = pairs.len() as f64;
+        if pairs.len() < 2 {
+            return (f64::NAN, pairs.len());
+        }
+        let (sx, sy) = pairs.iter().fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x, sy + y));
+        let (mx, my) = (sx / n, sy / n);
+        let (sxx, sxy) = pairs
+            .iter()
+            .fold((0.0, 0.0), |(a, b), (x, y)| (a + (x - mx) * (x - mx), b + (x - mx) * (y - my)));
+        let gain = if sxx > 0.0 { sxy / sxx } else { 1.0 };
+        let err = pairs.iter().map(|(x, y)| (gain * (x - mx) + my - y).abs()).sum::<f64>() / n;
+        (err, pairs.len())
+    }
+
     /// Mean absolute difference over the texels both maps know, and how many they share.
     pub fn mean_abs_difference(&self, other: &FaceTexture) -> (f64, usize) {
         let (mut sum, mut n) = (0.0f64, 0usize);
@@ -197,6 +222,30 @@ impl TextureBuilder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_affine_difference_ignores_gain_and_bias() {
+        let a = FaceTexture {
+            size: 2,
+            value: vec![Some(10.0), Some(20.0), Some(40.0), None],
+        };
+        let b = FaceTexture {
+            size: 2,
+            value: vec![Some(15.0), Some(35.0), Some(78.0), Some(1.0)],
+        };
+        let (raw, n) = a.mean_abs_difference(&b);
+        assert_eq!(n, 3);
+        assert!((raw - (5.0 + 15.0 + 38.0) / 3.0).abs() < 1e-9);
+        // b is 2 a - 5 with 3 grey levels added to one texel: the fit leaves less than that.
+        let (affine, n) = a.mean_abs_difference_affine(&b);
+        assert_eq!(n, 3);
+        assert!(affine > 0.0 && affine < 3.0, "{affine}");
+        let exact = FaceTexture {
+            size: 2,
+            value: vec![Some(15.0), Some(35.0), Some(75.0), None],
+        };
+        assert!(a.mean_abs_difference_affine(&exact).0 < 1e-9);
+    }
 
     #[test]
     fn mean_and_median_of_three_lifted_frames_by_hand() {
