@@ -349,10 +349,19 @@ fn track(
     let start = perturbed(&s.truth);
     let frame = GradientFrame::new(img);
     let coarse = tracker.coarse_frame(img);
-    let mut out = tracker.track_frame(&frame, coarse.as_ref(), &s.texture, &verts, &start, &start, beta);
+    let mut out = tracker.track_frame(
+        &frame,
+        coarse.as_ref(),
+        &s.texture,
+        &verts,
+        &start,
+        &start,
+        beta,
+        None,
+    );
     // A second pass from the first's result, as Algorithm 3's next iteration would.
     let p = out.params.clone().expect("params");
-    out = tracker.track_frame(&frame, None, &s.texture, &verts, &p, &p, beta);
+    out = tracker.track_frame(&frame, None, &s.texture, &verts, &p, &p, beta, None);
     (out, tracker.tracked_vertices().to_vec())
 }
 

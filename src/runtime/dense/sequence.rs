@@ -276,27 +276,14 @@ impl<'a> DenseTracker<'a> {
     /// Algorithm 2, lines 4-7, on one frame: visibility by depth and view angle, the occlusion
     /// test by forward-backward flow between the rendering and the frame, then the photometric
     /// solve over the remaining vertices; repeated while the flow is not negligible.
-    #[allow(clippy::too_many_arguments)] // one frame's inputs: frames, texture, vertices, start, target, weight
+    ///
+    /// `baseline`: per tracked vertex, its median window difference over the video in the
+    /// previous pass ([`patch_baselines`]). Where one is known, a vertex is occluded when its
+    /// difference exceeds the baseline by `patch_excess`, so a vertex the texture always misses
+    /// a little (shading, highlights) is not flagged in every frame, while a hand passing over
+    /// it still is. `None` on the first pass.
+    #[allow(clippy::too_many_arguments)] // one frame's inputs: frames, texture, vertices, start, target, weight, baselines
     pub fn track_frame(
-        &self,
-        frame: &GradientFrame,
-        coarse: Option<&GradientFrame>,
-        texture: &FaceTexture,
-        verts: &[Option<VertexData>],
-        start: &FrameParams,
-        target: &FrameParams,
-        beta: f64,
-    ) -> DenseFrame {
-        self.track_frame_with(frame, coarse, texture, verts, start, target, beta, None)
-    }
-
-    /// [`Self::track_frame`] with per-vertex baselines of the window difference (the vertex's
-    /// median over the video in the previous pass, [`patch_baselines`]): where one is known, a
-    /// vertex is occluded when its difference exceeds the baseline by `patch_excess`, so a
-    /// vertex the texture always misses a little (shading, specular) is not flagged in every
-    /// frame, while a hand passing over it still is.
-    #[allow(clippy::too_many_arguments)] // track_frame's inputs and the baselines
-    pub fn track_frame_with(
         &self,
         frame: &GradientFrame,
         coarse: Option<&GradientFrame>,
@@ -577,7 +564,7 @@ impl<'a> DenseTracker<'a> {
                             } else {
                                 beta
                             };
-                            self.track_frame_with(
+                            self.track_frame(
                                 &frame,
                                 coarse.as_ref(),
                                 &texture,

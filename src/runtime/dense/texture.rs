@@ -75,11 +75,15 @@ impl FaceTexture {
         }
         let (sx, sy) = pairs.iter().fold((0.0, 0.0), |(sx, sy), (x, y)| (sx + x, sy + y));
         let (mx, my) = (sx / n, sy / n);
-        let (sxx, sxy) = pairs
-            .iter()
-            .fold((0.0, 0.0), |(a, b), (x, y)| (a + (x - mx) * (x - mx), b + (x - mx) * (y - my)));
+        let (sxx, sxy) = pairs.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+            (a + (x - mx) * (x - mx), b + (x - mx) * (y - my))
+        });
         let gain = if sxx > 0.0 { sxy / sxx } else { 1.0 };
-        let err = pairs.iter().map(|(x, y)| (gain * (x - mx) + my - y).abs()).sum::<f64>() / n;
+        let err = pairs
+            .iter()
+            .map(|(x, y)| (gain * (x - mx) + my - y).abs())
+            .sum::<f64>()
+            / n;
         (err, pairs.len())
     }
 
