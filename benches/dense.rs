@@ -84,7 +84,9 @@ fn main() -> anyhow::Result<()> {
     };
     let e64 = |p: &scene::SceneParams| p.expression.iter().map(|&v| v as f64).collect::<Vec<f64>>();
     let u64s: Vec<f64> = base.identity.iter().map(|&v| v as f64).collect();
-    let spec = DenseParams::default().check()?;
+    let mut with_occ = DenseParams::default();
+    with_occ.occlusion.enabled = true;
+    let spec = with_occ.check()?;
     let mut no_occ = DenseParams::default();
     no_occ.occlusion.enabled = false;
     let no_occ = no_occ.check()?;

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The dense-tracking benchmark behind reports/dense-synth/: on each benchmark video
-# (configs/track-video-*.toml), facetrack landmark-only, --dense --dense-iterations 1 and 2 (all
+# (configs/track-video-*.toml), facetrack landmark-only, --dense --dense-iterations 1 and 2, and 2 with
+# the occlusion test (configs/dense-occlusion.toml; all
 # from the ground-truth boxes at the start and after a loss), scored by faceeval track (NME,
 # mesh, expression change) and examples/dense_scores.rs (occlusion precision / recall against
 # masks/, texture error).
@@ -22,9 +23,13 @@ for name in "${names[@]}"; do
     $B/facetrack --quiet --video "$v" --model models/gsdm-sc-track.bin --boxes-from "$v" --out $o/landmarks
     $B/facetrack --quiet --video "$v" --model models/gsdm-sc-track.bin --boxes-from "$v" --out $o/dense-1 --dense --dense-iterations 1
     $B/facetrack --quiet --video "$v" --model models/gsdm-sc-track.bin --boxes-from "$v" --out $o/dense-2 --dense --dense-iterations 2
+    # The occlusion test (off by default) measured on its own row.
+    $B/facetrack --quiet --video "$v" --model models/gsdm-sc-track.bin --boxes-from "$v" --out $o/dense-2-occlusion \
+        --dense --dense-iterations 2 --dense-config configs/dense-occlusion.toml
     $B/faceeval track --dataset "$v" --pred landmarks=$o/landmarks --pred dense-1=$o/dense-1 \
-        --pred dense-2=$o/dense-2 --out $R/$name > /dev/null
-    $B/examples/dense_scores "$v" landmarks=$o/landmarks dense-1=$o/dense-1 dense-2=$o/dense-2 > $R/$name/dense_scores.json
+        --pred dense-2=$o/dense-2 --pred dense-2-occlusion=$o/dense-2-occlusion --out $R/$name > /dev/null
+    $B/examples/dense_scores "$v" landmarks=$o/landmarks dense-1=$o/dense-1 dense-2=$o/dense-2 \
+        dense-2-occlusion=$o/dense-2-occlusion > $R/$name/dense_scores.json
     cp $o/dense-2/dense/summary.json $R/$name/dense_summary.json
     cp $o/dense-2/dense/texture.png $R/$name/texture.png
     echo "$name done"

@@ -337,6 +337,7 @@ fn track(
             expression_steps,
             coarse_sigma,
             occlusion: facecap::runtime::dense::OcclusionParams {
+                enabled: true,
                 inner_iterations: 4,
                 ..Default::default()
             },

@@ -37,7 +37,7 @@ pub struct OcclusionParams {
 impl Default for OcclusionParams {
     fn default() -> Self {
         OcclusionParams {
-            enabled: true,
+            enabled: false,
             window_radius: 3,
             levels: 2,
             iterations: 8,
@@ -288,6 +288,15 @@ mod tests {
             DenseParams::from_toml(text, "configs/dense.toml").expect("parses"),
             DenseParams::default()
         );
+    }
+
+    #[test]
+    fn the_occlusion_config_turns_only_the_test_on() {
+        let text = include_str!("../../../configs/dense-occlusion.toml");
+        let p = DenseParams::from_toml(text, "configs/dense-occlusion.toml").expect("parses");
+        let mut expected = DenseParams::default();
+        expected.occlusion.enabled = true;
+        assert_eq!(p, expected);
     }
 
     #[test]
