@@ -123,31 +123,16 @@ fn main() -> anyhow::Result<()> {
             let frame = GradientFrame::new(g);
             let coarse = dense.coarse_frame(g);
             t_grad.push(t.elapsed().as_secs_f64() * 1e3);
-            let out = dense.track_frame(
-                &frame,
-                coarse.as_ref(),
-                &texture,
-                &verts,
-                &start,
-                &start,
-                1.0,
-                None,
-            );
+            let step = |d: &DenseTracker, frame: &GradientFrame, coarse: Option<&GradientFrame>| {
+                d.track_frame(frame, coarse, &texture, &verts, &start, &start, 1.0, None)
+            };
+            let out = step(&dense, &frame, coarse.as_ref());
             t_dense.push(t.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(out);
             let t = Instant::now();
             let frame = GradientFrame::new(g);
             let coarse = dense_no_occ.coarse_frame(g);
-            let out = dense_no_occ.track_frame(
-                &frame,
-                coarse.as_ref(),
-                &texture,
-                &verts,
-                &start,
-                &start,
-                1.0,
-                None,
-            );
+            let out = step(&dense_no_occ, &frame, coarse.as_ref());
             t_no_occ.push(t.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(out);
             let t = Instant::now();
