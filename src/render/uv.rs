@@ -139,6 +139,13 @@ pub fn away_from_edges(gb: &GBuffer, q: [f32; 2], z: f32, margin: u32, jump: f32
     })
 }
 
+/// The visibility test of a surface point at camera depth `z` projecting to `q`: the surface the
+/// G-buffer sees there and, with `edge_margin`, away from silhouettes and depth steps.
+pub fn seen(gb: &GBuffer, q: [f32; 2], z: f32, params: &LiftParams) -> bool {
+    depth_visible(gb, q, z, params.depth_tolerance)
+        && (params.edge_margin == 0 || away_from_edges(gb, q, z, params.edge_margin, params.edge_depth_jump))
+}
+
 /// Where the frame shows every atlas texel: its pixel, or `None` when hidden (depth test),
 /// grazing or back-facing, outside the frame, or on a vertex listed in `excluded`. The same
 /// visibility serves grey lifting here and colour lifting in `facesynth profile`.
@@ -169,10 +176,7 @@ pub fn lift_pixels(
                 return None;
             }
             let q = camera.project_checked(p)?;
-            let seen = depth_visible(gbuffer, q, p[2], params.depth_tolerance)
-                && (params.edge_margin == 0
-                    || away_from_edges(gbuffer, q, p[2], params.edge_margin, params.edge_depth_jump));
-            seen.then_some(q)
+            seen(gbuffer, q, p[2], params).then_some(q)
         })
         .collect()
 }

@@ -8,10 +8,7 @@ use super::image::{GradientFrame, GrayF32};
 use super::params::DenseSpec;
 use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
 use super::region::FaceRegion;
-use super::texture::{
-    away_from_edges, depth_visible, lift, render_depth, FaceTexture, FrameView, LiftParams, TextureBuilder,
-    UvAtlas,
-};
+use super::texture::{lift, render_depth, seen, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas};
 use crate::face3d::{Blendshapes, Camera, FaceModel};
 use crate::fit::rigid::{exp_so3, log_so3, Rigid};
 use crate::fit::PinholeCamera;
@@ -181,10 +178,7 @@ impl<'a> DenseTracker<'a> {
             .map(|(k, v)| {
                 let v = v?;
                 let tri = self.model.triangles[self.atlas.triangle[k] as usize];
-                let w = self.atlas.bary[k];
-                let n =
-                    [0, 1, 2].map(|c| (0..3).map(|j| w[j] * normals[tri[j] as usize][c]).sum::<f32>() as f64);
-                let shade = p.shading(n);
+                let shade = p.shading(interpolate(tri, self.atlas.bary[k], &normals));
                 (shade > 0.05).then(|| ((v as f64 - p.bias) / shade) as f32)
             })
             .collect()
@@ -240,9 +234,7 @@ impl<'a> DenseTracker<'a> {
                         .sum::<f32>()
                 });
                 if let Some(v) = texture.sample(uv) {
-                    let n = [0, 1, 2]
-                        .map(|c| (0..3).map(|k| b[k] * normals[tri[k] as usize][c]).sum::<f32>() as f64);
-                    out.data[i] = (p.shading(n) * v as f64 + p.bias) as f32;
+                    out.data[i] = (p.shading(interpolate(tri, b, normals)) * v as f64 + p.bias) as f32;
                 }
             }
         }
@@ -319,6 +311,7 @@ impl<'a> DenseTracker<'a> {
         let mut occluded = vec![false; n];
         let mut settled = vec![false; n];
         let mut differences = vec![f32::NAN; n];
+        let lift = self.lift_params();
         let patch_limit = |i: usize| match baseline.map(|b| b[i]).filter(|b| b.is_finite()) {
             Some(b) if occ.patch_excess > 0.0 => b as f64 + occ.patch_excess,
             _ => occ.max_patch_difference,
@@ -349,17 +342,7 @@ impl<'a> DenseTracker<'a> {
                 let facing = -crate::render::dot(normals[v], pt) / len.max(1e-6);
                 visible[i] = known[i]
                     && facing >= self.spec.min_cos_view as f32
-                    && pixels[i].is_some_and(|q| {
-                        depth_visible(&gb, q, pt[2], self.spec.depth_tolerance as f32)
-                            && (self.spec.edge_margin == 0
-                                || away_from_edges(
-                                    &gb,
-                                    q,
-                                    pt[2],
-                                    self.spec.edge_margin as u32,
-                                    self.spec.edge_depth_jump as f32,
-                                ))
-                    });
+                    && pixels[i].is_some_and(|q| seen(&gb, q, pt[2], &lift));
             }
             let mut flows = Vec::new();
             if let Some(frame_pyr) = &frame_pyr {
@@ -547,7 +530,8 @@ impl<'a> DenseTracker<'a> {
                 let targets = self.smooth(&params, beta / self.spec.beta.max(1e-12));
                 let verts = self.vertex_data_for(&texture);
                 let anchor = self.spec.landmark_anchor;
-                let baselines = (outer > 0 || inner > 0).then(|| patch_baselines(&results));
+                let baselines = (self.spec.occlusion.enabled && (outer > 0 || inner > 0))
+                    .then(|| patch_baselines(&results));
                 let tracked: Vec<DenseFrame> = (0..n)
                     .into_par_iter()
                     .map(|i| match (&params[i], &targets[i]) {
@@ -662,6 +646,11 @@ pub fn patch_baselines(frames: &[DenseFrame]) -> Vec<f32> {
             *column.select_nth_unstable_by(mid, f32::total_cmp).1
         })
         .collect()
+}
+
+/// The barycentric mix `w` of a per-vertex quantity over triangle `tri`.
+fn interpolate(tri: [u32; 3], w: [f32; 3], values: &[[f32; 3]]) -> [f64; 3] {
+    [0, 1, 2].map(|c| (0..3).map(|k| w[k] * values[tri[k] as usize][c]).sum::<f32>() as f64)
 }
 
 fn empty_frame(n: usize) -> DenseFrame {

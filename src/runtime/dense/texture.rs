@@ -10,7 +10,9 @@
 use super::image::GrayF32;
 use super::region::FaceRegion;
 use crate::face3d::{Camera, FaceModel};
-pub use crate::render::uv::{away_from_edges, depth_visible, lift_pixels, render_depth, LiftParams, UvAtlas};
+pub use crate::render::uv::{
+    away_from_edges, depth_visible, lift_pixels, render_depth, seen, LiftParams, UvAtlas,
+};
 use crate::render::GBuffer;
 
 impl UvAtlas {
