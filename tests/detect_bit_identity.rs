@@ -13,7 +13,7 @@ use facecap::model::cascade::{read_model, write_model, CascadeModel, StageScratc
 use facecap::model::linear::{HalfProjection, Projection};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::train::cascade::CascadeParams;
-use facecap::train::data::CropFace;
+use facecap::train::data::{CropFace, CropImage};
 use facecap::train::partition::{PartitionKind, PartitionParams};
 use facecap::train::perturb::PerturbParams;
 use facecap::train::pipeline::{train_on_faces, PipelineSpec};
@@ -217,7 +217,7 @@ fn train(kind: PartitionKind, seed: u64) -> CascadeModel {
             let f = draw_random(&mut rng);
             let (data, t) = s.crop.sample(&f.image, &f.bbox);
             CropFace {
-                image: PreparedImage::from_gray(s.crop.side(), s.crop.side(), data).unwrap(),
+                image: CropImage::from_gray(s.crop.side(), s.crop.side(), data).unwrap(),
                 truth: f.truth.transformed(&t),
                 bbox: transform_box(&f.bbox, &t),
                 mirrored: false,

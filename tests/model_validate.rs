@@ -21,9 +21,9 @@ fn corpus_model() -> PathBuf {
 #[test]
 #[ignore = "regenerates the committed corpus model"]
 fn regenerate_corpus_model() {
-    use facecap::features::{HogParams, PreparedImage};
+    use facecap::features::HogParams;
     use facecap::train::cascade::CascadeParams;
-    use facecap::train::data::CropFace;
+    use facecap::train::data::{CropFace, CropImage};
     use facecap::train::partition::{PartitionKind, PartitionParams};
     use facecap::train::perturb::PerturbParams;
     use facecap::train::pipeline::{train_on_faces, PipelineSpec};
@@ -39,7 +39,7 @@ fn regenerate_corpus_model() {
             let f = drawn_faces::draw(&mut rng, if i % 2 == 0 { 0.6 } else { -0.6 });
             let (data, t) = crop.sample(&f.image, &f.bbox);
             CropFace {
-                image: PreparedImage::from_gray(crop.side(), crop.side(), data).unwrap(),
+                image: CropImage::from_gray(crop.side(), crop.side(), data).unwrap(),
                 truth: f.truth.transformed(&t),
                 bbox: facecap::features::transform_box(&f.bbox, &t),
                 mirrored: false,

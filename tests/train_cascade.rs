@@ -2,11 +2,11 @@
 //! of a 9-point face on a noisy background, turned left or right by a planted yaw.
 
 use facecap::features::FaceCrop;
-use facecap::features::{HogParams, PreparedImage};
+use facecap::features::HogParams;
 use facecap::model::cascade::{read_model, write_model};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::train::cascade::CascadeParams;
-use facecap::train::data::CropFace;
+use facecap::train::data::{CropFace, CropImage};
 use facecap::train::partition::{two_way_accuracy, PartitionKind, PartitionParams};
 use facecap::train::perturb::PerturbParams;
 use facecap::train::pipeline::{normalising_distance, train_on_faces, PipelineSpec};
@@ -36,7 +36,7 @@ fn crop_all(faces: &[Drawn], crop: &FaceCrop) -> Vec<CropFace> {
         .map(|(i, f)| {
             let (data, t) = crop.sample(&f.image, &f.bbox);
             CropFace {
-                image: PreparedImage::from_gray(crop.side(), crop.side(), data).unwrap(),
+                image: CropImage::from_gray(crop.side(), crop.side(), data).unwrap(),
                 truth: f.truth.transformed(&t),
                 bbox: facecap::features::transform_box(&f.bbox, &t),
                 mirrored: false,

@@ -5,10 +5,10 @@
 mod drawn_faces;
 
 use drawn_faces::draw_random;
-use facecap::features::{transform_box, FaceCrop, HogParams, PreparedImage};
+use facecap::features::{transform_box, FaceCrop, HogParams};
 use facecap::model::cascade::write_model;
 use facecap::train::cascade::CascadeParams;
-use facecap::train::data::CropFace;
+use facecap::train::data::{CropFace, CropImage};
 use facecap::train::descent::{ridge_blocks, HeldOut, Regression};
 use facecap::train::partition::{PartitionKind, PartitionParams};
 use facecap::train::perturb::PerturbParams;
@@ -119,7 +119,7 @@ fn a_retrain_on_any_thread_count_writes_the_same_model_bytes() {
             let f = draw_random(&mut rng);
             let (data, t) = s.crop.sample(&f.image, &f.bbox);
             CropFace {
-                image: PreparedImage::from_gray(s.crop.side(), s.crop.side(), data).unwrap(),
+                image: CropImage::from_gray(s.crop.side(), s.crop.side(), data).unwrap(),
                 truth: f.truth.transformed(&t),
                 bbox: transform_box(&f.bbox, &t),
                 mirrored: false,

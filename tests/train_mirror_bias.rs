@@ -10,11 +10,11 @@
 //! * The same on the real LFPW faces (300-W `.pts`) when they are present: ignored, with the
 //!   reason, without them.
 
-use facecap::features::{transform_box, FaceCrop, HogParams, PreparedImage};
+use facecap::features::{transform_box, FaceCrop, HogParams};
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::train::bias::{group_offsets, GroupOffset};
 use facecap::train::cascade::CascadeParams;
-use facecap::train::data::{flip, CropFace};
+use facecap::train::data::{flip, CropFace, CropImage};
 use facecap::train::partition::{PartitionKind, PartitionParams};
 use facecap::train::perturb::PerturbParams;
 use facecap::train::pipeline::{normalising_distance, train_on_faces, PipelineSpec};
@@ -131,7 +131,7 @@ fn crop_faces(faces: &[Face], crop: &FaceCrop, mirror: Option<&LandmarkScheme>) 
         if let Some(scheme) = mirror {
             let (fd, ftr, fb) = flip(&data, side, &truth, &bbox, scheme, 0.0);
             out.push(CropFace {
-                image: PreparedImage::from_gray(side, side, fd).unwrap(),
+                image: CropImage::from_gray(side, side, fd).unwrap(),
                 truth: ftr,
                 bbox: fb,
                 mirrored: true,
@@ -139,7 +139,7 @@ fn crop_faces(faces: &[Face], crop: &FaceCrop, mirror: Option<&LandmarkScheme>) 
             });
         }
         out.push(CropFace {
-            image: PreparedImage::from_gray(side, side, data).unwrap(),
+            image: CropImage::from_gray(side, side, data).unwrap(),
             truth,
             bbox,
             mirrored: false,

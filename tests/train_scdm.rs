@@ -3,11 +3,11 @@
 //! trained model recovers landmarks and head rotation on unseen faces better than its mean start,
 //! and the model file round-trips (f32 exactly, f16 closely) and rejects damage.
 
+use facecap::features::HogParams;
 use facecap::features::{transform_box, FaceCrop};
-use facecap::features::{HogParams, PreparedImage};
 use facecap::model::scdm::{ScdmGeometry, ScdmModel};
 use facecap::runtime::scdm::ScdmDetector;
-use facecap::train::data::CropFace;
+use facecap::train::data::{CropFace, CropImage};
 use facecap::train::pipeline::normalising_distance;
 use facecap::train::scdm::{targets_from_truth, ScdmParams, ScdmTrainer};
 use facecap::{BBox, LandmarkScheme, Shape};
@@ -57,7 +57,7 @@ fn render(face: &MorphableFace, seeds: std::ops::Range<u64>) -> Vec<Face> {
 fn crop_face(f: &Face, crop: &FaceCrop, source: usize) -> CropFace {
     let (data, t) = crop.sample(&f.image, &f.bbox);
     CropFace {
-        image: PreparedImage::from_gray(crop.side(), crop.side(), data).unwrap(),
+        image: CropImage::from_gray(crop.side(), crop.side(), data).unwrap(),
         truth: f.truth.transformed(&t),
         bbox: transform_box(&f.bbox, &t),
         mirrored: false,

@@ -7,5 +7,6 @@ pub mod facefit;
 pub mod facesynth;
 pub mod facetrack;
 pub mod facetrain;
+pub mod memory;
 pub mod numbers;
 pub mod selection;

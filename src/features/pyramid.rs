@@ -131,6 +131,20 @@ impl PreparedImage {
 
     /// As [`from_gray`](Self::from_gray) with at most `max_levels` levels (1 = no pyramid).
     pub fn from_gray_levels(width: usize, height: usize, data: Vec<f32>, max_levels: usize) -> Result<Self> {
+        Self::check_gray(width, height, &data)?;
+        // The sizes `reduce` gives: every side halves (rounding down) per level.
+        let (mut w, mut h, mut n) = (width, height, 1usize);
+        while n < max_levels.max(1) && w / 2 >= MIN_LEVEL_SIDE && h / 2 >= MIN_LEVEL_SIDE {
+            (w, h, n) = (w / 2, h / 2, n + 1);
+        }
+        Ok(PreparedImage {
+            base: Plane { width, height, data },
+            coarser: (1..n).map(|_| OnceLock::new()).collect(),
+        })
+    }
+
+    /// The checks `from_gray` makes: a non-empty `width x height` of finite values.
+    pub fn check_gray(width: usize, height: usize, data: &[f32]) -> Result<()> {
         if width == 0 || height == 0 {
             return Err(Error::invalid(
                 "image size",
@@ -155,15 +169,7 @@ impl PreparedImage {
                 "pixel values must be finite",
             ));
         }
-        // The sizes `reduce` gives: every side halves (rounding down) per level.
-        let (mut w, mut h, mut n) = (width, height, 1usize);
-        while n < max_levels.max(1) && w / 2 >= MIN_LEVEL_SIDE && h / 2 >= MIN_LEVEL_SIDE {
-            (w, h, n) = (w / 2, h / 2, n + 1);
-        }
-        Ok(PreparedImage {
-            base: Plane { width, height, data },
-            coarser: (1..n).map(|_| OnceLock::new()).collect(),
-        })
+        Ok(())
     }
 
     /// From an 8-bit grayscale image, intensities scaled to [0, 1].

@@ -9,10 +9,63 @@ use crate::train::cascade::ShapeFeatures;
 use crate::Result;
 use rayon::prelude::*;
 
+/// A training crop kept in 16 bits over its own value range and expanded to f32 for each
+/// extraction: the crops were the training's largest allocation (a 144 px f32 crop is 83 KB, so
+/// a 300W-LP-sized set with mirrors would need 10 GB), and the quantisation step (range / 65535,
+/// 1.5e-5 for 8-bit photos) is far below the 1/255 of the photos themselves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CropImage {
+    width: usize,
+    height: usize,
+    lo: f32,
+    step: f32,
+    data: Vec<u16>,
+}
+
+impl CropImage {
+    /// From row-major grayscale values; the checks (size, finite values) are `PreparedImage`'s.
+    pub fn from_gray(width: usize, height: usize, data: Vec<f32>) -> Result<Self> {
+        // Validate once, here, so `prepared` cannot fail on what was stored.
+        PreparedImage::check_gray(width, height, &data)?;
+        let lo = data.iter().copied().fold(f32::INFINITY, f32::min);
+        let hi = data.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let step = if hi > lo { (hi - lo) / u16::MAX as f32 } else { 1.0 };
+        let data = data.iter().map(|&v| ((v - lo) / step).round() as u16).collect();
+        Ok(CropImage {
+            width,
+            height,
+            lo,
+            step,
+            data,
+        })
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The stored values, row-major.
+    pub fn to_gray(&self) -> Vec<f32> {
+        self.data
+            .iter()
+            .map(|&q| self.lo + q as f32 * self.step)
+            .collect()
+    }
+
+    /// The image the features are extracted from.
+    pub fn prepared(&self) -> Result<PreparedImage> {
+        PreparedImage::from_gray(self.width, self.height, self.to_gray())
+    }
+}
+
 /// One face resampled into the crop: image, ground truth and box in crop pixels.
 #[derive(Clone, Debug)]
 pub struct CropFace {
-    pub image: PreparedImage,
+    pub image: CropImage,
     pub truth: Shape,
     pub bbox: BBox,
     /// Whether this face is a horizontal mirror of its source.
@@ -46,7 +99,7 @@ pub fn crop_faces(samples: &[&Sample], crop: &FaceCrop, mirror: Option<Mirroring
                 let dx = m.annotation_dx * t.scale();
                 let (fd, ft, fb) = flip(&data, side, &truth, &bbox, m.scheme, dx);
                 out.push(CropFace {
-                    image: PreparedImage::from_gray(side, side, fd)?,
+                    image: CropImage::from_gray(side, side, fd)?,
                     truth: ft,
                     bbox: fb,
                     mirrored: true,
@@ -56,7 +109,7 @@ pub fn crop_faces(samples: &[&Sample], crop: &FaceCrop, mirror: Option<Mirroring
             out.insert(
                 0,
                 CropFace {
-                    image: PreparedImage::from_gray(side, side, data)?,
+                    image: CropImage::from_gray(side, side, data)?,
                     truth,
                     bbox,
                     mirrored: false,
@@ -112,13 +165,34 @@ impl ShapeFeatures for HogFeatures<'_> {
     }
 
     fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
-        self.hog.extract(&self.faces[image].image, shape, out)
+        self.hog.extract(&self.faces[image].image.prepared()?, shape, out)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn crop_images_keep_their_values_to_half_a_step() {
+        let data: Vec<f32> = (0..48).map(|v| 0.2 + (v as f32 * 0.37).sin() * 0.3).collect();
+        let img = CropImage::from_gray(8, 6, data.clone()).unwrap();
+        let (lo, hi) = (-0.1f32, 0.5f32);
+        let half_step = (hi - lo) / 65535.0 * 0.5 + 1e-7;
+        for (a, b) in img.to_gray().iter().zip(&data) {
+            assert!((a - b).abs() <= half_step, "{a} vs {b}");
+        }
+        assert_eq!(img.prepared().unwrap().level(0).data().len(), 48);
+        // A flat crop has no range to spread over: it comes back exactly.
+        assert_eq!(
+            CropImage::from_gray(2, 2, vec![0.25; 4]).unwrap().to_gray(),
+            vec![0.25; 4]
+        );
+        let mut bad = data;
+        bad[5] = f32::NAN;
+        assert!(CropImage::from_gray(8, 6, bad).is_err());
+        assert!(CropImage::from_gray(8, 5, vec![0.0; 48]).is_err());
+    }
 
     #[test]
     fn flipping_twice_is_the_identity() {

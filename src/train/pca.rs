@@ -4,7 +4,11 @@
 //! dimensions, else the `s x s` Gram matrix (whose eigenvectors map to the same components).
 
 use crate::{Error, Result};
-use faer::{Mat, Side};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par, Side};
+
+/// Rows (covariance side) or columns (Gram side) of the centred data converted to f64 at a time.
+const PCA_BLOCK: usize = 256;
 
 /// A fitted PCA: mean, unit components (largest variance first) and their variances.
 #[derive(Clone, Debug)]
@@ -44,12 +48,30 @@ impl Pca {
             }
         }
         mean.iter_mut().for_each(|m| *m /= rows as f64);
-        let centred = Mat::from_fn(rows, dim, |i, j| data[i * dim + j] as f64 - mean[j]);
+        // The centred data is never held in f64 at once (it was the training's peak memory):
+        // the products are summed over blocks of it, converted as they are needed.
+        let rows_block = |r0: usize, r1: usize| {
+            Mat::from_fn(r1 - r0, dim, |i, j| data[(r0 + i) * dim + j] as f64 - mean[j])
+        };
+        let cols_block = |c0: usize, c1: usize| {
+            Mat::from_fn(rows, c1 - c0, |i, j| data[i * dim + c0 + j] as f64 - mean[c0 + j])
+        };
         let scale = 1.0 / (rows as f64 - 1.0);
         let mut components = vec![0.0f64; k * dim];
         let mut variances = vec![0.0f64; k];
         if !gram {
-            let cov = centred.transpose() * &centred * faer::Scale(scale);
+            let mut cov = Mat::<f64>::zeros(dim, dim);
+            for r0 in (0..rows).step_by(PCA_BLOCK) {
+                let b = rows_block(r0, (r0 + PCA_BLOCK).min(rows));
+                matmul(
+                    cov.as_mut(),
+                    Accum::Add,
+                    b.transpose(),
+                    b.as_ref(),
+                    scale,
+                    Par::Seq,
+                );
+            }
             let eig = cov
                 .self_adjoint_eigen(Side::Lower)
                 .map_err(|e| Error::numerical("PCA covariance eigen", format!("{e:?}")))?;
@@ -63,26 +85,42 @@ impl Pca {
                 }
             }
         } else {
-            let gram = &centred * centred.transpose() * faer::Scale(scale);
-            let eig = gram
+            let mut g = Mat::<f64>::zeros(rows, rows);
+            for c0 in (0..dim).step_by(PCA_BLOCK) {
+                let b = cols_block(c0, (c0 + PCA_BLOCK).min(dim));
+                matmul(g.as_mut(), Accum::Add, b.as_ref(), b.transpose(), scale, Par::Seq);
+            }
+            let eig = g
                 .self_adjoint_eigen(Side::Lower)
                 .map_err(|e| Error::numerical("PCA Gram eigen", format!("{e:?}")))?;
             let (u, s) = (eig.U(), eig.S().column_vector());
+            // The top k eigenvectors, largest first; component c = X^T u_c / ||X^T u_c||.
+            let top = Mat::from_fn(rows, k, |i, c| u[(i, rows - 1 - c)]);
             for c in 0..k {
-                let col = rows - 1 - c;
-                variances[c] = s[col].max(0.0);
-                // Component = X^T u / ||X^T u||.
-                let mut v = vec![0.0f64; dim];
-                for i in 0..rows {
-                    let ui = u[(i, col)];
-                    for (j, vj) in v.iter_mut().enumerate() {
-                        *vj += centred[(i, j)] * ui;
+                variances[c] = s[rows - 1 - c].max(0.0);
+            }
+            for c0 in (0..dim).step_by(PCA_BLOCK) {
+                let c1 = (c0 + PCA_BLOCK).min(dim);
+                let b = cols_block(c0, c1);
+                let mut v = Mat::<f64>::zeros(k, c1 - c0);
+                matmul(
+                    v.as_mut(),
+                    Accum::Replace,
+                    top.transpose(),
+                    b.as_ref(),
+                    1.0,
+                    Par::Seq,
+                );
+                for c in 0..k {
+                    for j in 0..c1 - c0 {
+                        components[c * dim + c0 + j] = v[(c, j)];
                     }
                 }
+            }
+            for c in 0..k {
+                let v = &mut components[c * dim..(c + 1) * dim];
                 let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-300);
-                for j in 0..dim {
-                    components[c * dim + j] = v[j] / norm;
-                }
+                v.iter_mut().for_each(|x| *x /= norm);
             }
         }
         for c in 0..k {

@@ -30,6 +30,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    facecap_cli::memory::return_freed_memory();
     let cli = Cli::parse();
     facecap::progress::set_quiet(cli.quiet);
     let result = match &cli.command {
