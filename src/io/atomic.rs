@@ -5,10 +5,12 @@
 //! write of the same path removes such leftovers of dead processes ([`remove_stale_temporaries`]).
 
 use crate::{Error, Result};
+use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
@@ -31,7 +33,7 @@ where
     F: FnOnce(&mut dyn Write) -> std::io::Result<()>,
 {
     let path = path.as_ref();
-    remove_stale_temporaries(path);
+    remove_listed_stale_temporaries(path);
     let tmp = temp_name(path);
     let result = (|| -> std::io::Result<()> {
         let file = File::create(&tmp)?;
@@ -88,53 +90,68 @@ pub fn remove_stale_temporaries(path: &Path) -> usize {
     let (Some(dir), Some(file)) = (path.parent(), path.file_name()) else {
         return 0;
     };
-    let dir = if dir.as_os_str().is_empty() {
+    let stale = stale_temporaries_in(dir).remove(file.to_string_lossy().as_ref());
+    remove_all(stale.into_iter().flatten())
+}
+
+fn remove_all(files: impl Iterator<Item = PathBuf>) -> usize {
+    files.filter(|f| std::fs::remove_file(f).is_ok()).count()
+}
+
+/// The stale temporaries of each folder this process writes into, by target file name: the
+/// folder is listed once, at its first write. Listing it on every write made filling a folder
+/// quadratic (a 61k-image dataset slowed from 76 to 23 images/s by a third of the way).
+static LISTED: Mutex<Option<HashMap<PathBuf, HashMap<String, Vec<PathBuf>>>>> = Mutex::new(None);
+
+/// [`remove_stale_temporaries`] through the per-folder listing: temporaries left by processes
+/// that died before this one first wrote into the folder.
+fn remove_listed_stale_temporaries(path: &Path) {
+    let (Some(dir), Some(file)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let file = file.to_string_lossy().into_owned();
+    let stale = {
+        let mut guard = LISTED.lock().unwrap_or_else(|e| e.into_inner());
+        let listed = guard.get_or_insert_with(HashMap::new);
+        let by_file = listed
+            .entry(dir.to_path_buf())
+            .or_insert_with(|| stale_temporaries_in(dir));
+        by_file.remove(&file)
+    };
+    remove_all(stale.into_iter().flatten());
+}
+
+/// The temporaries of dead processes directly in `dir`, by the file they were to become.
+fn stale_temporaries_in(dir: &Path) -> HashMap<String, Vec<PathBuf>> {
+    let mut out: HashMap<String, Vec<PathBuf>> = HashMap::new();
+    let listing = if dir.as_os_str().is_empty() {
         Path::new(".")
     } else {
         dir
     };
-    let file = file.to_string_lossy();
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
+    let Ok(entries) = std::fs::read_dir(listing) else {
+        return out;
     };
-    let mut removed = 0;
     for entry in entries.flatten() {
-        let name = entry.file_name();
-        let Some(pid) = temporary_owner(&file, &name.to_string_lossy()) else {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(at) = name.strip_prefix('.').and_then(|s| s.rfind(".tmp")) else {
             continue;
         };
-        let tmp = entry.path();
-        if !may_be_live(pid, &tmp) && std::fs::remove_file(&tmp).is_ok() {
-            removed += 1;
+        let file = &name[1..1 + at];
+        if let Some(pid) = temporary_owner(file, &name) {
+            let tmp = entry.path();
+            if !may_be_live(pid, &tmp) {
+                out.entry(file.to_string()).or_default().push(tmp);
+            }
         }
     }
-    removed
+    out
 }
 
 /// Removes every stale temporary file (of any target) directly in `dir`; for a folder that an
 /// interrupted batch job (`facesynth dataset`) filled. Returns how many were removed.
 pub fn remove_stale_temporaries_in(dir: &Path) -> usize {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    let mut removed = 0;
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        let Some(stem) = name.strip_prefix('.') else {
-            continue;
-        };
-        let Some(at) = stem.find(".tmp") else {
-            continue;
-        };
-        let file = &stem[..at];
-        if let Some(pid) = temporary_owner(file, &name) {
-            let tmp = entry.path();
-            if !may_be_live(pid, &tmp) && std::fs::remove_file(&tmp).is_ok() {
-                removed += 1;
-            }
-        }
-    }
-    removed
+    remove_all(stale_temporaries_in(dir).into_values().flatten())
 }
 
 /// [`write_atomic`] for content already in memory.

@@ -80,6 +80,9 @@ pub struct DatasetOptions {
     pub check_images: bool,
     /// Box rule for samples without a given box.
     pub derived_box: DerivedBoxRule,
+    /// Keep each sidecar's JSON in [`Sample::meta`]. A facesynth sidecar parsed into a JSON
+    /// value takes about 25 KB, so a 61k-image folder held 1.5 GB of it; the 2D trainers need none.
+    pub keep_meta: bool,
 }
 
 impl Default for DatasetOptions {
@@ -89,6 +92,7 @@ impl Default for DatasetOptions {
             skip_bad: false,
             check_images: true,
             derived_box: DerivedBoxRule::default(),
+            keep_meta: true,
         }
     }
 }
@@ -111,6 +115,11 @@ impl DatasetOptions {
     }
 
     /// Read image headers while opening.
+    pub fn keep_meta(mut self, keep: bool) -> Self {
+        self.keep_meta = keep;
+        self
+    }
+
     pub fn check_images(mut self, check: bool) -> Self {
         self.check_images = check;
         self
@@ -254,10 +263,10 @@ impl Dataset {
         }
 
         let bar = crate::progress::bar(candidates.len() as u64, "reading annotations");
-        let parsed: Vec<Result<Sample>> = candidates
+        let parsed: Vec<Result<(Sample, bool)>> = candidates
             .into_par_iter()
             .map(|c| {
-                let r = read_sample(c, &root_tags, options.check_images, &rule);
+                let r = read_sample(c, &root_tags, options.check_images, options.keep_meta, &rule);
                 bar.inc(1);
                 r
             })
@@ -265,9 +274,13 @@ impl Dataset {
         bar.finish_and_clear();
 
         let mut samples = Vec::with_capacity(parsed.len());
+        let mut synth_sidecar = false;
         for r in parsed {
             match r {
-                Ok(s) => samples.push(s),
+                Ok((s, synth)) => {
+                    synth_sidecar |= synth;
+                    samples.push(s)
+                }
                 Err(e) => {
                     let path = error_path(&e);
                     if options.skip_bad {
@@ -282,11 +295,6 @@ impl Dataset {
             }
         }
 
-        let synth_sidecar = samples.iter().any(|s| {
-            s.meta
-                .as_ref()
-                .is_some_and(|m| m.get(SYNTH_SIDECAR_KEY).is_some())
-        });
         if manifest.is_none()
             && synth_sidecar
             && !folder_and_parent(&root).any(|d| d.join(MANIFEST_NAME).is_file())
@@ -669,12 +677,14 @@ fn check_inside_image(shape: &Shape, bbox: &BBox, (w, h): (u32, u32)) -> std::re
     Ok(())
 }
 
+/// One sample, and whether its sidecar is a facesynth one.
 fn read_sample(
     c: Candidate,
     root_tags: &[String],
     check_images: bool,
+    keep_meta: bool,
     rule: &DerivedBoxRule,
-) -> Result<Sample> {
+) -> Result<(Sample, bool)> {
     if !c.image.is_file() {
         return Err(Error::Dataset {
             path: c.image.clone(),
@@ -763,7 +773,9 @@ fn read_sample(
             msg: format!("{msg} of the {}x{} image {}", size.0, size.1, c.image.display()),
         })?;
     }
-    Ok(Sample {
+    let meta = sidecar.map(|s| s.value);
+    let synth = meta.as_ref().is_some_and(|m| m.get(SYNTH_SIDECAR_KEY).is_some());
+    let sample = Sample {
         image_path: c.image,
         pts_path: c.pts,
         key: c.key,
@@ -771,8 +783,9 @@ fn read_sample(
         bbox,
         bbox_source,
         subsets: tags.into_iter().collect(),
-        meta: sidecar.map(|s| s.value),
+        meta: meta.filter(|_| keep_meta),
         split,
         image_size,
-    })
+    };
+    Ok((sample, synth))
 }

@@ -8,7 +8,8 @@
 
 use crate::train::pca::fix_sign;
 use crate::{Error, Result};
-use faer::{Mat, Side};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par, Side};
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct CcaParams {
@@ -58,12 +59,10 @@ pub struct Cca {
     pub correlations: Vec<f64>,
 }
 
-fn covariance(a: &Mat<f64>, b: &Mat<f64>) -> Mat<f64> {
-    let s = a.nrows() as f64 - 1.0;
-    a.transpose() * b * faer::Scale(1.0 / s)
-}
+/// Rows of the paired samples converted to f64 at a time.
+const CCA_BLOCK: usize = 256;
 
-fn centred(data: &[f32], rows: usize, dim: usize) -> (Mat<f64>, Vec<f64>) {
+fn column_means(data: &[f32], rows: usize, dim: usize) -> Vec<f64> {
     let mut mean = vec![0.0f64; dim];
     for r in data.chunks_exact(dim) {
         for (m, v) in mean.iter_mut().zip(r) {
@@ -71,10 +70,53 @@ fn centred(data: &[f32], rows: usize, dim: usize) -> (Mat<f64>, Vec<f64>) {
         }
     }
     mean.iter_mut().for_each(|m| *m /= rows as f64);
-    (
-        Mat::from_fn(rows, dim, |i, j| data[i * dim + j] as f64 - mean[j]),
-        mean,
-    )
+    mean
+}
+
+/// The covariances `Cxx`, `Cyy`, `Cxy` (divided by `rows - 1`) summed over blocks of centred
+/// rows: sums over samples, so the samples are never held in f64 (at 300W-LP scale the
+/// centred copies alone were 3 GB).
+fn covariances(
+    x: &[f32],
+    y: &[f32],
+    rows: usize,
+    (dim_x, dim_y): (usize, usize),
+    (mean_x, mean_y): (&[f64], &[f64]),
+) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let scale = 1.0 / (rows as f64 - 1.0);
+    let mut cxx = Mat::<f64>::zeros(dim_x, dim_x);
+    let mut cyy = Mat::<f64>::zeros(dim_y, dim_y);
+    let mut cxy = Mat::<f64>::zeros(dim_x, dim_y);
+    for r0 in (0..rows).step_by(CCA_BLOCK) {
+        let n = CCA_BLOCK.min(rows - r0);
+        let xb = Mat::from_fn(n, dim_x, |i, j| x[(r0 + i) * dim_x + j] as f64 - mean_x[j]);
+        let yb = Mat::from_fn(n, dim_y, |i, j| y[(r0 + i) * dim_y + j] as f64 - mean_y[j]);
+        matmul(
+            cxx.as_mut(),
+            Accum::Add,
+            xb.transpose(),
+            xb.as_ref(),
+            scale,
+            Par::Seq,
+        );
+        matmul(
+            cyy.as_mut(),
+            Accum::Add,
+            yb.transpose(),
+            yb.as_ref(),
+            scale,
+            Par::Seq,
+        );
+        matmul(
+            cxy.as_mut(),
+            Accum::Add,
+            xb.transpose(),
+            yb.as_ref(),
+            scale,
+            Par::Seq,
+        );
+    }
+    (cxx, cyy, cxy)
 }
 
 /// `(C + ridge I)^-1/2` and `(C + ridge I)^-1` of a covariance, by eigendecomposition.
@@ -118,11 +160,12 @@ impl Cca {
             });
         }
         let r = params.components.min(dim_x).min(dim_y);
-        let (xc, mean_x) = centred(x, rows, dim_x);
-        let (yc, mean_y) = centred(y, rows, dim_y);
-        let (wx, _) = inverse_roots(&covariance(&xc, &xc), params.regularisation, "x")?;
-        let (wy, _) = inverse_roots(&covariance(&yc, &yc), params.regularisation, "y")?;
-        let m = &wx * covariance(&xc, &yc) * &wy;
+        let mean_x = column_means(x, rows, dim_x);
+        let mean_y = column_means(y, rows, dim_y);
+        let (cxx, cyy, cxy) = covariances(x, y, rows, (dim_x, dim_y), (&mean_x, &mean_y));
+        let (wx, _) = inverse_roots(&cxx, params.regularisation, "x")?;
+        let (wy, _) = inverse_roots(&cyy, params.regularisation, "y")?;
+        let m = &wx * cxy * &wy;
         let svd = m
             .thin_svd()
             .map_err(|e| Error::numerical("CCA whitened cross-covariance SVD", format!("{e:?}")))?;
@@ -282,6 +325,39 @@ mod tests {
         // Unit variance of the canonical variates (the constraint of Eq. 3.14).
         let var_u = u.iter().map(|a| a * a).sum::<f64>() / 1999.0;
         assert!((var_u - 1.0).abs() < 1e-3, "{var_u}");
+    }
+
+    /// The centred samples and their covariance as whole matrices: the reference the blocked
+    /// sums of `covariances` are checked against (300 rows cross a block boundary).
+    fn centred(data: &[f32], rows: usize, dim: usize) -> (Mat<f64>, Vec<f64>) {
+        let mean = column_means(data, rows, dim);
+        (
+            Mat::from_fn(rows, dim, |i, j| data[i * dim + j] as f64 - mean[j]),
+            mean,
+        )
+    }
+
+    fn covariance(a: &Mat<f64>, b: &Mat<f64>) -> Mat<f64> {
+        a.transpose() * b * faer::Scale(1.0 / (a.nrows() as f64 - 1.0))
+    }
+
+    #[test]
+    fn blocked_covariances_equal_the_whole_products() {
+        let (x, y, _) = planted(300, 12);
+        let (xc, mx) = centred(&x, 300, 6);
+        let (yc, my) = centred(&y, 300, 4);
+        let (cxx, cyy, cxy) = covariances(&x, &y, 300, (6, 4), (&mx, &my));
+        for (got, want) in [
+            (cxx, covariance(&xc, &xc)),
+            (cyy, covariance(&yc, &yc)),
+            (cxy, covariance(&xc, &yc)),
+        ] {
+            for i in 0..want.nrows() {
+                for j in 0..want.ncols() {
+                    assert!((got[(i, j)] - want[(i, j)]).abs() < 1e-12 * (1.0 + want[(i, j)].abs()));
+                }
+            }
+        }
     }
 
     #[test]

@@ -96,7 +96,15 @@ impl DatasetConfig {
 
     /// Opens the dataset and returns the indices of the training samples.
     pub fn training_samples(&self) -> Result<(Dataset, Vec<usize>)> {
-        let mut opts = DatasetOptions::new().derived_box(DerivedBoxRule::from_name(&self.box_rule)?);
+        self.training_samples_with(true)
+    }
+
+    /// [`training_samples`](Self::training_samples), keeping the sidecars' JSON or not (the 2D
+    /// trainers do not read it; SCDM's ground-truth targets do).
+    pub fn training_samples_with(&self, keep_meta: bool) -> Result<(Dataset, Vec<usize>)> {
+        let mut opts = DatasetOptions::new()
+            .derived_box(DerivedBoxRule::from_name(&self.box_rule)?)
+            .keep_meta(keep_meta);
         if let SplitConfig::Named(s) = &self.split {
             opts = opts.split(s.parse()?);
         }

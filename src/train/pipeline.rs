@@ -96,7 +96,7 @@ pub struct TrainedCascade {
 pub fn train_from_config(resolved: &ResolvedConfig) -> Result<TrainedCascade> {
     let t0 = Instant::now();
     let cfg = &resolved.config;
-    let (ds, idx) = resolved.training_samples()?;
+    let (ds, idx) = resolved.config.dataset.training_samples_with(false)?;
     let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
     let mirroring = Mirroring {
         scheme: &ds.scheme,
