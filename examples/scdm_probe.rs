@@ -104,7 +104,7 @@ fn main() -> anyhow::Result<()> {
     for (i, (t, f)) in targets.iter().zip(&faces).enumerate() {
         let mut q = t.clone();
         q.expression = mean.expression.clone();
-        hog.extract(&f.image, &shape_at(&q), &mut buf)?;
+        hog.extract(&f.image.prepared()?, &shape_at(&q), &mut buf)?;
         let y = q.difference(t, Block::Expression);
         let yw: Vec<f32> = (&root * DVector::from_iterator(n, y.iter().map(|&v| v as f64)))
             .iter()

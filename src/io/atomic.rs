@@ -101,7 +101,10 @@ fn remove_all(files: impl Iterator<Item = PathBuf>) -> usize {
 /// The stale temporaries of each folder this process writes into, by target file name: the
 /// folder is listed once, at its first write. Listing it on every write made filling a folder
 /// quadratic (a 61k-image dataset slowed from 76 to 23 images/s by a third of the way).
-static LISTED: Mutex<Option<HashMap<PathBuf, HashMap<String, Vec<PathBuf>>>>> = Mutex::new(None);
+static LISTED: Mutex<Option<HashMap<PathBuf, StaleByFile>>> = Mutex::new(None);
+
+/// Stale temporaries of one folder, by the file they were to become.
+type StaleByFile = HashMap<String, Vec<PathBuf>>;
 
 /// [`remove_stale_temporaries`] through the per-folder listing: temporaries left by processes
 /// that died before this one first wrote into the folder.
@@ -122,8 +125,8 @@ fn remove_listed_stale_temporaries(path: &Path) {
 }
 
 /// The temporaries of dead processes directly in `dir`, by the file they were to become.
-fn stale_temporaries_in(dir: &Path) -> HashMap<String, Vec<PathBuf>> {
-    let mut out: HashMap<String, Vec<PathBuf>> = HashMap::new();
+fn stale_temporaries_in(dir: &Path) -> StaleByFile {
+    let mut out = StaleByFile::new();
     let listing = if dir.as_os_str().is_empty() {
         Path::new(".")
     } else {
