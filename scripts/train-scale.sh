@@ -27,6 +27,11 @@ while [ $# -gt 0 ]; do
 done
 [ -x /usr/bin/time ] || { echo "train-scale.sh: needs /usr/bin/time (GNU time) for the peak memory" >&2; exit 2; }
 total=61225
+# Checked before any build or rendering.
+for n in $sizes; do
+  [[ "$n" =~ ^[0-9]+$ ]] && [ "$n" -ge 100 ] && [ "$n" -le "$total" ] \
+    || { echo "train-scale.sh: sizes must be whole numbers in 100..=$total, got '$n'" >&2; exit 2; }
+done
 data="data/synth-scale"
 cargo build --release -p facecap-cli >&2
 cargo build --release -p facecap --example scale_plot >&2
@@ -40,8 +45,6 @@ trap 'rm -rf "$work"' EXIT
 csv="$work/scale.csv"
 echo "faces,samples,threads,train_s,peak_mb" > "$csv"
 for n in $sizes; do
-  [[ "$n" =~ ^[0-9]+$ ]] && [ "$n" -ge 100 ] && [ "$n" -le "$total" ] \
-    || { echo "train-scale.sh: sizes must be whole numbers in 100..=$total, got '$n'" >&2; exit 2; }
   if [ "$n" -eq "$total" ]; then
     split='split = "all"'
   else

@@ -132,15 +132,21 @@ impl PreparedImage {
     /// As [`from_gray`](Self::from_gray) with at most `max_levels` levels (1 = no pyramid).
     pub fn from_gray_levels(width: usize, height: usize, data: Vec<f32>, max_levels: usize) -> Result<Self> {
         Self::check_gray(width, height, &data)?;
+        Ok(Self::from_checked_gray(width, height, data, max_levels))
+    }
+
+    /// [`from_gray_levels`](Self::from_gray_levels) for values that already passed
+    /// [`check_gray`](Self::check_gray) (a stored training crop, expanded for every extraction).
+    pub(crate) fn from_checked_gray(width: usize, height: usize, data: Vec<f32>, max_levels: usize) -> Self {
         // The sizes `reduce` gives: every side halves (rounding down) per level.
         let (mut w, mut h, mut n) = (width, height, 1usize);
         while n < max_levels.max(1) && w / 2 >= MIN_LEVEL_SIDE && h / 2 >= MIN_LEVEL_SIDE {
             (w, h, n) = (w / 2, h / 2, n + 1);
         }
-        Ok(PreparedImage {
+        PreparedImage {
             base: Plane { width, height, data },
             coarser: (1..n).map(|_| OnceLock::new()).collect(),
-        })
+        }
     }
 
     /// The checks `from_gray` makes: a non-empty `width x height` of finite values.

@@ -6,7 +6,7 @@
 //! of the whitened cross-covariance `M = Cxx^-1/2 Cxy Cyy^-1/2` and the singular values are the
 //! canonical correlations.
 
-use crate::train::pca::fix_sign;
+use crate::train::pca::{column_means, fix_sign};
 use crate::{Error, Result};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par, Side};
@@ -61,17 +61,6 @@ pub struct Cca {
 
 /// Rows of the paired samples converted to f64 at a time.
 const CCA_BLOCK: usize = 256;
-
-fn column_means(data: &[f32], rows: usize, dim: usize) -> Vec<f64> {
-    let mut mean = vec![0.0f64; dim];
-    for r in data.chunks_exact(dim) {
-        for (m, v) in mean.iter_mut().zip(r) {
-            *m += *v as f64;
-        }
-    }
-    mean.iter_mut().for_each(|m| *m /= rows as f64);
-    mean
-}
 
 /// The covariances `Cxx`, `Cyy`, `Cxy` (divided by `rows - 1`) summed over blocks of centred
 /// rows: sums over samples, so the samples are never held in f64 (at 300W-LP scale the

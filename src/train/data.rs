@@ -56,9 +56,15 @@ impl CropImage {
             .collect()
     }
 
-    /// The image the features are extracted from.
+    /// The image the features are extracted from (checked when stored, not again here: this
+    /// runs for every extraction).
     pub fn prepared(&self) -> Result<PreparedImage> {
-        PreparedImage::from_gray(self.width, self.height, self.to_gray())
+        Ok(PreparedImage::from_checked_gray(
+            self.width,
+            self.height,
+            self.to_gray(),
+            usize::MAX,
+        ))
     }
 }
 

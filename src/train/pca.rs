@@ -41,13 +41,7 @@ impl Pca {
             });
         }
         let k = k.min(dim).min(rows - 1).max(1);
-        let mut mean = vec![0.0f64; dim];
-        for r in data.chunks_exact(dim) {
-            for (m, v) in mean.iter_mut().zip(r) {
-                *m += *v as f64;
-            }
-        }
-        mean.iter_mut().for_each(|m| *m /= rows as f64);
+        let mean = column_means(data, rows, dim);
         // The centred data is never held in f64 at once (it was the training's peak memory):
         // the products are summed over blocks of it, converted as they are needed.
         let rows_block = |r0: usize, r1: usize| {
@@ -154,6 +148,18 @@ impl Pca {
             })
             .collect()
     }
+}
+
+/// The mean of each column of `rows x dim` row-major samples, summed in f64.
+pub(crate) fn column_means(data: &[f32], rows: usize, dim: usize) -> Vec<f64> {
+    let mut mean = vec![0.0f64; dim];
+    for r in data.chunks_exact(dim) {
+        for (m, v) in mean.iter_mut().zip(r) {
+            *m += *v as f64;
+        }
+    }
+    mean.iter_mut().for_each(|m| *m /= rows as f64);
+    mean
 }
 
 /// Deterministic sign: the entry of largest magnitude is positive.
