@@ -25,6 +25,19 @@ pub struct OcclusionParams {
     /// over the video plus this (grey levels): persistent misfit (shading, highlights) is not
     /// occlusion, a sudden rise is. 0 keeps the fixed limit throughout.
     pub patch_excess: f64,
+    /// The region rule: the residual image |rendering - frame| over the face, averaged over a
+    /// (2 r + 1)^2 box (`region_blur` = r), above `region_threshold` grey levels, opened with
+    /// radius `region_open` (thin misfit at edges out) and closed with `region_close` (the
+    /// smooth inside of an occluder whose outline showed in). A vertex in the region is
+    /// occluded. 0 turns the rule off.
+    pub region_threshold: f64,
+    pub region_blur: u32,
+    pub region_open: u8,
+    pub region_close: u8,
+    /// The visible face is one piece: after the closing, a connected part of the unflagged
+    /// face smaller than this share of the largest is flagged too (the inside of a hand whose
+    /// grey level matches the skin). 0 keeps every part.
+    pub region_keep: f64,
     /// Vertices whose flow is shorter than this (pixels) are settled: left out of the second and
     /// later inner solves (the negligible-displacement rule). 0 keeps every vertex.
     pub min_displacement: f64,
@@ -45,6 +58,11 @@ impl Default for OcclusionParams {
             max_flow: 4.0,
             max_patch_difference: 14.0,
             patch_excess: 8.0,
+            region_threshold: 0.0,
+            region_blur: 2,
+            region_open: 0,
+            region_close: 6,
+            region_keep: 0.0,
             min_displacement: 0.02,
             flow_threshold: 0.3,
             inner_iterations: 2,
@@ -264,6 +282,34 @@ impl DenseParams {
         positive("occlusion.max_flow", o.max_flow)?;
         positive("occlusion.max_patch_difference", o.max_patch_difference)?;
         non_negative("occlusion.patch_excess", o.patch_excess)?;
+        if !(0.0..255.0).contains(&o.region_threshold) {
+            return Err(Error::invalid(
+                "occlusion.region_threshold",
+                o.region_threshold,
+                "must be in [0, 255) grey levels (0: the region rule off)",
+            ));
+        }
+        if !(0.0..=1.0).contains(&o.region_keep) {
+            return Err(Error::invalid(
+                "occlusion.region_keep",
+                o.region_keep,
+                "must be in [0, 1]",
+            ));
+        }
+        if o.region_blur > 10 {
+            return Err(Error::invalid(
+                "occlusion.region_blur",
+                o.region_blur,
+                "must be 0..=10",
+            ));
+        }
+        if o.region_open > 20 || o.region_close > 20 {
+            return Err(Error::invalid(
+                "occlusion.region_open / region_close",
+                o.region_open.max(o.region_close),
+                "must be 0..=20",
+            ));
+        }
         non_negative("occlusion.min_displacement", o.min_displacement)?;
         non_negative("occlusion.flow_threshold", o.flow_threshold)?;
         if o.inner_iterations == 0 {

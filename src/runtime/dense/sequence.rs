@@ -5,7 +5,7 @@
 
 use super::flow::{forward_backward, pyramid, LkParams, Windows};
 use super::image::{GradientFrame, GrayF32};
-use super::params::DenseSpec;
+use super::params::{DenseSpec, OcclusionParams};
 use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
 use super::region::FaceRegion;
 use super::texture::{lift, render_depth, seen, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas};
@@ -207,6 +207,22 @@ impl<'a> DenseTracker<'a> {
             .collect()
     }
 
+    /// The textured face rendered under `p` into a frame of `width` x `height` (NaN off the
+    /// tracked surface), with the depth buffer it was rendered from.
+    pub fn render_frame(
+        &self,
+        texture: &FaceTexture,
+        p: &FrameParams,
+        width: usize,
+        height: usize,
+    ) -> (GrayF32, GBuffer) {
+        let mesh = self.camera_mesh(&p.pose, &p.expression);
+        let gb = render_depth(self.model, &mesh, &Camera::from(&self.camera), width, height);
+        let normals = crate::render::vertex_normals(&mesh, &self.model.triangles);
+        let img = self.render_texture(&gb, texture, p, &normals, [0, 0, width, height]);
+        (img, gb)
+    }
+
     /// Renders the textured face (gain, bias and shading applied; `normals` in camera space,
     /// per model vertex) into a NaN image of the frame's size, inside `bounds` (x0, y0, x1,
     /// y1) only.
@@ -350,6 +366,8 @@ impl<'a> DenseTracker<'a> {
                 let rendered = self.render_texture(&gb, texture, &p, &normals, bounds);
                 let rend_pyr = pyramid(&rendered, occ.levels);
                 let mut windows = Windows::default();
+                let region = (occ.region_threshold > 0.0)
+                    .then(|| occluder_region(&rendered, &frame.image, bounds, occ));
                 for i in 0..n {
                     occluded[i] = false;
                     settled[i] = false;
@@ -390,6 +408,9 @@ impl<'a> DenseTracker<'a> {
                             differences[i] = d;
                             occluded[i] = d.is_finite() && d as f64 > patch_limit(i);
                         }
+                    }
+                    if let Some(r) = &region {
+                        occluded[i] |= r.contains(q);
                     }
                 }
             }
@@ -665,6 +686,89 @@ fn empty_frame(n: usize) -> DenseFrame {
     }
 }
 
+/// The occlusion region of a frame ([`OcclusionParams`]'s region rule), over `bounds`.
+struct Region {
+    x0: usize,
+    y0: usize,
+    mask: GrayImage,
+}
+
+impl Region {
+    fn contains(&self, q: [f32; 2]) -> bool {
+        let (x, y) = (
+            q[0].round() as i64 - self.x0 as i64,
+            q[1].round() as i64 - self.y0 as i64,
+        );
+        x >= 0
+            && y >= 0
+            && (x as u32) < self.mask.width()
+            && (y as u32) < self.mask.height()
+            && self.mask.get_pixel(x as u32, y as u32)[0] > 0
+    }
+}
+
+/// The region rule: where the box-averaged residual |rendering - frame| exceeds the threshold,
+/// opened and closed, plus (one-piece rule) the parts of the unflagged face the flags cut off
+/// from its largest part. Off the rendered face the residual is 0.
+fn occluder_region(rendered: &GrayF32, frame: &GrayF32, bounds: [usize; 4], occ: &OcclusionParams) -> Region {
+    use imageproc::distance_transform::Norm;
+    let [x0, y0, x1, y1] = bounds;
+    let (w, h) = (
+        x1.saturating_sub(x0).max(1) as u32,
+        y1.saturating_sub(y0).max(1) as u32,
+    );
+    let residual = GrayImage::from_fn(w, h, |x, y| {
+        let k = (y as usize + y0) * rendered.width + x as usize + x0;
+        let r = rendered.data.get(k).copied().unwrap_or(f32::NAN);
+        image::Luma([if r.is_finite() && k < frame.data.len() {
+            (r - frame.data[k]).abs().min(255.0) as u8
+        } else {
+            0
+        }])
+    });
+    let blurred = if occ.region_blur > 0 {
+        imageproc::filter::box_filter(&residual, occ.region_blur, occ.region_blur)
+    } else {
+        residual
+    };
+    let threshold = occ.region_threshold;
+    let mut mask =
+        imageproc::map::map_subpixels(&blurred, |v: u8| if v as f64 > threshold { 255u8 } else { 0 });
+    if occ.region_open > 0 {
+        imageproc::morphology::open_mut(&mut mask, Norm::LInf, occ.region_open);
+    }
+    if occ.region_close > 0 {
+        imageproc::morphology::close_mut(&mut mask, Norm::LInf, occ.region_close);
+    }
+    if occ.region_keep > 0.0 {
+        use imageproc::region_labelling::{connected_components, Connectivity};
+        let open_face = GrayImage::from_fn(w, h, |x, y| {
+            let k = (y as usize + y0) * rendered.width + x as usize + x0;
+            let face = rendered.data.get(k).is_some_and(|r| r.is_finite());
+            image::Luma([u8::from(face && mask.get_pixel(x, y)[0] == 0)])
+        });
+        let parts = connected_components(&open_face, Connectivity::Four, image::Luma([0u8]));
+        let mut area: Vec<usize> = Vec::new();
+        for p in parts.pixels() {
+            let l = p[0] as usize;
+            if l > 0 {
+                if area.len() <= l {
+                    area.resize(l + 1, 0);
+                }
+                area[l] += 1;
+            }
+        }
+        let keep = area.iter().copied().max().unwrap_or(0) as f64 * occ.region_keep;
+        for (m, p) in mask.pixels_mut().zip(parts.pixels()) {
+            let l = p[0] as usize;
+            if l > 0 && (area[l] as f64) < keep {
+                m[0] = 255;
+            }
+        }
+    }
+    Region { x0, y0, mask }
+}
+
 /// Per point: within `reach` pixels (grid-cell approximation: the same or a neighbouring cell
 /// of side `reach`) of a flagged point.
 fn near_flagged(pixels: &[Option<[f32; 2]>], flagged: &[bool], reach: f32) -> Vec<bool> {
@@ -749,6 +853,88 @@ mod tests {
             },
             e.to_vec(),
         )
+    }
+
+    /// A 60 x 60 rendered face of vertical stripes (100 and 140 grey levels) in an 80 x 80
+    /// frame; the frame pastes over it a flat 24 x 24 square at the stripes' mean, 20 grey
+    /// levels off every stripe.
+    fn striped_face_with_square() -> (GrayF32, GrayF32) {
+        let mut rendered = GrayF32::new(80, 80, f32::NAN);
+        let mut frame = GrayF32::new(80, 80, 0.0);
+        for y in 10..70 {
+            for x in 10..70 {
+                let v = if (x / 4) % 2 == 0 { 100.0 } else { 140.0 };
+                rendered.data[y * 80 + x] = v;
+                frame.data[y * 80 + x] = if (30..54).contains(&x) && (30..54).contains(&y) {
+                    120.0
+                } else {
+                    v
+                };
+            }
+        }
+        (rendered, frame)
+    }
+
+    #[test]
+    fn the_region_rule_flags_the_occluder_and_leaves_the_rest() {
+        let (rendered, frame) = striped_face_with_square();
+        let occ = OcclusionParams {
+            region_threshold: 10.0,
+            region_blur: 1,
+            region_open: 0,
+            region_close: 3,
+            ..OcclusionParams::default()
+        };
+        let r = occluder_region(&rendered, &frame, [0, 0, 80, 80], &occ);
+        // Every pixel of the square differs by 20 grey levels: all inside are flagged, and
+        // nothing farther than the blur radius from it is.
+        for y in 31..53 {
+            for x in 31..53 {
+                assert!(
+                    r.contains([x as f32, y as f32]),
+                    "({x}, {y}) inside the square not flagged"
+                );
+            }
+        }
+        for (x, y) in [(15, 15), (65, 40), (40, 65), (20, 60), (60, 20)] {
+            assert!(!r.contains([x as f32, y as f32]), "({x}, {y}) outside flagged");
+        }
+        // Off the crop: never flagged.
+        assert!(!r.contains([-5.0, 40.0]) && !r.contains([200.0, 40.0]));
+    }
+
+    #[test]
+    fn the_one_piece_rule_flags_a_matching_inside_cut_off_by_its_outline() {
+        let (rendered, mut frame) = striped_face_with_square();
+        // Now the square's inside matches the rendering; only a 2 px dark outline shows.
+        for y in 30..54 {
+            for x in 30..54 {
+                let edge = !(32..52).contains(&x) || !(32..52).contains(&y);
+                frame.data[y * 80 + x] = if edge { 40.0 } else { rendered.data[y * 80 + x] };
+            }
+        }
+        let base = OcclusionParams {
+            region_threshold: 10.0,
+            region_blur: 0,
+            region_open: 0,
+            region_close: 0,
+            ..OcclusionParams::default()
+        };
+        let outline_only = occluder_region(&rendered, &frame, [0, 0, 80, 80], &base);
+        assert!(outline_only.contains([30.0, 40.0]) && !outline_only.contains([42.0, 42.0]));
+        let one_piece = occluder_region(
+            &rendered,
+            &frame,
+            [0, 0, 80, 80],
+            &OcclusionParams {
+                region_keep: 0.3,
+                ..base
+            },
+        );
+        // The inside (20 x 20 = 400 px) is a part under 0.3 of the rest of the face (about
+        // 2,900 px): flagged; the face outside the square is not.
+        assert!(one_piece.contains([42.0, 42.0]) && one_piece.contains([33.0, 50.0]));
+        assert!(!one_piece.contains([20.0, 20.0]) && !one_piece.contains([60.0, 60.0]));
     }
 
     #[test]
