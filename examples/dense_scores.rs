@@ -9,7 +9,7 @@
 //!       landmarks=out/v1/landmarks dense-1=out/v1/dense1 dense-2=out/v1/dense2 > scores.json
 
 use anyhow::{bail, Context, Result};
-use facecap::eval::dense::{occlusion_scores, true_texture};
+use facecap::eval::dense::{frame_names, occlusion_scores, true_texture};
 use facecap::fit::rigid::{exp_so3, Rigid};
 use facecap::fit::PinholeCamera;
 use facecap::runtime::dense::image::GrayF32;
@@ -28,14 +28,7 @@ fn main() -> Result<()> {
     let video = PathBuf::from(video);
     let model = facecap_synth::morphable::face_model_for(None, &video)?;
     let spec = DenseParams::default().check()?;
-    let mut names: Vec<String> = std::fs::read_dir(&video)?
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let p = e.path();
-            (p.extension()? == "png").then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))?
-        })
-        .collect();
-    names.sort();
+    let names = frame_names(&video)?;
     let truth = true_texture(&model, &video, &names, 5, &spec)?;
     let mut out = serde_json::Map::new();
     for p in preds {

@@ -16,7 +16,7 @@
 //! out/occlusion-probe/ (flags: 110 hit, 255 false alarm, 60 miss, 25 kept).
 
 use anyhow::{bail, Context, Result};
-use facecap::eval::dense::{true_frame, true_texture};
+use facecap::eval::dense::{frame_names, true_frame, true_texture};
 use facecap::runtime::dense::image::{GradientFrame, GrayF32};
 use facecap::runtime::dense::photometric::FrameParams;
 use facecap::runtime::dense::{DenseParams, DenseTracker};
@@ -62,14 +62,7 @@ fn main() -> Result<()> {
         params.occlusion.max_patch_difference = 1e9;
     }
     let spec = params.check()?;
-    let mut names: Vec<String> = std::fs::read_dir(&video)?
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let p = e.path();
-            (p.extension()? == "png").then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))?
-        })
-        .collect();
-    names.sort();
+    let names = frame_names(&video)?;
     let truth = true_texture(&model, &video, &names, 5, &spec)?;
     let first = true_frame(&video, &names[0])?;
     let tracker = DenseTracker::new(&model, &first.identity, first.camera, spec.clone());

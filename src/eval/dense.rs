@@ -62,20 +62,21 @@ fn frame_json(video: &Path, name: &str) -> Result<serde_json::Value> {
     serde_json::from_str(&text).map_err(|e| Error::parse(&path, 1, e.to_string()))
 }
 
+/// The file stems of the image files in `dir` (a synthetic video's frames, a track's per-frame
+/// images), in natural order.
+pub fn frame_names(dir: &Path) -> Result<Vec<String>> {
+    Ok(crate::io::video::list_frames(dir)?
+        .iter()
+        .filter_map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()))
+        .collect())
+}
+
 /// Scores `pred/dense/vertices/*.png` against `video/masks/*.png`. A vertex pixel on a face
 /// label is a negative, on a hand, glasses, hair or occluder label a positive; background
 /// pixels (the track is off the face there) are not counted.
 pub fn occlusion_scores(video: &Path, pred: &Path) -> Result<OcclusionScores> {
     let dir = pred.join("dense").join("vertices");
-    let mut names: Vec<String> = std::fs::read_dir(&dir)
-        .map_err(|e| Error::io(&dir, e))?
-        .filter_map(|e| e.ok())
-        .filter_map(|e| {
-            let p = e.path();
-            (p.extension()? == "png").then(|| p.file_stem().map(|s| s.to_string_lossy().into_owned()))?
-        })
-        .collect();
-    names.sort();
+    let names = frame_names(&dir)?;
     let mut s = OcclusionScores::default();
     for name in names {
         let verts = read_gray(&dir.join(format!("{name}.png")))?;
