@@ -175,6 +175,9 @@ impl CostVolume {
         let (w, levels) = (self.width, self.range.levels);
         let (cref, range, reference) = (self.camera, self.range, &self.reference);
         let [ox, oy] = self.origin;
+        let rhos: Vec<f32> = (0..levels)
+            .map(|l| range.inverse_depth(range.level_x(l)))
+            .collect();
         self.sum
             .par_chunks_mut(w * levels)
             .zip(self.count.par_chunks_mut(w * levels))
@@ -182,14 +185,13 @@ impl CostVolume {
             .for_each(|(y, (srow, crow))| {
                 for x in 0..w {
                     let f_r = reference.data[y * w + x];
-                    let ray = ray(&cref, x + ox, y + oy);
+                    let rotated = rotate_ray(pose, ray(&cref, x + ox, y + oy));
                     let base = x * levels;
-                    for l in 0..levels {
-                        if let Some(f_t) =
-                            sample_target(target, camera, pose, ray, range.inverse_depth(range.level_x(l)))
-                        {
-                            srow[base + l] += (f_r - f_t).abs();
-                            crow[base + l] += 1.0;
+                    let (s, c) = (&mut srow[base..base + levels], &mut crow[base..base + levels]);
+                    for (l, &rho) in rhos.iter().enumerate() {
+                        if let Some(f_t) = sample_rotated(target, camera, rotated, &pose.translation, rho) {
+                            s[l] += (f_r - f_t).abs();
+                            c[l] += 1.0;
                         }
                     }
                 }
@@ -245,12 +247,34 @@ pub fn sample_target(
     ray: [f32; 3],
     rho: f32,
 ) -> Option<f32> {
-    // X_t = R ray / rho + t, scaled by rho > 0 (the projection is scale invariant).
+    sample_rotated(target, camera, rotate_ray(pose, ray), &pose.translation, rho)
+}
+
+/// `R ray`: the part of a reference ray's point in the target camera that does not change with
+/// the inverse depth, formed once per pixel instead of once per level.
+#[inline]
+pub fn rotate_ray(pose: &RelativePose, ray: [f32; 3]) -> [f32; 3] {
     let r = &pose.rotation;
-    let t = &pose.translation;
-    let bx = r[0][0] * ray[0] + r[0][1] * ray[1] + r[0][2] * ray[2] + rho * t[0];
-    let by = r[1][0] * ray[0] + r[1][1] * ray[1] + r[1][2] * ray[2] + rho * t[1];
-    let bz = r[2][0] * ray[0] + r[2][1] * ray[1] + r[2][2] * ray[2] + rho * t[2];
+    [
+        r[0][0] * ray[0] + r[0][1] * ray[1] + r[0][2] * ray[2],
+        r[1][0] * ray[0] + r[1][1] * ray[1] + r[1][2] * ray[2],
+        r[2][0] * ray[0] + r[2][1] * ray[1] + r[2][2] * ray[2],
+    ]
+}
+
+/// [`sample_target`] from the rotated ray of [`rotate_ray`] (the same arithmetic, term for term).
+#[inline]
+pub fn sample_rotated(
+    target: &Plane,
+    camera: &Camera,
+    rotated: [f32; 3],
+    t: &[f32; 3],
+    rho: f32,
+) -> Option<f32> {
+    // X_t = R ray / rho + t, scaled by rho > 0 (the projection is scale invariant).
+    let bx = rotated[0] + rho * t[0];
+    let by = rotated[1] + rho * t[1];
+    let bz = rotated[2] + rho * t[2];
     if bz <= 0.0 {
         return None;
     }

@@ -76,7 +76,9 @@ impl Plane {
         if !(x >= 0.0 && y >= 0.0) {
             return None;
         }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        // x, y >= 0: the cast truncates, which is floor (and `floor` is a library call without
+        // SSE4.1, a tenth of the cost-volume accumulation)
+        let (x0, y0) = (x as usize, y as usize);
         if x0 + 1 >= self.width || y0 + 1 >= self.height {
             return None;
         }
