@@ -205,3 +205,46 @@ fn primal_dual_lowers_the_energy_and_recovers_a_noisy_known_surface() {
     assert!(r < 0.4 * noise_rmse, "solved {r} vs noise {noise_rmse}");
     assert!(r < 0.025, "solved RMSE {r} (normalised inverse depth)");
 }
+
+#[test]
+fn accumulation_equals_the_per_level_sample_of_its_definition_bit_for_bit() {
+    // The accumulation forms `R ray` per pixel and the inverse depths per frame; every cost must
+    // still be |F_r - F_t| of `sample_target` at that level, to the bit, including the levels
+    // that leave the image (no count).
+    use facecap::depth::cost_volume::{ray, sample_target};
+    let (w, h) = (48, 36);
+    let camera = Camera::pinhole(80.0, w as u32, h as u32);
+    let source = Pose::new(nalgebra::Rotation3::identity(), Vector3::new(0.0, 0.0, 500.0));
+    let target = Pose::new(
+        nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 0.15),
+        Vector3::new(30.0, -8.0, 520.0),
+    );
+    let reference = render_plane(&camera, &source, w, h);
+    let img = render_plane(&camera, &target, w, h);
+    let range = InverseDepthRange::new(300.0, 900.0, 16).unwrap();
+    let rel = RelativePose::between(&source, &target);
+    let mut v = CostVolume::new(reference.clone(), camera, range);
+    v.accumulate(&img, &camera, &rel).unwrap();
+    let (mut inside, mut outside) = (0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            for l in 0..16 {
+                let k = (y * w + x) * 16 + l;
+                let rho = range.inverse_depth(range.level_x(l));
+                match sample_target(&img, &camera, &rel, ray(&camera, x, y), rho) {
+                    Some(f_t) => {
+                        let want = (reference.data[y * w + x] - f_t).abs();
+                        assert_eq!(v.sum[k].to_bits(), want.to_bits(), "pixel ({x}, {y}) level {l}");
+                        assert_eq!(v.count[k], 1.0);
+                        inside += 1;
+                    }
+                    None => {
+                        assert_eq!((v.sum[k], v.count[k]), (0.0, 0.0), "pixel ({x}, {y}) level {l}");
+                        outside += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert!(inside > 0 && outside > 0, "{inside} sampled, {outside} outside");
+}
