@@ -72,7 +72,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = args
         .next()
         .unwrap_or_else(|| "../shared/data/lfpw/trainset".into());
-    let n: usize = args.next().map(|a| a.parse()).transpose()?.unwrap_or(200);
+    let n: usize = match args.next() {
+        Some(a) => a
+            .parse()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| format!("N_FACES: {a:?} is not a positive whole number"))?,
+        None => 200,
+    };
     let ds =
         facecap::io::dataset::Dataset::open(Path::new(&dir), &facecap::io::dataset::DatasetOptions::new())
             .map_err(|e| format!("{dir}: {e}"))?;
