@@ -1,6 +1,7 @@
 //! `facesynth` configuration files: TOML with every key documented in `configs/synth-*.toml`,
 //! unknown keys rejected, and every value checked (naming its key) before any work starts.
 
+use crate::mesh::MeanFace;
 use crate::scene::SceneRanges;
 use crate::video::events::{EventsSpec, HandSpec, LeaveSpec, LightingSpec, MotionBlurSpec, Schedule};
 use crate::video::talking::TalkingSpec;
@@ -29,6 +30,9 @@ pub struct DatasetSection {
     pub seed: u64,
     pub face: FaceKind,
     pub model_seed: u64,
+    /// The mean face the model varies about: "template" or "300w" (landmarks laid out as 300-W
+    /// annotators place them).
+    pub mean_face: MeanFace,
     pub n_id: usize,
     pub n_exp: usize,
     pub bbox_jitter: f32,
@@ -48,6 +52,7 @@ impl Default for DatasetSection {
             seed: 1,
             face: FaceKind::Morphable,
             model_seed: DEFAULT_MODEL_SEED,
+            mean_face: MeanFace::Template,
             n_id: 50,
             n_exp: 25,
             bbox_jitter: 0.05,
@@ -703,6 +708,16 @@ mod tests {
         );
         let c = SynthConfig::parse("[dataset]\nsize = 8\n", p).expect("parses");
         assert_eq!(c.check(p).err().map(key_of).as_deref(), Some("dataset.size"));
+    }
+
+    #[test]
+    fn the_mean_face_is_read_and_a_bad_one_named() {
+        let p = Path::new("x.toml");
+        assert_eq!(SynthConfig::default().dataset.mean_face, MeanFace::Template);
+        let c = SynthConfig::parse("[dataset]\nmean_face = \"300w\"\n", p).expect("parses");
+        assert_eq!(c.dataset.mean_face, MeanFace::Annotated300W);
+        let e = SynthConfig::parse("[dataset]\nmean_face = \"300W-ish\"\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("dataset.mean_face"));
     }
 
     #[test]

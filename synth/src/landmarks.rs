@@ -6,17 +6,55 @@
 //! map is exactly symmetric. The six points of each eye average to the eyeball centre (the
 //! pupil), as 300-W's eye-centre normalisation assumes.
 
-use crate::mesh::{lower_lip_height, upper_lip_height, Anatomy, HeadTopology, VertexKind, COLS, MID_COL};
+use crate::mesh::{lower_lip_height, upper_lip_height, HeadTopology, MeanFace, VertexKind, COLS, MID_COL};
 use facecap::face3d::{ContourRows, LandmarkMap};
 
-/// Jaw landmarks start at this template height (ear level, below the eyes) ...
-const CONTOUR_TOP_Y: f32 = 8.0;
-/// ... and the chin line is the row nearest this height.
+/// The chin line is the row nearest this template height.
 const CONTOUR_CHIN_Y: f32 = 106.0;
+
+/// Where the landmarks that are placement choices go (mm on the mean face, template heights for
+/// the contour): what differs between the template and the 300-W calibrated mean face.
+struct Layout {
+    /// Brow points 22..26 (mirrored 21..17), distance from the midline.
+    brow_x: [f32; 5],
+    /// Nose bridge top (27), height relative to the eyes.
+    bridge_top_y: f32,
+    /// Nose base (33), below the tip.
+    subnasale_dy: f32,
+    /// Nostril points 34 / 32 and 35 / 31: distance from the midline, height below the tip.
+    nostril_inner: (f32, f32),
+    nostril_outer: (f32, f32),
+    /// Jaw landmarks start at this template height.
+    contour_top_y: f32,
+}
+
+fn layout(mean_face: MeanFace) -> Layout {
+    match mean_face {
+        // the jaw from ear level, below the eyes
+        MeanFace::Template => Layout {
+            brow_x: [16.0, 25.0, 34.0, 43.0, 52.0],
+            bridge_top_y: -3.0,
+            subnasale_dy: 7.0,
+            nostril_inner: (5.0, 7.0),
+            nostril_outer: (10.0, 5.5),
+            contour_top_y: 8.0,
+        },
+        // 300-W's jaw line starts at eye level; its brows run wider, its nose base lower
+        MeanFace::Annotated300W => Layout {
+            brow_x: [14.0, 24.5, 35.5, 46.5, 55.0],
+            bridge_top_y: 1.0,
+            subnasale_dy: 9.5,
+            nostril_inner: (7.5, 8.0),
+            nostril_outer: (14.0, 7.0),
+            contour_top_y: -4.0,
+        },
+    }
+}
 
 /// The iBUG 68 landmark map of the template.
 pub fn ibug68_landmark_map(topo: &HeadTopology) -> LandmarkMap {
-    let mean = Anatomy::default();
+    let mean = topo.mean_face.anatomy();
+    let lay = layout(topo.mean_face);
     let (pos, anchors) = topo.neutral_skin(&mean);
     let front_grid =
         |v: usize| matches!(topo.kinds[v], VertexKind::Grid { lower: false, .. }) && pos[v][2] < -40.0;
@@ -46,18 +84,23 @@ pub fn ibug68_landmark_map(topo: &HeadTopology) -> LandmarkMap {
         inner.push((right_landmark, mirror(v)));
     };
     // Brows: 22..26 on the subject's left, inner to outer; 21..17 mirror them.
-    for (k, &x) in [16.0f32, 25.0, 34.0, 43.0, 52.0].iter().enumerate() {
+    for (k, &x) in lay.brow_x.iter().enumerate() {
         let y = anchors.brow_y - 5.0 * (1.0 - ((x - 33.0) / 22.0).powi(2)).max(0.0);
         pair(22 + k, 21 - k, pick(x, y), &mut inner);
     }
     // Nose bridge 27..30 down the midline to the tip; lower nose 31..35.
     let tip_y = mean.nose_length * mean.face_length;
-    for (k, &y) in [-3.0f32, 0.33 * tip_y, 0.66 * tip_y, tip_y].iter().enumerate() {
+    for (k, &y) in [lay.bridge_top_y, 0.33 * tip_y, 0.66 * tip_y, tip_y]
+        .iter()
+        .enumerate()
+    {
         inner.push((27 + k, midline(y)));
     }
-    inner.push((33, midline(tip_y + 7.0)));
-    pair(34, 32, pick(5.0, tip_y + 7.0), &mut inner);
-    pair(35, 31, pick(10.0, tip_y + 5.5), &mut inner);
+    inner.push((33, midline(tip_y + lay.subnasale_dy)));
+    let (ix, iy) = lay.nostril_inner;
+    pair(34, 32, pick(ix, tip_y + iy), &mut inner);
+    let (ox, oy) = lay.nostril_outer;
+    pair(35, 31, pick(ox, tip_y + oy), &mut inner);
     // Eyes from the slits.
     for (k, &v) in topo.eye_landmark_vertices(0).iter().enumerate() {
         inner.push((36 + k, v));
@@ -136,8 +179,9 @@ pub fn ibug68_landmark_map(topo: &HeadTopology) -> LandmarkMap {
 /// the chin (each line from the side toward the front), the chin line, then the left side from
 /// the chin up (each line from the front toward the side).
 pub fn jaw_contour_rows(topo: &HeadTopology) -> ContourRows {
+    let top = layout(topo.mean_face).contour_top_y;
     let rows: Vec<usize> = (0..topo.n_rows())
-        .filter(|&r| topo.row_y[r] >= CONTOUR_TOP_Y && topo.row_y[r] < CONTOUR_CHIN_Y - 2.0)
+        .filter(|&r| topo.row_y[r] >= top && topo.row_y[r] < CONTOUR_CHIN_Y - 2.0)
         .collect();
     let chin_row = (0..topo.n_rows())
         .min_by(|&a, &b| {

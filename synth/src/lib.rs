@@ -4,6 +4,7 @@
 pub mod config;
 pub mod dataset;
 pub mod landmarks;
+pub mod layout;
 pub mod mesh;
 pub mod morphable;
 pub mod profile;

@@ -63,6 +63,38 @@ const EYE_SEGMENTS: usize = 12;
 const PUPIL_ANGLE: f32 = 0.17;
 const IRIS_ANGLE: f32 = 0.5;
 
+/// The mean face the procedural model varies about: the hand-built template, or the template
+/// recalibrated so its landmarks sit where 300-W annotators put them (the mean eye-aligned
+/// shape of the 805 LFPW annotations; reports/synth-to-real/procedural.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum MeanFace {
+    #[default]
+    #[serde(rename = "template")]
+    Template,
+    #[serde(rename = "300w")]
+    Annotated300W,
+}
+
+impl MeanFace {
+    /// The mean anatomy: identities vary about it.
+    pub fn anatomy(self) -> Anatomy {
+        let template = Anatomy::default();
+        match self {
+            MeanFace::Template => template,
+            // a longer lower face, a wider jaw, lower brows, a narrower mouth: the offsets of the
+            // template's mean landmarks from LFPW's (chin and mouth ~10 % of the inter-pupil
+            // distance high, brows ~12 % high, mouth corners ~8 % wide)
+            MeanFace::Annotated300W => Anatomy {
+                face_length: 1.07,
+                jaw_width: 1.12,
+                brow_offset: 5.0,
+                mouth_width: 0.93,
+                ..template
+            },
+        }
+    }
+}
+
 /// Geometric parameters of one face (millimetres unless noted). `Anatomy::default()` is the
 /// mean face; `morphable` maps identity parameters onto these.
 #[derive(Clone, Debug, PartialEq)]
@@ -162,6 +194,8 @@ pub struct HeadTopology {
     cavity: Vec<Vec<usize>>,
     /// Vertex ranges of the two eyeballs.
     pub eyeballs: [std::ops::Range<usize>; 2],
+    /// The mean face the openings and regions were placed on.
+    pub mean_face: MeanFace,
 }
 
 fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
@@ -294,13 +328,19 @@ pub struct Anchors {
 }
 
 impl HeadTopology {
+    /// The template topology about the template mean face.
     pub fn build() -> HeadTopology {
+        HeadTopology::build_for(MeanFace::Template)
+    }
+
+    /// The topology with its openings and regions placed on `mean_face`.
+    pub fn build_for(mean_face: MeanFace) -> HeadTopology {
         let row_y = row_heights();
         let col_lon: Vec<f32> = (0..=COLS).map(column_longitude).collect();
         let rows = row_y.len();
         let eye_row = CAP_ROWS + UPPER_ROWS;
         let mouth_row = eye_row + 18;
-        let mean = Anatomy::default();
+        let mean = mean_face.anatomy();
         // Corner columns of the openings on the mean face.
         let col_x = |row: usize, col: usize| {
             let (wf, wb, _, _) = cross_section(row_y[row]);
@@ -395,6 +435,7 @@ impl HeadTopology {
         }
 
         let mut topo = HeadTopology {
+            mean_face,
             regions: vec![Region::Skin; kinds.len()],
             kinds,
             uv,
@@ -497,7 +538,7 @@ impl HeadTopology {
     }
 
     fn make_regions(&self) -> Vec<Region> {
-        let mean = Anatomy::default();
+        let mean = self.mean_face.anatomy();
         let (pos, anchors) = self.neutral_skin(&mean);
         let mut regions = vec![Region::Skin; self.n_vertices()];
         for (v, kind) in self.kinds.iter().enumerate() {

@@ -8,7 +8,7 @@
 //! times an expression part and the HOSVD has something to compress.
 
 use crate::landmarks::ibug68_landmark_map;
-use crate::mesh::{Anatomy, Anchors, HeadTopology, VertexKind};
+use crate::mesh::{Anatomy, Anchors, HeadTopology, MeanFace, VertexKind};
 use facecap::face3d::{BilinearCore, Blendshapes, DeltaBlendshapes, FaceModel, Tensor3};
 use facecap::{Error, Result};
 use rand::{Rng, SeedableRng};
@@ -105,9 +105,9 @@ impl IdentityParams {
             .map(|k| self.named[k])
     }
 
-    /// The geometric parameters these scores stand for (mean ± one standard deviation each).
-    pub fn anatomy(&self) -> Anatomy {
-        let m = Anatomy::default();
+    /// The geometric parameters these scores stand for about the mean anatomy `m` (mean ± one
+    /// standard deviation each).
+    pub fn anatomy(&self, m: &Anatomy) -> Anatomy {
         let s = |name: &str| self.get(name).unwrap_or(0.0);
         Anatomy {
             head_half_width: m.head_half_width + 5.0 * s("face_width"),
@@ -392,9 +392,14 @@ fn expression_field(k: usize, side: f32, p: [f32; 3], a: &Anchors) -> [f32; 3] {
 impl MorphableModel {
     /// The template topology with random identity fields drawn from `seed`.
     pub fn new(seed: u64) -> MorphableModel {
+        MorphableModel::with_mean_face(seed, MeanFace::Template)
+    }
+
+    /// [`MorphableModel::new`] about another mean face (the identity fields are the same).
+    pub fn with_mean_face(seed: u64, mean_face: MeanFace) -> MorphableModel {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6d6f_7270_6861_626c);
         MorphableModel {
-            topology: HeadTopology::build(),
+            topology: HeadTopology::build_for(mean_face),
             fields: (0..N_RANDOM_MODES)
                 .map(|_| RandomField::sample(&mut rng))
                 .collect(),
@@ -406,7 +411,7 @@ impl MorphableModel {
     }
 
     pub fn prepare(&self, id: &IdentityParams) -> PreparedIdentity {
-        let anatomy = id.anatomy();
+        let anatomy = id.anatomy(&self.topology.mean_face.anatomy());
         let topo = &self.topology;
         let (skin, anchors) = topo.skin_with(&anatomy, |_, p| {
             // The crown is tapered out: its rows are close together around the pole.
@@ -650,7 +655,17 @@ pub fn generate_tensor(
 /// The default face model: 150 identities × 47 expressions compressed to `n_id` (50) × `n_exp`
 /// (25) knobs.
 pub fn face_model(n_id: usize, n_exp: usize, seed: u64) -> Result<FaceModel> {
-    MorphableModel::new(seed).face_model(150, n_id, n_exp, seed)
+    face_model_with_mean_face(n_id, n_exp, seed, MeanFace::Template)
+}
+
+/// [`face_model`] about another mean face.
+pub fn face_model_with_mean_face(
+    n_id: usize,
+    n_exp: usize,
+    seed: u64,
+    mean_face: MeanFace,
+) -> Result<FaceModel> {
+    MorphableModel::with_mean_face(seed, mean_face).face_model(150, n_id, n_exp, seed)
 }
 
 /// The face model that goes with a dataset or video folder: the file `explicit` names, else the
@@ -676,5 +691,5 @@ pub fn face_model_for(
             msg: "the dataset's face has no bilinear model; this needs face = \"morphable\"".into(),
         });
     }
-    face_model(d.n_id, d.n_exp, d.model_seed)
+    face_model_with_mean_face(d.n_id, d.n_exp, d.model_seed, d.mean_face)
 }

@@ -8,10 +8,11 @@ use facecap_synth::scene::FaceSource;
 pub fn build(section: &DatasetSection) -> anyhow::Result<Box<dyn FaceSource>> {
     match section.face {
         FaceKind::TestHead => Ok(Box::new(TestHead::default())),
-        FaceKind::Morphable => Ok(Box::new(MorphableFace::new(
+        FaceKind::Morphable => Ok(Box::new(MorphableFace::with_mean_face(
             section.n_id,
             section.n_exp,
             section.model_seed,
+            section.mean_face,
         )?)),
     }
 }

@@ -2,7 +2,7 @@
 //! its compressed bilinear core gives the shapes, its template's regions the materials.
 
 use super::FaceSource;
-use crate::mesh::Region;
+use crate::mesh::{MeanFace, Region};
 use crate::morphable::MorphableModel;
 use crate::render::Material;
 use facecap::face3d::FaceModel;
@@ -29,7 +29,17 @@ impl MorphableFace {
     /// The morphable model of `seed`, 150 data identities x 47 expressions, compressed to
     /// `n_id` identity and `n_exp` expression knobs.
     pub fn new(n_id: usize, n_exp: usize, seed: u64) -> facecap::Result<Self> {
-        let m = MorphableModel::new(seed);
+        MorphableFace::with_mean_face(n_id, n_exp, seed, MeanFace::Template)
+    }
+
+    /// [`MorphableFace::new`] about another mean face.
+    pub fn with_mean_face(
+        n_id: usize,
+        n_exp: usize,
+        seed: u64,
+        mean_face: MeanFace,
+    ) -> facecap::Result<Self> {
+        let m = MorphableModel::with_mean_face(seed, mean_face);
         let model = m.face_model(150, n_id, n_exp, seed)?;
         let materials = m.topology.regions.iter().map(|&r| material(r)).collect();
         Ok(MorphableFace { model, materials })
