@@ -2,10 +2,13 @@
 //! unknown keys rejected, and every value checked (naming its key) before any work starts.
 
 use crate::mesh::MeanFace;
+use crate::render::backdrop::{Backdrops, PhotoBackdrops};
 use crate::scene::SceneRanges;
+use crate::source::SourceSplit;
 use crate::video::events::{EventsSpec, HandSpec, LeaveSpec, LightingSpec, MotionBlurSpec, Schedule};
 use crate::video::talking::TalkingSpec;
 use crate::video::VideoSpec;
+use facecap::io::DatasetOptions;
 use facecap::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -114,6 +117,14 @@ pub struct FaceSection {
     pub extreme_threshold: f32,
     pub specular: bool,
     pub visibility_tolerance: f32,
+    /// Chance of a hair volume over the crown, sides and back (0 = bald heads).
+    pub hair_probability: f32,
+    /// Its thickness range, mm.
+    pub hair_volume: [f32; 2],
+    /// Chance of a hair fringe over the forehead.
+    pub fringe_probability: f32,
+    /// Chance of glasses frames.
+    pub glasses_probability: f32,
 }
 
 impl Default for FaceSection {
@@ -127,6 +138,10 @@ impl Default for FaceSection {
             extreme_threshold: r.extreme_threshold,
             specular: r.specular,
             visibility_tolerance: r.visibility_tolerance,
+            hair_probability: r.hair_probability,
+            hair_volume: r.hair_volume,
+            fringe_probability: r.fringe_probability,
+            glasses_probability: r.glasses_probability,
         }
     }
 }
@@ -167,6 +182,34 @@ impl Default for DegradeSection {
             noise_sigma: r.noise_sigma,
             jpeg_probability: r.jpeg_probability,
             jpeg_quality: r.jpeg_quality,
+        }
+    }
+}
+
+/// `[background]`: real photos behind the faces (`facesynth dataset` only; videos keep the
+/// procedural background).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BackgroundSection {
+    /// A 300-W folder of annotated photos (68 points); unset: procedural backgrounds only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub photos: Option<PathBuf>,
+    /// Which of its photos: `"all"`, `"train"`, `"test"` or `{ fraction, seed, part }` (the
+    /// seeded split of `facetrain` / `faceeval`, so a held-out share never feeds training).
+    pub split: SourceSplit,
+    /// Share of images that get a photo.
+    pub probability: f32,
+    /// Photos tried per image; the one whose landmarks align best with the face's is used.
+    pub candidates: usize,
+}
+
+impl Default for BackgroundSection {
+    fn default() -> Self {
+        BackgroundSection {
+            photos: None,
+            split: SourceSplit::default(),
+            probability: 1.0,
+            candidates: 8,
         }
     }
 }
@@ -364,6 +407,7 @@ pub struct SynthConfig {
     pub face: FaceSection,
     pub occlusion: OcclusionSection,
     pub degrade: DegradeSection,
+    pub background: BackgroundSection,
     pub video: VideoSection,
 }
 
@@ -500,6 +544,10 @@ impl SynthConfig {
         within("face.expression_max", f.expression_max, 0.0, 2.0)?;
         within("face.extreme_threshold", f.extreme_threshold, 0.0, 2.0)?;
         within("face.visibility_tolerance", f.visibility_tolerance, 0.0, 100.0)?;
+        within("face.hair_probability", f.hair_probability, 0.0, 1.0)?;
+        range("face.hair_volume", f.hair_volume, 0.0, 80.0)?;
+        within("face.fringe_probability", f.fringe_probability, 0.0, 1.0)?;
+        within("face.glasses_probability", f.glasses_probability, 0.0, 1.0)?;
         within("occlusion.probability", self.occlusion.probability, 0.0, 1.0)?;
         if self.occlusion.max_count > 8 {
             return Err(bad(
@@ -519,6 +567,15 @@ impl SynthConfig {
                 format!("[{}, {}] must be an ordered range within [1, 100]", q[0], q[1]),
             ));
         }
+        let b = &self.background;
+        within("background.probability", b.probability, 0.0, 1.0)?;
+        if !(1..=64).contains(&b.candidates) {
+            return Err(bad(
+                "background.candidates",
+                format!("{} must be within [1, 64]", b.candidates),
+            ));
+        }
+        b.split.check(path, "background.split")?;
         let v = &self.video;
         if v.frames == 0 {
             return Err(bad("video.frames", "must be at least 1".into()));
@@ -608,7 +665,33 @@ impl SynthConfig {
             jpeg_probability: g.jpeg_probability,
             jpeg_quality: g.jpeg_quality,
             visibility_tolerance: f.visibility_tolerance,
+            hair_probability: f.hair_probability,
+            hair_volume: f.hair_volume,
+            fringe_probability: f.fringe_probability,
+            glasses_probability: f.glasses_probability,
+            backdrops: Backdrops::default(),
         })
+    }
+
+    /// Reads the `[background]` photos (after `check`); empty without `background.photos`.
+    /// Errors name the config file and the key.
+    pub fn backdrops(&self, path: &Path) -> Result<Backdrops> {
+        let b = &self.background;
+        let Some(dir) = &b.photos else {
+            return Ok(Backdrops::default());
+        };
+        let key_error = |key: &str, e: Error| Error::Config {
+            path: path.to_path_buf(),
+            key: key.into(),
+            msg: format!("{}: {e}", dir.display()),
+        };
+        let selection = b.split.check(path, "background.split")?;
+        let (ds, idx) = selection
+            .open(dir, DatasetOptions::new())
+            .map_err(|e| key_error("background.photos", e))?;
+        let set = PhotoBackdrops::load(&ds, &idx, b.probability, b.candidates)
+            .map_err(|e| key_error("background.photos", e))?;
+        Ok(Backdrops(Some(std::sync::Arc::new(set))))
     }
 }
 

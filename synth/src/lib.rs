@@ -11,4 +11,5 @@ pub mod profile;
 pub mod render;
 pub mod scene;
 pub mod sheet;
+pub mod source;
 pub mod video;

@@ -8,9 +8,10 @@
 pub mod morphable_face;
 pub mod test_head;
 
+pub use crate::render::backdrop::{Backdrops, PhotoPlacement};
 use crate::render::{
-    self, background, degrade, occluder, raster, shade, Appearance, Camera, Canvas, Cull, Light, Material,
-    Occluder, OccluderShape, RasterParams, RenderMesh,
+    self, accessories, background, degrade, occluder, raster, shade, Appearance, Camera, Canvas, Cull, Light,
+    Material, Occluder, OccluderShape, RasterParams, RenderMesh,
 };
 use facecap::face3d::Pose;
 use facecap::Shape;
@@ -88,6 +89,20 @@ pub struct SceneRanges {
     pub jpeg_quality: [u8; 2],
     /// Depth tolerance (model units) for the landmark visibility test.
     pub visibility_tolerance: f32,
+    /// Chance of a hair volume over the crown, sides and back, and its thickness range (mm).
+    #[serde(default)]
+    pub hair_probability: f32,
+    #[serde(default)]
+    pub hair_volume: [f32; 2],
+    /// Chance of a hair fringe over the forehead.
+    #[serde(default)]
+    pub fringe_probability: f32,
+    /// Chance of glasses frames.
+    #[serde(default)]
+    pub glasses_probability: f32,
+    /// Real photos to place behind the faces (none by default: procedural backgrounds only).
+    #[serde(skip)]
+    pub backdrops: Backdrops,
 }
 
 impl Default for SceneRanges {
@@ -118,6 +133,11 @@ impl Default for SceneRanges {
             jpeg_probability: 0.5,
             jpeg_quality: [30, 95],
             visibility_tolerance: 6.0,
+            hair_probability: 0.0,
+            hair_volume: [8.0, 25.0],
+            fringe_probability: 0.0,
+            glasses_probability: 0.0,
+            backdrops: Backdrops::default(),
         }
     }
 }
@@ -178,6 +198,10 @@ pub struct SceneParams {
     pub light: Light,
     pub appearance: Appearance,
     pub background_seed: u64,
+    /// A real photo behind the face, placed on its landmarks (drawn over the procedural
+    /// background of `background_seed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background_photo: Option<PhotoPlacement>,
     pub occluders: Vec<Occluder>,
     pub degradation: Degradation,
     pub accessories: Accessories,
@@ -302,6 +326,8 @@ fn sample_expression<R: Rng>(
     (e, mix, strongest > ranges.extreme_threshold)
 }
 
+const ACCESSORY_STREAM: u64 = 0xBB67_AE85_84CA_A73B;
+
 /// Samples every parameter of shot `seed`.
 pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> SceneParams {
     sample_with_mesh(seed, face, ranges).0
@@ -310,7 +336,8 @@ pub fn sample(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> ScenePa
 /// Samples shot `seed` and renders it, building the mesh once.
 pub fn shoot(seed: u64, face: &dyn FaceSource, ranges: &SceneRanges) -> facecap::Result<Render> {
     let (params, verts) = sample_with_mesh(seed, face, ranges);
-    render_mesh(face, &params, verts, None, ranges)
+    let extra = accessory_mesh_for(face, &params, &verts);
+    render_mesh(face, &params, verts, extra.as_ref(), ranges)
 }
 
 /// `sample`, also returning the model-space mesh of the sampled `(u, e)`.
@@ -357,7 +384,8 @@ pub fn shoot_batch(
         .zip(seeds)
         .map(|(((rng, c), verts), &seed)| {
             let params = sample_rest(rng, seed, face, ranges, c, &verts);
-            render_mesh(face, &params, verts, None, ranges)
+            let extra = accessory_mesh_for(face, &params, &verts);
+            render_mesh(face, &params, verts, extra.as_ref(), ranges)
         })
         .collect()
 }
@@ -438,6 +466,7 @@ fn sample_rest(
         light,
         appearance,
         background_seed,
+        background_photo: None,
         occluders: Vec::new(),
         degradation,
         accessories: Accessories::default(),
@@ -445,6 +474,32 @@ fn sample_rest(
     if ranges.max_occluders > 0 && rng.gen_bool(ranges.occluder_probability.clamp(0.0, 1.0) as f64) {
         let n = rng.gen_range(1..=ranges.max_occluders);
         params.occluders = sample_occluders(&mut rng, face, verts, &params, n, face_width);
+    }
+    // Accessories draw from a stream of their own, so shots without them stay as they were.
+    let mut look = ChaCha8Rng::seed_from_u64(seed ^ ACCESSORY_STREAM);
+    let chance = |rng: &mut ChaCha8Rng, p: f32| rng.gen_bool(p.clamp(0.0, 1.0) as f64);
+    if chance(&mut look, ranges.hair_probability) {
+        params.accessories.hair_volume = uniform(&mut look, ranges.hair_volume).max(0.5);
+    }
+    params.accessories.fringe = chance(&mut look, ranges.fringe_probability);
+    params.accessories.glasses = chance(&mut look, ranges.glasses_probability);
+    if let Some(backdrops) = ranges.backdrops.get() {
+        let camera_verts: Vec<[f32; 3]> = verts
+            .iter()
+            .map(|&v| to_camera(&params.rotation, &params.translation, v))
+            .collect();
+        let project = |i: usize| {
+            params
+                .camera
+                .project_checked(camera_verts[i])
+                .unwrap_or([f32::NAN; 2])
+        };
+        let points: Vec<[f32; 2]> = face
+            .landmark_vertices(&project)
+            .iter()
+            .map(|&v| project(v))
+            .collect();
+        params.background_photo = backdrops.place(params.background_seed, &Shape::from_points(&points));
     }
     params
 }
@@ -523,21 +578,56 @@ fn sample_occluders<R: Rng>(
         .collect()
 }
 
-/// Draws the shot. `extra` is geometry outside the model (accessories) in camera space; it is
-/// drawn and enters the depth map and visibility test but not the landmarks.
+/// The accessories of a shot (glasses, fringe, hair volume), in camera space; `None` without any.
+pub fn accessory_mesh(face: &dyn FaceSource, p: &SceneParams) -> Option<RenderMesh> {
+    accessory_mesh_for(face, p, &face.mesh(&p.identity, &p.expression))
+}
+
+/// `accessory_mesh` with the frame's model-space mesh already built.
+pub fn accessory_mesh_for(face: &dyn FaceSource, p: &SceneParams, verts: &[[f32; 3]]) -> Option<RenderMesh> {
+    let a = &p.accessories;
+    if !a.glasses && !a.fringe && a.hair_volume <= 0.0 {
+        return None;
+    }
+    // Inner landmarks sit on fixed vertices; a frontal projection is enough to name them.
+    let lm = face.landmark_vertices(&|i| [verts[i][0], verts[i][1]]);
+    let mut m = RenderMesh::default();
+    if a.glasses {
+        m.append(&accessories::glasses(verts, &lm));
+    }
+    if a.fringe {
+        m.append(&accessories::fringe(verts, &lm, p.appearance.noise_seed));
+    }
+    if a.hair_volume > 0.0 {
+        m.append(&accessories::hair_volume(
+            verts,
+            face.triangles(),
+            &lm,
+            a.hair_volume,
+            p.appearance.noise_seed,
+        ));
+    }
+    for q in &mut m.positions {
+        *q = to_camera(&p.rotation, &p.translation, *q);
+    }
+    Some(m)
+}
+
+/// Draws the shot. `extra` is geometry outside the model (accessories, a hand) in camera space;
+/// it is drawn and enters the depth map and visibility test but not the landmarks. `None` draws
+/// the shot's own accessories (`params.accessories`), so a sidecar's parameters replay the image.
 pub fn render(
     face: &dyn FaceSource,
     params: &SceneParams,
     extra: Option<&RenderMesh>,
     ranges: &SceneRanges,
 ) -> facecap::Result<Render> {
-    render_mesh(
-        face,
-        params,
-        face.mesh(&params.identity, &params.expression),
-        extra,
-        ranges,
-    )
+    let verts = face.mesh(&params.identity, &params.expression);
+    let own = match extra {
+        Some(_) => None,
+        None => accessory_mesh_for(face, params, &verts),
+    };
+    render_mesh(face, params, verts, extra.or(own.as_ref()), ranges)
 }
 
 /// `render` with the model-space mesh of `params`' `(u, e)` already built.
@@ -571,6 +661,16 @@ pub fn render_mesh(
     let gb = raster::rasterize(&mesh, &params.camera, w, h, &raster);
     let mut canvas = Canvas::new(w, h, [0.0; 3]);
     background::paint(params.background_seed, &mut canvas);
+    if let Some(placement) = &params.background_photo {
+        let backdrops = ranges.backdrops.get().ok_or_else(|| {
+            facecap::Error::invalid(
+                "background_photo",
+                &placement.photo,
+                "the shot asks for a background photo but no [background] photos are loaded",
+            )
+        })?;
+        backdrops.paint(placement, &mut canvas)?;
+    }
     let normals = mesh.vertex_normals();
     shade::shade(
         &gb,

@@ -207,3 +207,46 @@ fn batched_shots_equal_single_shots() {
         assert_eq!(b.params, scene::sample(seed, &face, &ranges));
     }
 }
+
+#[test]
+fn hair_fringe_and_glasses_come_from_their_own_stream_and_replay_from_the_parameters() {
+    use facecap_synth::render::Material;
+    let face = TestHead::default();
+    let bald = clean_ranges();
+    let dressed = SceneRanges {
+        hair_probability: 1.0,
+        hair_volume: [10.0, 20.0],
+        fringe_probability: 1.0,
+        glasses_probability: 1.0,
+        ..clean_ranges()
+    };
+    for seed in 0..4u64 {
+        let a = scene::sample(seed, &face, &dressed);
+        let b = scene::sample(seed, &face, &bald);
+        assert!(a.accessories.fringe && a.accessories.glasses);
+        assert!(
+            (10.0..=20.0).contains(&a.accessories.hair_volume),
+            "{:?}",
+            a.accessories
+        );
+        assert_eq!(b.accessories, Default::default());
+        let mut same = a.clone();
+        same.accessories = Default::default();
+        assert_eq!(same, b, "the accessories draw from a stream of their own");
+
+        let shot = scene::shoot(seed, &face, &dressed).expect("shoot");
+        let plain = scene::shoot(seed, &face, &bald).expect("shoot");
+        // The landmarks are the model's; accessories only hide some of them.
+        assert_eq!(shot.landmarks, plain.landmarks);
+        let count = |r: &scene::Render, m: Material| r.materials.iter().filter(|x| **x == Some(m)).count();
+        assert!(count(&shot, Material::Hair) > 200, "seed {seed}: hair drawn");
+        assert!(count(&shot, Material::Glasses) > 20, "seed {seed}: glasses drawn");
+        assert_eq!(
+            count(&plain, Material::Hair) + count(&plain, Material::Glasses),
+            0
+        );
+        // A sidecar's parameters replay the image, accessories included.
+        let replay = scene::render(&face, &shot.params, None, &dressed).expect("render");
+        assert_eq!(replay.image, shot.image);
+    }
+}

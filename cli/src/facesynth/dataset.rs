@@ -48,7 +48,10 @@ pub fn resolve(args: &Args) -> anyhow::Result<SynthConfig> {
 pub fn run(args: Args) -> anyhow::Result<()> {
     facecap::progress::set_quiet(args.quiet);
     let cfg = resolve(&args)?;
-    let ranges = cfg.check(&args.config).context("checking the config")?;
+    let mut ranges = cfg.check(&args.config).context("checking the config")?;
+    ranges.backdrops = cfg
+        .backdrops(&args.config)
+        .context("reading the background photos")?;
     let face = super::face::build(&cfg.dataset).context("building the face model")?;
     facecap::io::atomic::create_dir_all(&args.out)?;
     let resolved = toml::to_string(&cfg).context("encoding the resolved config")?;
@@ -62,6 +65,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.dataset.face,
         args.out.display()
     );
+    if let Some(b) = ranges.backdrops.get() {
+        eprintln!(
+            "background photos: {} from {} behind {:.0} % of the faces (best of {} placements)",
+            b.len(),
+            cfg.background
+                .photos
+                .as_deref()
+                .unwrap_or(std::path::Path::new(""))
+                .display(),
+            100.0 * b.probability,
+            b.candidates
+        );
+    }
     let spec = DatasetSpec {
         out: args.out.clone(),
         train: cfg.dataset.train,

@@ -8,33 +8,14 @@ use facecap::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Which photos of the source folder are profiled.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum SourceSplit {
-    /// `"train"` / `"test"` / `"all"`: the folder's own split.
-    Named(String),
-    /// `{ fraction = 0.8, seed = 7, part = "train" }`: one part of the seeded split that
-    /// `facetrain`'s `dataset.split = { fraction, seed }` makes of the same folder, so profiled
-    /// faces can be made from the training share only.
-    Seeded { fraction: f64, seed: u64, part: String },
-}
+pub use crate::source::{SourceSelection, SourceSplit};
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SourceSection {
     pub split: SourceSplit,
     /// Profile at most this many photos (0 = all), the first ones in dataset order.
     pub limit: usize,
-}
-
-impl Default for SourceSection {
-    fn default() -> Self {
-        SourceSection {
-            split: SourceSplit::Named("all".into()),
-            limit: 0,
-        }
-    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -228,13 +209,6 @@ pub struct ProfileConfig {
     pub output: OutputSection,
 }
 
-/// The part of the source folder to profile, resolved.
-#[derive(Clone, Debug, PartialEq)]
-pub enum SourceSelection {
-    Named(facecap::io::SplitFilter),
-    Seeded { fraction: f64, seed: u64, train: bool },
-}
-
 /// A checked profile job; code that receives it may assume every value is valid.
 #[derive(Clone, Debug)]
 pub struct ProfileSpec {
@@ -279,37 +253,7 @@ impl ProfileConfig {
             }
             Ok(())
         };
-        let source = match &self.source.split {
-            SourceSplit::Named(s) => SourceSelection::Named(s.parse().map_err(|_| {
-                bad(
-                    "source.split",
-                    format!("`{s}`: expected train, test, all or {{ fraction, seed, part }}"),
-                )
-            })?),
-            SourceSplit::Seeded { fraction, seed, part } => {
-                if !(*fraction > 0.0 && *fraction < 1.0) {
-                    return Err(bad(
-                        "source.split.fraction",
-                        format!("{fraction}: must be in (0, 1)"),
-                    ));
-                }
-                let train = match part.as_str() {
-                    "train" => true,
-                    "test" => false,
-                    other => {
-                        return Err(bad(
-                            "source.split.part",
-                            format!("`{other}`: expected train or test"),
-                        ))
-                    }
-                };
-                SourceSelection::Seeded {
-                    fraction: *fraction,
-                    seed: *seed,
-                    train,
-                }
-            }
-        };
+        let source = self.source.split.check(path, "source.split")?;
         let f = &self.fit;
         if f.n_id == 0 || f.n_exp == 0 {
             return Err(bad(

@@ -28,7 +28,7 @@ pub mod texture;
 
 use crate::dataset::{image_seed, png_bytes, write_sample, DatasetFolder, ManifestRow, SampleFiles};
 use crate::sheet::{contact_sheet, Tile};
-use config::{ProfileSpec, SourceSelection};
+use config::ProfileSpec;
 use facecap::face3d::{Camera, FaceModel, MirrorMap, Pose};
 use facecap::fit::{fit_single_image, FitParams, FitResult, LandmarkFitter, PinholeCamera};
 use facecap::io::atomic::{create_dir_all, write_atomic_bytes};
@@ -732,21 +732,7 @@ pub struct ProfileSummary {
 
 /// The samples of `dataset` the spec selects, in dataset order.
 pub fn select_sources(dataset: &Dataset, spec: &ProfileSpec) -> Result<Vec<usize>> {
-    let mut idx = match spec.source {
-        SourceSelection::Named(_) => (0..dataset.len()).collect(),
-        SourceSelection::Seeded {
-            fraction,
-            seed,
-            train,
-        } => {
-            let (a, b) = dataset.split_seeded(fraction, seed)?;
-            if train {
-                a
-            } else {
-                b
-            }
-        }
-    };
+    let mut idx = spec.source.indices(dataset)?;
     let limit = spec.config.source.limit;
     if limit > 0 {
         idx.truncate(limit);
@@ -969,11 +955,7 @@ impl Profiler {
 pub fn profile_dataset(profiler: &Profiler, dataset: &Path, out: &Path) -> Result<ProfileSummary> {
     let start = std::time::Instant::now();
     let spec = &profiler.spec;
-    let mut options = DatasetOptions::new();
-    if let SourceSelection::Named(filter) = spec.source {
-        options = options.split(filter);
-    }
-    let ds = Dataset::open(dataset, &options)?;
+    let (ds, _) = spec.source.open(dataset, DatasetOptions::new())?;
     let selected = select_sources(&ds, spec)?;
     create_dir_all(out)?;
     let resolved = toml::to_string(&spec.config).map_err(|e| Error::Dataset {

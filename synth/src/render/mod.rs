@@ -8,6 +8,7 @@
 
 pub mod accessories;
 pub mod albedo;
+pub mod backdrop;
 pub mod background;
 pub mod degrade;
 pub mod hand;

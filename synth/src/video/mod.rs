@@ -16,10 +16,11 @@ pub mod talking;
 
 use crate::config::DepthFormat;
 use crate::dataset::{detector_box, png_bytes, write_manifest, ManifestRow};
-use crate::render::{accessories, hand, RenderMesh};
+use crate::render::{hand, RenderMesh};
 use crate::scene::{
     self, rotation_from_euler, to_camera, FaceSource, MotionBlur, Render, SceneParams, SceneRanges,
 };
+pub use crate::scene::{accessory_mesh, accessory_mesh_for};
 use events::{blend_light, bump, leave_fraction, Event, EventsSpec};
 use facecap::io::atomic::{create_dir_all, write_atomic_bytes};
 use facecap::io::pts::write_pts;
@@ -469,41 +470,6 @@ impl<'a> Video<'a> {
             render: r,
         })
     }
-}
-
-/// The accessories of a frame, in camera space.
-pub fn accessory_mesh(face: &dyn FaceSource, p: &SceneParams) -> Option<RenderMesh> {
-    accessory_mesh_for(face, p, &face.mesh(&p.identity, &p.expression))
-}
-
-/// `accessory_mesh` with the frame's model-space mesh already built.
-pub fn accessory_mesh_for(face: &dyn FaceSource, p: &SceneParams, verts: &[[f32; 3]]) -> Option<RenderMesh> {
-    let a = &p.accessories;
-    if !a.glasses && !a.fringe && a.hair_volume <= 0.0 {
-        return None;
-    }
-    // Inner landmarks sit on fixed vertices; a frontal projection is enough to name them.
-    let lm = face.landmark_vertices(&|i| [verts[i][0], verts[i][1]]);
-    let mut m = RenderMesh::default();
-    if a.glasses {
-        m.append(&accessories::glasses(verts, &lm));
-    }
-    if a.fringe {
-        m.append(&accessories::fringe(verts, &lm, p.appearance.noise_seed));
-    }
-    if a.hair_volume > 0.0 {
-        m.append(&accessories::hair_volume(
-            verts,
-            face.triangles(),
-            &lm,
-            a.hair_volume,
-            p.appearance.noise_seed,
-        ));
-    }
-    for q in &mut m.positions {
-        *q = to_camera(&p.rotation, &p.translation, *q);
-    }
-    Some(m)
 }
 
 /// Depth as a 16-bit PNG in millimetres (model units), 0 on the background.
