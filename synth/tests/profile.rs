@@ -73,6 +73,7 @@ fn own_view(fit: &PhotoFit) -> ViewParams {
         pitch,
         roll,
         expression: fit.expression.clone(),
+        identity: None,
     }
 }
 
@@ -404,4 +405,62 @@ fn with_jaw_offsets_the_jaw_line_at_the_own_pose_is_the_annotation() {
             "landmark {l}"
         );
     }
+}
+
+#[test]
+fn identity_jitter_puts_the_photo_skin_on_another_head_whose_landmarks_are_the_model_s() {
+    let path = Path::new("varied.toml");
+    let text = "[views]\nidentity_jitter = 0.5\nexpression_jitter = 0.3\nanchor_landmarks = false\n";
+    let cfg = ProfileConfig::parse(text, path).expect("parses");
+    let p = Profiler::new(cfg.check(path).expect("checks")).expect("profiler");
+    let face = MorphableFace::new(50, 25, facecap_synth::config::DEFAULT_MODEL_SEED).expect("face");
+    let ranges = SceneRanges {
+        yaw_deg: [-20.0, 20.0],
+        occluder_probability: 0.0,
+        ..SceneRanges::default()
+    };
+    let r = scene::shoot(5, &face, &ranges).expect("render");
+    let fit = p.fit_photo(&r.image, &r.landmarks).expect("fit");
+    let view = p.view_params(&fit, 0, 0);
+    let identity = view.identity.clone().expect("a jittered identity");
+    assert_eq!(identity.len(), fit.identity.len());
+    let moved: f32 = identity
+        .iter()
+        .zip(&fit.identity)
+        .map(|(a, b)| (a - b).abs())
+        .sum();
+    assert!(moved > 1e-3, "the identity changed ({moved})");
+    assert_eq!(
+        p.view_params(&fit, 0, 0),
+        view,
+        "a function of the photo and view index"
+    );
+    // The default keeps the fitted head.
+    assert!(profiler().view_params(&fit, 0, 0).identity.is_none());
+
+    let own = ViewParams {
+        identity: None,
+        ..view.clone()
+    };
+    let textured = p.texture(fit.clone());
+    let varied = p.render_view(&textured, &view);
+    let fitted = p.render_view(&textured, &own);
+    // Without anchors every landmark is the model's own projection of the head it drew.
+    let pose = Pose::from_euler(view.yaw, view.pitch, view.roll, fit.pose.translation);
+    let expected = p
+        .model()
+        .landmarks_2d(&identity, &view.expression, &pose, &fit.camera);
+    for (a, b) in varied.landmarks.points().zip(expected.points()) {
+        assert!(
+            (a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3,
+            "{a:?} vs {b:?}"
+        );
+    }
+    let shift = nme(&varied.landmarks, &fitted.landmarks);
+    assert!(
+        shift > 0.01,
+        "another head moves the landmarks ({shift:.4} of the eye distance)"
+    );
+    assert!(shift < 0.3, "but keeps a face's layout ({shift:.4})");
+    assert_ne!(varied.image, fitted.image);
 }

@@ -6,7 +6,12 @@ use std::path::Path;
 #[test]
 fn shipped_configs_parse_and_check() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-    for name in ["synth-small.toml", "synth-300w.toml", "synth-video.toml"] {
+    for name in [
+        "synth-small.toml",
+        "synth-300w.toml",
+        "synth-video.toml",
+        "synth-to-real.toml",
+    ] {
         let path = root.join(name);
         let cfg = SynthConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let ranges = cfg.check(&path).unwrap_or_else(|e| panic!("{e}"));

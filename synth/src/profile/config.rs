@@ -80,6 +80,9 @@ pub struct ViewsSection {
     /// Expression change: Gaussian steps of this many half-widths of the fitter's expression box
     /// added to the fitted coefficients (0 keeps the photo's expression).
     pub expression_jitter: f32,
+    /// Identity change, the same way in the fitter's identity box (0 keeps the fitted identity):
+    /// the photo's skin on another head shape.
+    pub identity_jitter: f32,
     /// Inner landmarks (all but the jaw line) follow the surface point the annotation marks,
     /// found by casting the annotated pixel onto the fitted mesh, instead of the model's landmark
     /// vertex: a view at the photo's own pose then reproduces the annotation exactly, and every
@@ -104,6 +107,7 @@ impl Default for ViewsSection {
             pitch: [-10.0, 10.0],
             roll: [-10.0, 10.0],
             expression_jitter: 0.0,
+            identity_jitter: 0.0,
             anchor_landmarks: true,
             jaw_offset_fade_deg: 0.0,
         }
@@ -284,6 +288,7 @@ impl ProfileConfig {
         range("views.pitch", v.pitch, -45.0, 45.0)?;
         range("views.roll", v.roll, -45.0, 45.0)?;
         within("views.expression_jitter", v.expression_jitter, 0.0, 2.0)?;
+        within("views.identity_jitter", v.identity_jitter, 0.0, 2.0)?;
         within("views.jaw_offset_fade_deg", v.jaw_offset_fade_deg, 0.0, 180.0)?;
         let t = &self.texture;
         if !(64..=4096).contains(&t.size) {
@@ -365,9 +370,23 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_config_checks() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/profile-lfpw.toml");
-        let c = ProfileConfig::load(&path).expect("configs/profile-lfpw.toml parses");
-        c.check(&path).expect("configs/profile-lfpw.toml checks");
+    fn the_shipped_configs_check() {
+        for name in [
+            "profile-lfpw.toml",
+            "profile-lfpw-test-45-75.toml",
+            "profile-lfpw-varied.toml",
+        ] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../configs")
+                .join(name);
+            let c = ProfileConfig::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            c.check(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+        let varied = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/profile-lfpw-varied.toml");
+        let v = ProfileConfig::load(&varied).expect("parses").views;
+        assert_eq!(
+            (v.identity_jitter, v.expression_jitter, v.anchor_landmarks),
+            (0.5, 0.3, false)
+        );
     }
 }

@@ -193,6 +193,9 @@ pub struct ViewParams {
     pub pitch: f32,
     pub roll: f32,
     pub expression: Vec<f32>,
+    /// The head's identity when `views.identity_jitter` changed it (else the fitted one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub identity: Option<Vec<f32>>,
 }
 
 /// How much of a rendered view's face is real.
@@ -528,11 +531,26 @@ impl Profiler {
         } else {
             photo.expression.clone()
         };
+        let identity = (v.identity_jitter > 0.0).then(|| {
+            let b = &self.fitter.core().identity_box;
+            let stepped: Vec<f64> = photo
+                .identity
+                .iter()
+                .enumerate()
+                .map(|(j, &u)| {
+                    let half = 0.5 * (b.upper()[j] - b.lower()[j]);
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    u as f64 + v.identity_jitter as f64 * half * z
+                })
+                .collect();
+            to_f32(&b.project(&stepped))
+        });
         ViewParams {
             yaw,
             pitch,
             roll,
             expression,
+            identity,
         }
     }
 
@@ -542,7 +560,8 @@ impl Profiler {
         let photo = &face.photo;
         let size = photo.crop.width() as usize;
         let pose = Pose::from_euler(view.yaw, view.pitch, view.roll, photo.pose.translation);
-        let verts = self.vertices(&photo.identity, &view.expression, &pose);
+        let identity = view.identity.as_deref().unwrap_or(&photo.identity);
+        let verts = self.vertices(identity, &view.expression, &pose);
         let tris = masked_triangles(model, &face.drawn);
         let gb = rasterize(
             &verts,
@@ -574,9 +593,8 @@ impl Profiler {
             };
             *px = Rgb(c.map(|v| v.round().clamp(0.0, 255.0) as u8));
         }
-        let model_landmarks = model.landmarks_2d(&photo.identity, &view.expression, &pose, &photo.camera);
-        let mut landmark_vertices =
-            model.landmark_vertices(&photo.identity, &view.expression, &pose, &photo.camera);
+        let model_landmarks = model.landmarks_2d(identity, &view.expression, &pose, &photo.camera);
+        let mut landmark_vertices = model.landmark_vertices(identity, &view.expression, &pose, &photo.camera);
         // Camera-space point of each landmark: the annotation's surface anchor, else the vertex.
         let anchor = |l: usize| face.anchors.get(l).copied().flatten();
         let points: Vec<[f32; 3]> = (0..landmark_vertices.len())
@@ -931,7 +949,7 @@ impl Profiler {
                     rotation: v.rotation,
                     translation: v.translation,
                     camera: photo.camera,
-                    identity: photo.identity.clone(),
+                    identity: params.identity.clone().unwrap_or_else(|| photo.identity.clone()),
                     quality: quality.clone(),
                 }
             })?;
