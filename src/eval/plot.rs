@@ -28,6 +28,8 @@ const CURVE_COLOURS: [RGBColor; 10] = [
 ];
 /// Height of one legend line in the strip under the chart.
 const LEGEND_LINE: u32 = 24;
+/// The chart keeps at least this height however many curves the legend lists.
+const MIN_CHART_HEIGHT: u32 = 400;
 
 /// The share of errors a CED's x range must hold: past it the curves would leave the plot.
 const RANGE_SHARE: f64 = 0.9;
@@ -149,8 +151,7 @@ impl CedPlot {
         root.fill(&WHITE).map_err(|e| err(&e))?;
         // The legend gets its own strip under the chart, so it never covers a curve.
         let (_, height) = root.dim_in_pixel();
-        let entries = self.curves.len() + usize::from(self.threshold.is_some());
-        let strip = (LEGEND_LINE * entries as u32 + 12).min(height / 2);
+        let strip = self.legend_strip().min(height.saturating_sub(MIN_CHART_HEIGHT));
         let (chart_area, legend_area) = root.split_vertically(height - strip);
         let mut chart = ChartBuilder::on(&chart_area)
             .caption(&self.title, (FONT, 26))
@@ -184,10 +185,19 @@ impl CedPlot {
         }
         for (k, c) in self.curves.iter().enumerate() {
             let colour = CURVE_COLOURS[k % CURVE_COLOURS.len()];
-            chart
-                .draw_series(LineSeries::new(self.polyline(&c.steps), colour.stroke_width(3)))
-                .map_err(|e| err(&e))?;
-            legend.push((c.label.clone(), colour, false));
+            // Past the palette the colours come round again, dashed.
+            let dashed = k >= CURVE_COLOURS.len();
+            let line = self.polyline(&c.steps);
+            if dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(line, 10, 6, colour.stroke_width(3)))
+                    .map_err(|e| err(&e))?;
+            } else {
+                chart
+                    .draw_series(LineSeries::new(line, colour.stroke_width(3)))
+                    .map_err(|e| err(&e))?;
+            }
+            legend.push((c.label.clone(), colour, dashed));
         }
         for (k, (label, colour, dashed)) in legend.iter().enumerate() {
             let y = 6 + (LEGEND_LINE as i32) * k as i32 + LEGEND_LINE as i32 / 2;
@@ -215,12 +225,24 @@ impl CedPlot {
         Ok(())
     }
 
+    /// Height of the legend strip: one line per curve and the threshold.
+    fn legend_strip(&self) -> u32 {
+        let entries = self.curves.len() + usize::from(self.threshold.is_some());
+        LEGEND_LINE * entries as u32 + 12
+    }
+
+    /// The image size: [`SIZE`], taller when the legend would leave the chart less than
+    /// [`MIN_CHART_HEIGHT`].
+    fn size(&self) -> (u32, u32) {
+        (SIZE.0, SIZE.1.max(MIN_CHART_HEIGHT + self.legend_strip()))
+    }
+
     /// The plot as SVG text.
     pub fn to_svg(&self) -> Result<String> {
         register_font()?;
         let mut svg = String::new();
         {
-            let root = SVGBackend::with_string(&mut svg, SIZE).into_drawing_area();
+            let root = SVGBackend::with_string(&mut svg, self.size()).into_drawing_area();
             self.draw(root)?;
         }
         Ok(svg)
@@ -229,12 +251,13 @@ impl CedPlot {
     /// The plot as PNG bytes.
     pub fn to_png(&self) -> Result<Vec<u8>> {
         register_font()?;
-        let mut rgb = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
+        let size = self.size();
+        let mut rgb = vec![0u8; (size.0 * size.1 * 3) as usize];
         {
-            let root = GlyphText(BitMapBackend::with_buffer(&mut rgb, SIZE)).into_drawing_area();
+            let root = GlyphText(BitMapBackend::with_buffer(&mut rgb, size)).into_drawing_area();
             self.draw(root)?;
         }
-        encode_png(SIZE, rgb)
+        encode_png(size, rgb)
     }
 
     /// Writes `<stem>.png` and `<stem>.svg` atomically.
@@ -300,6 +323,33 @@ mod tests {
         let svg = p.to_svg().unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("CED test") && svg.contains("threshold 8%"));
         assert!(svg.contains("method-A"), "legend label");
+    }
+
+    #[test]
+    fn many_curves_make_the_image_taller_and_keep_one_legend_row_each() {
+        let mut p = plot();
+        assert_eq!(p.size(), SIZE, "a short legend keeps the default size");
+        p.curves = (0..17)
+            .map(|k| CedCurve {
+                label: format!("method-{k}"),
+                steps: vec![(0.01 * (k + 1) as f64 / 4.0, 0.5), (0.09, 1.0)],
+            })
+            .collect();
+        let (w, h) = p.size();
+        assert_eq!(w, SIZE.0);
+        assert_eq!(h, MIN_CHART_HEIGHT + LEGEND_LINE * 18 + 12);
+        let img = image::load_from_memory(&p.to_png().unwrap()).unwrap().into_rgb8();
+        assert_eq!((img.width(), img.height()), (w, h));
+        // The last legend row (curve 16, the palette's 7th colour dashed) lies inside the image
+        // and below the chart.
+        let colour = CURVE_COLOURS[16 % CURVE_COLOURS.len()];
+        // Row 17 of the strip (row 0 is the threshold), as `draw` places it.
+        let row = h - (LEGEND_LINE * 18 + 12) + 6 + LEGEND_LINE * 17 + LEGEND_LINE / 2;
+        let hits = (row.saturating_sub(3)..(row + 4).min(h))
+            .flat_map(|y| (80..140).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0 == [colour.0, colour.1, colour.2])
+            .count();
+        assert!(hits > 5, "legend sample of the last curve: {hits} pixels");
     }
 
     #[test]
