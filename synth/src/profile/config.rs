@@ -29,6 +29,9 @@ pub struct FitSection {
     pub fov_deg: f32,
     /// Also fit the identity to the one photo (`facefit image --fit-identity`).
     pub fit_identity: bool,
+    /// The mean face of the procedural model (`"template"` or `"300w"`, as facesynth's
+    /// `dataset.mean_face`): where the model's own landmarks sit on the head.
+    pub mean_face: crate::mesh::MeanFace,
 }
 
 impl Default for FitSection {
@@ -39,6 +42,7 @@ impl Default for FitSection {
             n_exp: 25,
             fov_deg: 30.0,
             fit_identity: true,
+            mean_face: crate::mesh::MeanFace::Template,
         }
     }
 }
@@ -367,6 +371,15 @@ mod tests {
             c.check(p).err().map(key_of).as_deref(),
             Some("quality.max_invented_share")
         );
+        let c = ProfileConfig::parse("[views]\nidentity_jitter = -1.0\n", p).expect("parses");
+        assert_eq!(
+            c.check(p).err().map(key_of).as_deref(),
+            Some("views.identity_jitter")
+        );
+        let e = ProfileConfig::parse("[fit]\nmean_face = \"average\"\n", p).err();
+        assert_eq!(e.map(key_of).as_deref(), Some("fit.mean_face"));
+        let c = ProfileConfig::parse("[fit]\nmean_face = \"300w\"\n", p).expect("parses");
+        assert_eq!(c.fit.mean_face, crate::mesh::MeanFace::Annotated300W);
     }
 
     #[test]

@@ -30,7 +30,7 @@ use crate::dataset::{image_seed, png_bytes, write_sample, DatasetFolder, Manifes
 use crate::sheet::{contact_sheet, Tile};
 use config::ProfileSpec;
 use facecap::face3d::{Camera, FaceModel, MirrorMap, Pose};
-use facecap::fit::{fit_single_image, FitParams, FitResult, LandmarkFitter, PinholeCamera};
+use facecap::fit::{fit_single_image, CoefficientBox, FitParams, FitResult, LandmarkFitter, PinholeCamera};
 use facecap::io::atomic::{create_dir_all, write_atomic_bytes};
 use facecap::io::{Dataset, DatasetOptions, Sample};
 use facecap::render::uv::{depth_visible, render_depth, LiftParams, UvAtlas};
@@ -227,6 +227,21 @@ pub struct ProfiledView {
     pub shares: ViewShares,
 }
 
+/// `centre` moved by Gaussian steps of `scale` half-widths of `b` per coefficient, projected
+/// back into `b`.
+fn jitter_in_box(b: &CoefficientBox, centre: &[f64], scale: f32, rng: &mut ChaCha8Rng) -> Vec<f32> {
+    let stepped: Vec<f64> = centre
+        .iter()
+        .enumerate()
+        .map(|(j, &c)| {
+            let half = 0.5 * (b.upper()[j] - b.lower()[j]);
+            let z: f64 = StandardNormal.sample(rng);
+            c + scale as f64 * half * z
+        })
+        .collect();
+    to_f32(&b.project(&stepped))
+}
+
 /// The fitter, atlas and mirror map shared by every photo of a run.
 pub struct Profiler {
     pub spec: ProfileSpec,
@@ -285,7 +300,7 @@ impl Profiler {
     /// the mirror map.
     pub fn new(spec: ProfileSpec) -> Result<Profiler> {
         let f = &spec.config.fit;
-        let model = crate::morphable::face_model(f.n_id, f.n_exp, f.model_seed)?;
+        let model = crate::morphable::face_model_with_mean_face(f.n_id, f.n_exp, f.model_seed, f.mean_face)?;
         Profiler::with_model(spec, model)
     }
 
@@ -515,35 +530,23 @@ impl Profiler {
         let pitch = pitch0 + uniform(&mut rng, v.pitch);
         let roll = roll0 + uniform(&mut rng, v.roll);
         let expression = if v.expression_jitter > 0.0 {
-            let b = self.fitter.expression_box();
-            let stepped: Vec<f64> = photo
-                .fit
-                .expression
-                .iter()
-                .enumerate()
-                .map(|(j, &e)| {
-                    let half = 0.5 * (b.upper()[j] - b.lower()[j]);
-                    let z: f64 = StandardNormal.sample(&mut rng);
-                    e + v.expression_jitter as f64 * half * z
-                })
-                .collect();
-            to_f32(&b.project(&stepped))
+            jitter_in_box(
+                self.fitter.expression_box(),
+                &photo.fit.expression,
+                v.expression_jitter,
+                &mut rng,
+            )
         } else {
             photo.expression.clone()
         };
         let identity = (v.identity_jitter > 0.0).then(|| {
-            let b = &self.fitter.core().identity_box;
-            let stepped: Vec<f64> = photo
-                .identity
-                .iter()
-                .enumerate()
-                .map(|(j, &u)| {
-                    let half = 0.5 * (b.upper()[j] - b.lower()[j]);
-                    let z: f64 = StandardNormal.sample(&mut rng);
-                    u as f64 + v.identity_jitter as f64 * half * z
-                })
-                .collect();
-            to_f32(&b.project(&stepped))
+            let fitted: Vec<f64> = photo.identity.iter().map(|&u| u as f64).collect();
+            jitter_in_box(
+                &self.fitter.core().identity_box,
+                &fitted,
+                v.identity_jitter,
+                &mut rng,
+            )
         });
         ViewParams {
             yaw,
