@@ -52,13 +52,14 @@ synth() {
   fi
   [ -f "$work/$name/manifest.csv" ] || "$bin/facesynth" dataset --quiet --config "$cfg" --out "$work/$name" > "$work/$name.log" 2>&1
 }
-# skin NAME SEED IDENTITY EXPRESSION ANCHOR: real skin from the training photos.
+# skin NAME SEED IDENTITY EXPRESSION ANCHOR MEAN_FACE: real skin from the training photos.
 skin() {
   local name="$1" seed="$2" cfg="$work/$1.toml"
   sed -e "/^\[views\]/,/^\[texture\]/s/^seed = 1$/seed = $seed/" \
       -e "s/^identity_jitter = .*/identity_jitter = $3/" \
       -e "s/^expression_jitter = .*/expression_jitter = $4/" \
-      -e "s/^anchor_landmarks = .*/anchor_landmarks = $5/" configs/profile-lfpw-varied.toml > "$cfg"
+      -e "s/^anchor_landmarks = .*/anchor_landmarks = $5/" \
+      -e "s/^mean_face = .*/mean_face = \"$6\"/" configs/profile-lfpw-varied.toml > "$cfg"
   [ -f "$work/$name/manifest.csv" ] || "$bin/facesynth" profile --quiet --dataset "$dataset" --config "$cfg" --out "$work/$name" > "$work/$name.log" 2>&1
 }
 # train NAME DATA LAMBDA: GSDM-SC on DATA (a trainset folder or a manifest).
@@ -90,33 +91,61 @@ for seed in 1 2; do
 done
 synth photos-hair-s1 1 yes yes
 train photos-hair-s1-l1 "$work/photos-hair-s1/trainset" 1.0
-skin skin-varied-s1 1 0.5 0.3 false
-skin skin-varied-s2 2 0.5 0.3 false
-skin skin-varied-more-s1 1 1.0 0.6 false
-skin skin-fitted-head-s1 1 0.0 0.0 false
-skin skin-annotated-s1 1 0.0 0.0 true
-for s in skin-varied-s1 skin-varied-s2 skin-varied-more-s1 skin-fitted-head-s1 skin-annotated-s1; do
+skin skin-varied-300w-s1 1 0.5 0.3 false 300w
+skin skin-varied-300w-s2 2 0.5 0.3 false 300w
+skin skin-varied-template-s1 1 0.5 0.3 false template
+skin skin-varied-template-s2 2 0.5 0.3 false template
+skin skin-varied-more-template-s1 1 1.0 0.6 false template
+skin skin-fitted-head-300w-s1 1 0.0 0.0 false 300w
+skin skin-fitted-head-template-s1 1 0.0 0.0 false template
+skin skin-annotated-s1 1 0.0 0.0 true template
+for s in skin-varied-300w-s1 skin-varied-300w-s2 skin-varied-template-s1 skin-varied-template-s2 \
+         skin-varied-more-template-s1 skin-fitted-head-300w-s1 skin-fitted-head-template-s1 skin-annotated-s1; do
   train "$s-l1" "$work/$s/trainset" 1.0
 done
-# The union: both manifests' rows, paths made absolute.
-python3 - "$work/photos-s1" "$work/skin-varied-s1" "$work/union.csv" <<'PY'
+# Joined training sets (manifests with absolute paths): procedural faces with photos plus real
+# skin on varied heads; and the real training photos plus profiled faces (the issue's "real +
+# profiled" question), the real rows boxed by the config's rule.
+python3 - "$work" <<'PY'
 import csv, os, sys
-*parts, dst = sys.argv[1:]
-with open(dst, "w", newline="") as f:
-    w = csv.writer(f)
-    w.writerow(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
-    for p in parts:
-        with open(os.path.join(p, "manifest.csv")) as g:
-            for r in csv.DictReader(g):
-                if r["split"] == "train":
-                    w.writerow([os.path.join(p, r["image"]), os.path.join(p, r["pts"]), "train",
-                                r["subsets"], r["x"], r["y"], r["w"], r["h"]])
+work = sys.argv[1]
+def rows(folder):
+    with open(os.path.join(work, folder, "manifest.csv")) as g:
+        for r in csv.DictReader(g):
+            if r["split"] == "train":
+                yield [os.path.join(work, folder, r["image"]), os.path.join(work, folder, r["pts"]),
+                       "train", r["subsets"], r["x"], r["y"], r["w"], r["h"]]
+def real(folder):
+    seen = []
+    with open(os.path.join(work, folder, "quality.csv")) as f:
+        for r in csv.DictReader(f):
+            if r["source"] not in seen:
+                seen.append(r["source"])
+    for s in seen:
+        yield [s, os.path.splitext(s)[0] + ".pts", "train", "real", "", "", "", ""]
+def write(name, *parts):
+    with open(os.path.join(work, name), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
+        for p in parts:
+            w.writerows(p)
+write("union.csv", rows("photos-s1"), rows("skin-varied-300w-s1"))
+write("real+annotated.csv", real("skin-annotated-s1"), rows("skin-annotated-s1"))
+write("real+varied.csv", real("skin-varied-300w-s1"), rows("skin-varied-300w-s1"))
 PY
 train union-photos-skin-l1 "$work/union.csv" 1.0
+# The real rows need the 300-W annotation offset for mirroring, as the real reference.
+for j in real+annotated real+varied; do
+  sed -e "s#^output = .*#output = \"$work/$j-l1.bin\"#" -e "s#^path = .*#path = \"$work/$j.csv\"#" \
+      -e "s/^lambda = .*/lambda = 1.0/" -e 's/^annotation_dx = .*/annotation_dx = 0.87/' \
+      configs/gsdm-sc-synth-to-real.toml > "$work/train-$j-l1.toml"
+  [ -f "$work/$j-l1.bin" ] || "$bin/facetrain" --quiet gsdm --config "$work/train-$j-l1.toml" > "$work/train-$j-l1.log" 2>&1
+  models+=(--model "$j-l1=$work/$j-l1.bin")
+done
 
 "$bin/faceeval" ced --quiet --dataset "$dataset" --holdout-fraction 0.8 --seed 7 \
   --box-rule landmark-box-x1.10 "${models[@]}" --out "$out/appearance-test" \
   --title "GSDM-SC trained on synthetic faces only: appearance (real LFPW held-out 20 %, seed 7, landmark box x1.10)"
 "$bin/facesynth" sheet --dataset "$work/photos-s1" --n 12 --cols 6 --out "$out/sheet-photo-backgrounds.png"
-"$bin/facesynth" sheet --dataset "$work/skin-varied-s1" --n 12 --cols 6 --out "$out/sheet-real-skin-varied.png"
+"$bin/facesynth" sheet --dataset "$work/skin-varied-300w-s1" --n 12 --cols 6 --out "$out/sheet-real-skin-varied.png"
 echo "report: $out/appearance-test/summary.md"
