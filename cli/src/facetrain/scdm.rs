@@ -87,20 +87,27 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
         .training_samples()
         .context("opening the training set")?;
     let samples: Vec<_> = idx.iter().map(|&i| &ds.samples[i]).collect();
-    // The targets' source is settled before the face model is built or any face is cropped.
-    let has_truth = samples
+    // The targets' source is settled before the face model is built or any face is cropped:
+    // `auto` takes the truth of every face whose sidecar has synthetic `params` (rendered or
+    // profiled faces) and fits the rest (real photos), so a mixed set keeps its exact targets.
+    let truth_of = |s: &facecap::io::Sample| s.meta.as_ref().is_some_and(|m| m.get("params").is_some());
+    let n_truth = samples.iter().filter(|s| truth_of(s)).count();
+    if cfg.targets == ScdmTargets::GroundTruth && n_truth < samples.len() {
+        bail!(
+            "{}: targets = \"ground-truth\" but {} of {} sidecars have no synthetic `params`",
+            resolved.source.display(),
+            samples.len() - n_truth,
+            samples.len()
+        );
+    }
+    let use_truth: Vec<bool> = samples
         .iter()
-        .all(|s| s.meta.as_ref().is_some_and(|m| m.get("params").is_some()));
-    let mode = match cfg.targets {
-        ScdmTargets::Auto if has_truth => ScdmTargets::GroundTruth,
-        ScdmTargets::Auto => ScdmTargets::Fit,
-        ScdmTargets::GroundTruth if !has_truth => {
-            bail!(
-                "{}: targets = \"ground-truth\" but some sidecars have no synthetic `params`",
-                resolved.source.display()
-            )
-        }
-        m => m,
+        .map(|s| cfg.targets != ScdmTargets::Fit && truth_of(s))
+        .collect();
+    let mode = match (cfg.targets, n_truth) {
+        (ScdmTargets::Fit, _) | (ScdmTargets::Auto, 0) => "fitting".to_string(),
+        (_, n) if n == samples.len() => "ground truth".to_string(),
+        (_, n) => format!("ground truth for {n} faces, fitting for {}", samples.len() - n),
     };
     let face = face_model_for(cfg.face_model.as_deref(), &ds.root)?;
     let crop = cfg.crop;
@@ -119,37 +126,35 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
         );
     }
     eprintln!(
-        "{} training faces from {}; nominal focal {:.1} crop px; targets from {:?}",
+        "{} training faces from {}; nominal focal {:.1} crop px; targets by {}",
         faces.len(),
         ds.root.display(),
         geometry.focal,
         mode
     );
     let bar = facecap::progress::bar(faces.len() as u64, "SCDM targets");
-    let targets: Vec<FaceParams> = match mode {
-        ScdmTargets::Fit => {
-            let fitter = LandmarkFitter::new(face.clone(), &FitParams::new())
-                .context("setting up the landmark fitter")?;
-            faces
-                .par_iter()
-                .map(|f| {
-                    bar.inc(1);
-                    targets_by_fitting(&geometry, &fitter, &f.truth)
-                        .with_context(|| format!("fitting the bilinear model to {}", samples[f.source].key))
-                })
-                .collect::<Result<_>>()?
-        }
-        _ => faces
-            .par_iter()
-            .map(|f| {
-                bar.inc(1);
-                let s = samples[f.source];
-                let meta = s.meta.as_ref().expect("checked above");
-                targets_from_truth(&geometry, meta, &crop.image_to_crop(&s.bbox), &f.truth)
-                    .with_context(|| format!("ground-truth targets of {}", s.key))
-            })
-            .collect::<Result<_>>()?,
-    };
+    let fitter = use_truth
+        .iter()
+        .any(|&t| !t)
+        .then(|| LandmarkFitter::new(face.clone(), &FitParams::new()))
+        .transpose()
+        .context("setting up the landmark fitter")?;
+    let targets: Vec<FaceParams> = faces
+        .par_iter()
+        .map(|f| {
+            bar.inc(1);
+            let s = samples[f.source];
+            match (&fitter, use_truth[f.source], s.meta.as_ref()) {
+                (_, true, Some(meta)) => {
+                    targets_from_truth(&geometry, meta, &crop.image_to_crop(&s.bbox), &f.truth)
+                        .with_context(|| format!("ground-truth targets of {}", s.key))
+                }
+                (Some(fitter), _, _) => targets_by_fitting(&geometry, fitter, &f.truth)
+                    .with_context(|| format!("fitting the bilinear model to {}", s.key)),
+                _ => bail!("no targets for {}", s.key),
+            }
+        })
+        .collect::<Result<_>>()?;
     bar.finish_and_clear();
     let mean_d: f64 = targets
         .iter()
@@ -175,7 +180,7 @@ fn train(resolved: &ResolvedScdm) -> Result<()> {
             "dataset": ds.root.display().to_string(),
             "images": samples.len(),
             "scheme": ds.scheme.name,
-            "targets": format!("{mode:?}"),
+            "targets": mode,
             "mean_displacement_px": mean_d,
         },
         "faces": faces.len(),

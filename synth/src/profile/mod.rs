@@ -712,12 +712,22 @@ pub struct ProfileSidecar {
     pub source_yaw: f32,
     pub source_pitch: f32,
     pub source_roll: f32,
+    /// The rendered head's 3D truth, under the key and names of facesynth's sidecars, so SCDM's
+    /// ground-truth targets and `faceeval mesh` read profiled faces as they read rendered ones.
+    pub params: ProfileTruth,
+    pub quality: QualityRecord,
+}
+
+/// The 3D truth of a profiled view: exact by construction (the image is drawn from it), in the
+/// profiler's face model (`[fit]`: model seed, sizes, mean face).
+#[derive(Clone, Debug, Serialize)]
+pub struct ProfileTruth {
     /// Model to camera, `F = R V + t` (Eq. 3.16).
     pub rotation: [[f32; 3]; 3],
     pub translation: [f32; 3],
     pub camera: Camera,
     pub identity: Vec<f32>,
-    pub quality: QualityRecord,
+    pub expression: Vec<f32>,
 }
 
 /// One row of `quality.csv`: every view attempted, written or dropped.
@@ -949,10 +959,13 @@ impl Profiler {
                     source_yaw: yaw0,
                     source_pitch: pitch0,
                     source_roll: roll0,
-                    rotation: v.rotation,
-                    translation: v.translation,
-                    camera: photo.camera,
-                    identity: params.identity.clone().unwrap_or_else(|| photo.identity.clone()),
+                    params: ProfileTruth {
+                        rotation: v.rotation,
+                        translation: v.translation,
+                        camera: photo.camera,
+                        identity: params.identity.clone().unwrap_or_else(|| photo.identity.clone()),
+                        expression: params.expression.clone(),
+                    },
                     quality: quality.clone(),
                 }
             })?;
