@@ -416,7 +416,8 @@ impl ResolvedConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ScdmTargets {
-    /// Ground truth when every sidecar has synthetic 3D parameters, else fitting.
+    /// Per face: the ground truth where its sidecar has synthetic 3D parameters (rendered or
+    /// profiled faces), else a fit (real photos).
     Auto,
     /// The synthetic ground truth (`params` in the facesynth sidecars).
     GroundTruth,
