@@ -148,4 +148,5 @@ done
   --title "GSDM-SC trained on synthetic faces only: appearance (real LFPW held-out 20 %, seed 7, landmark box x1.10)"
 "$bin/facesynth" sheet --dataset "$work/photos-s1" --n 12 --cols 6 --out "$out/sheet-photo-backgrounds.png"
 "$bin/facesynth" sheet --dataset "$work/skin-varied-300w-s1" --n 12 --cols 6 --out "$out/sheet-real-skin-varied.png"
+"$bin/facesynth" sheet --dataset "$dataset" --n 12 --cols 6 --out "$out/sheet-real-lfpw.png"
 echo "report: $out/appearance-test/summary.md"

@@ -111,3 +111,65 @@ fn an_unknown_config_key_fails_before_any_image_is_written() {
     assert!(err.contains("sizee") && err.contains("bad.toml"), "{err}");
     assert!(!out.exists(), "no output folder for a rejected config");
 }
+
+#[test]
+fn the_sheet_reads_jpeg_folders_like_real_300w_sets() {
+    let dir = tempfile::tempdir().unwrap();
+    let real = dir.path().join("real");
+    std::fs::create_dir(&real).unwrap();
+    // Two "photos": a bright and a dark square, with 68 landmarks on a grid in the middle.
+    for (k, level) in [(0u8, 230u8), (1, 20)] {
+        let img = image::RgbImage::from_pixel(120, 100, image::Rgb([level, level, level]));
+        img.save(real.join(format!("image_{k}.jpg"))).unwrap();
+        let pts: Vec<[f32; 2]> = (0..68)
+            .map(|i| [30.0 + (i % 9) as f32 * 7.0, 20.0 + (i / 9) as f32 * 7.0])
+            .collect();
+        facecap::io::pts::write_pts(
+            real.join(format!("image_{k}.pts")),
+            &facecap::Shape::from_points(&pts),
+        )
+        .unwrap();
+    }
+    let sheet = dir.path().join("sheet.png");
+    let run = facesynth(&[
+        "sheet",
+        "--dataset",
+        &real.display().to_string(),
+        "--n",
+        "2",
+        "--cols",
+        "2",
+        "--cell",
+        "64",
+        "--out",
+        &sheet.display().to_string(),
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let img = image::open(&sheet).unwrap().into_rgb8();
+    assert!(img.width() >= 128 && img.height() >= 64);
+    // Both tiles came from the photos: one bright, one dark (the landmarks cover a small part).
+    let mean = |x0: u32| {
+        let px: Vec<u32> = (8..56)
+            .flat_map(|y| (x0 + 4..x0 + 12).map(move |x| (x, y)))
+            .map(|(x, y)| img.get_pixel(x, y).0[0] as u32)
+            .collect();
+        px.iter().sum::<u32>() / px.len() as u32
+    };
+    let (a, b) = (mean(0), mean(img.width() / 2));
+    assert!(a.max(b) > 180 && a.min(b) < 60, "tile means {a} and {b}");
+    // A folder without annotated images names the formats it looked for.
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let run = facesynth(&[
+        "sheet",
+        "--dataset",
+        &empty.display().to_string(),
+        "--out",
+        "x.png",
+    ]);
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        !run.status.success() && err.contains("jpg") && err.contains("empty"),
+        "{err}"
+    );
+}

@@ -23,6 +23,9 @@ pub struct Args {
     pub cell: u32,
 }
 
+/// The image files a 300-W folder may hold (facesynth writes PNG; real sets are mostly JPEG).
+const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "bmp"];
+
 /// Images with a same-stem `.pts`, sorted, from `dir` and its `trainset` / `testset`.
 fn annotated_images(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
@@ -34,10 +37,11 @@ fn annotated_images(dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
         for e in entries {
             let p = e.with_context(|| format!("listing {}", d.display()))?.path();
             let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or("");
-            if p.extension().is_some_and(|x| x == "png")
-                && !stem.ends_with("_depth")
-                && p.with_extension("pts").is_file()
-            {
+            let image = p
+                .extension()
+                .and_then(|x| x.to_str())
+                .is_some_and(|x| IMAGE_EXTENSIONS.contains(&x.to_ascii_lowercase().as_str()));
+            if image && !stem.ends_with("_depth") && p.with_extension("pts").is_file() {
                 out.push(p);
             }
         }
@@ -65,8 +69,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let all = annotated_images(&args.dataset)?;
     if all.is_empty() {
         anyhow::bail!(
-            "{}: no .png images with a .pts file found",
-            args.dataset.display()
+            "{}: no images ({}) with a .pts file found",
+            args.dataset.display(),
+            IMAGE_EXTENSIONS.join(", ")
         );
     }
     let n = args.n.clamp(1, all.len());
