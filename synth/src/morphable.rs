@@ -670,7 +670,9 @@ pub fn face_model_with_mean_face(
 
 /// The face model that goes with a dataset or video folder: the file `explicit` names, else the
 /// procedural model its `facesynth.toml` was rendered with (same parser and defaults as
-/// facesynth), else the default procedural model (the configs' defaults, model seed 7).
+/// facesynth), else the model a `facesynth profile` folder's `profile.toml` fitted with (its
+/// `[fit]`; the folder and its parent are searched, as a user may name `out/trainset`), else the
+/// default procedural model (the configs' defaults, model seed 7).
 pub fn face_model_for(
     explicit: Option<&std::path::Path>,
     dataset_root: &std::path::Path,
@@ -679,6 +681,16 @@ pub fn face_model_for(
         return facecap::model::face_model_file::load_face_model(p);
     }
     let synth_cfg = dataset_root.join("facesynth.toml");
+    if !synth_cfg.exists() {
+        let profile = std::iter::once(dataset_root)
+            .chain(dataset_root.parent().filter(|p| !p.as_os_str().is_empty()))
+            .map(|d| d.join("profile.toml"))
+            .find(|p| p.is_file());
+        if let Some(profile) = profile {
+            let f = crate::profile::config::ProfileConfig::load(&profile)?.fit;
+            return face_model_with_mean_face(f.n_id, f.n_exp, f.model_seed, f.mean_face);
+        }
+    }
     let d = if synth_cfg.exists() {
         crate::config::SynthConfig::load(&synth_cfg)?.dataset
     } else {

@@ -464,3 +464,35 @@ fn identity_jitter_puts_the_photo_skin_on_another_head_whose_landmarks_are_the_m
     assert!(shift < 0.3, "but keeps a face's layout ({shift:.4})");
     assert_ne!(varied.image, fitted.image);
 }
+
+#[test]
+fn a_profiled_folder_names_its_face_model_through_profile_toml() {
+    use facecap_synth::mesh::MeanFace;
+    use facecap_synth::morphable::{face_model_for, face_model_with_mean_face};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("profiled");
+    std::fs::create_dir_all(out.join("trainset")).expect("mkdir");
+    let cfg = ProfileConfig::parse(
+        "[fit]\nmodel_seed = 9\nmean_face = \"300w\"\n",
+        Path::new("p.toml"),
+    )
+    .expect("parses");
+    std::fs::write(out.join("profile.toml"), toml::to_string(&cfg).expect("encode")).expect("write");
+    let want = face_model_with_mean_face(50, 25, 9, MeanFace::Annotated300W).expect("model");
+    // The folder itself and its trainset/ (the parent is searched) name the same model.
+    for root in [out.clone(), out.join("trainset")] {
+        let got = face_model_for(None, &root).expect("model of the profiled folder");
+        assert!(got.core == want.core, "{}", root.display());
+    }
+    let default = face_model_for(None, dir.path()).expect("default model");
+    assert!(
+        default.core != want.core,
+        "a folder without profile.toml keeps the default model"
+    );
+    std::fs::write(out.join("profile.toml"), "[fit]\nmean_face = \"average\"\n").expect("write");
+    let e = face_model_for(None, &out)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("profile.toml") && e.contains("fit.mean_face"), "{e}");
+}
