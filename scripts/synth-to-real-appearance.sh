@@ -106,33 +106,10 @@ done
 # Joined training sets (manifests with absolute paths): procedural faces with photos plus real
 # skin on varied heads; and the real training photos plus profiled faces (the issue's "real +
 # profiled" question), the real rows boxed by the config's rule.
-python3 - "$work" <<'PY'
-import csv, os, sys
-work = sys.argv[1]
-def rows(folder):
-    with open(os.path.join(work, folder, "manifest.csv")) as g:
-        for r in csv.DictReader(g):
-            if r["split"] == "train":
-                yield [os.path.join(work, folder, r["image"]), os.path.join(work, folder, r["pts"]),
-                       "train", r["subsets"], r["x"], r["y"], r["w"], r["h"]]
-def real(folder):
-    seen = []
-    with open(os.path.join(work, folder, "quality.csv")) as f:
-        for r in csv.DictReader(f):
-            if r["source"] not in seen:
-                seen.append(r["source"])
-    for s in seen:
-        yield [s, os.path.splitext(s)[0] + ".pts", "train", "real", "", "", "", ""]
-def write(name, *parts):
-    with open(os.path.join(work, name), "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
-        for p in parts:
-            w.writerows(p)
-write("union.csv", rows("photos-s1"), rows("skin-varied-300w-s1"))
-write("real+annotated.csv", real("skin-annotated-s1"), rows("skin-annotated-s1"))
-write("real+varied.csv", real("skin-varied-300w-s1"), rows("skin-varied-300w-s1"))
-PY
+join="$here/join-manifests.py"
+python3 "$join" "$work/union.csv" --rows "$work/photos-s1" --rows "$work/skin-varied-300w-s1"
+python3 "$join" "$work/real+annotated.csv" --real-from "$work/skin-annotated-s1" --rows "$work/skin-annotated-s1"
+python3 "$join" "$work/real+varied.csv" --real-from "$work/skin-varied-300w-s1" --rows "$work/skin-varied-300w-s1"
 train union-photos-skin-l1 "$work/union.csv" 1.0
 # The real rows need the 300-W annotation offset for mirroring, as the real reference.
 for j in real+annotated real+varied; do

@@ -49,25 +49,9 @@ profile skin configs/profile-lfpw-varied.toml 's/^mean_face = .*/mean_face = "te
 profile wide configs/profile-lfpw.toml
 profile large-pose-test configs/profile-lfpw-test-45-75.toml
 # Real training photos (the sources quality.csv lists) joined with profiled views.
-python3 - "$work" <<'PY'
-import csv, os, sys
-work = sys.argv[1]
-for folder in ["skin", "wide"]:
-    seen = []
-    with open(os.path.join(work, folder, "quality.csv")) as f:
-        for r in csv.DictReader(f):
-            if r["source"] not in seen:
-                seen.append(r["source"])
-    with open(os.path.join(work, f"real+{folder}.csv"), "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
-        for s in seen:
-            w.writerow([s, os.path.splitext(s)[0] + ".pts", "train", "real", "", "", "", ""])
-        with open(os.path.join(work, folder, "manifest.csv")) as g:
-            for r in csv.DictReader(g):
-                w.writerow([os.path.join(work, folder, r["image"]), os.path.join(work, folder, r["pts"]),
-                            "train", r["subsets"], r["x"], r["y"], r["w"], r["h"]])
-PY
+for part in skin wide; do
+  python3 "$here/join-manifests.py" "$work/real+$part.csv" --real-from "$work/$part" --rows "$work/$part"
+done
 scdm() { # NAME PATH SPLIT
   sed -e "s#^output = .*#output = \"$work/scdm-$1.bin\"#" -e "s#^path = .*#path = \"$2\"#" \
       -e "s/^split = { fraction = 0.8, seed = 7 }/split = $3/" -e 's/^targets = .*/targets = "auto"/' \

@@ -61,25 +61,8 @@ fi
 # 2. The joined training manifest: every real training photo (the sources quality.csv lists,
 #    dropped or not; boxes by the rule) and every profiled image (its manifest row and box).
 mkdir -p "$work/joined"
-python3 - "$work/profiled-train" "$work/joined/manifest.csv" <<'PY'
-import csv, os, sys
-prof, dst = sys.argv[1], sys.argv[2]
-sources = []
-with open(os.path.join(prof, "quality.csv")) as f:
-    for r in csv.DictReader(f):
-        if r["source"] not in sources:
-            sources.append(r["source"])
-with open(dst, "w", newline="") as f:
-    w = csv.writer(f)
-    w.writerow(["image", "pts", "split", "subsets", "x", "y", "w", "h"])
-    for s in sources:
-        w.writerow([s, os.path.splitext(s)[0] + ".pts", "train", "real", "", "", "", ""])
-    with open(os.path.join(prof, "manifest.csv")) as g:
-        for r in csv.DictReader(g):
-            w.writerow([os.path.join(prof, r["image"]), os.path.join(prof, r["pts"]), "train",
-                        r["subsets"], r["x"], r["y"], r["w"], r["h"]])
-print(f"joined manifest: {len(sources)} real + profiled rows", file=sys.stderr)
-PY
+python3 "$here/join-manifests.py" "$work/joined/manifest.csv" \
+  --real-from "$work/profiled-train" --rows "$work/profiled-train"
 real_n=$(awk -F, 'NR > 1 && $4 == "real"' "$work/joined/manifest.csv" | wc -l)
 joined_n=$(($(wc -l < "$work/joined/manifest.csv") - 1))
 

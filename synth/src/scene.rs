@@ -484,14 +484,11 @@ fn sample_rest(
     params.accessories.fringe = chance(&mut look, ranges.fringe_probability);
     params.accessories.glasses = chance(&mut look, ranges.glasses_probability);
     if let Some(backdrops) = ranges.backdrops.get() {
-        let camera_verts: Vec<[f32; 3]> = verts
-            .iter()
-            .map(|&v| to_camera(&params.rotation, &params.translation, v))
-            .collect();
+        // As `render_mesh` projects them, but only the vertices the landmark rule asks for.
         let project = |i: usize| {
             params
                 .camera
-                .project_checked(camera_verts[i])
+                .project_checked(to_camera(&params.rotation, &params.translation, verts[i]))
                 .unwrap_or([f32::NAN; 2])
         };
         let points: Vec<[f32; 2]> = face

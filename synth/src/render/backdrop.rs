@@ -222,10 +222,7 @@ impl PhotoBackdrops {
                     format!("not among the {} loaded background photos", self.photos.len()),
                 )
             })?;
-        let mut lut = [0f32; 256];
-        for (i, v) in lut.iter_mut().enumerate() {
-            *v = (i as f32 / 255.0).powf(2.2);
-        }
+        let lut = super::linear_from_8bit();
         let img = &photo.image;
         let (pw, ph) = (img.width() as usize, img.height() as usize);
         let raw = img.as_raw();

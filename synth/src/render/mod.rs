@@ -58,6 +58,15 @@ impl RenderMesh {
     }
 }
 
+/// 8-bit display values (gamma 2.2, as `Canvas::to_rgb8` writes them) to linear intensity.
+pub fn linear_from_8bit() -> [f32; 256] {
+    let mut lut = [0f32; 256];
+    for (i, v) in lut.iter_mut().enumerate() {
+        *v = (i as f32 / 255.0).powf(2.2);
+    }
+    lut
+}
+
 /// A linear-RGB float image, row-major; converted to 8-bit sRGB-like values only at the end.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Canvas {
@@ -93,10 +102,7 @@ impl Canvas {
 
     /// Back from 8-bit RGB (after a JPEG round trip), inverting `to_rgb8`'s gamma.
     pub fn from_rgb8(img: &image::RgbImage) -> Self {
-        let mut lut = [0f32; 256];
-        for (i, v) in lut.iter_mut().enumerate() {
-            *v = (i as f32 / 255.0).powf(2.2);
-        }
+        let lut = linear_from_8bit();
         Canvas {
             width: img.width() as usize,
             height: img.height() as usize,
