@@ -37,13 +37,7 @@ fn synthetic_costs() -> (Costs, Plane) {
         }
     }
     (
-        Costs {
-            width: W,
-            height: H,
-            levels: LEVELS,
-            data,
-            seen: vec![1.0; W * H],
-        },
+        Costs::quantize(W, H, LEVELS, &data, vec![1.0; W * H]).unwrap(),
         truth,
     )
 }

@@ -10,7 +10,12 @@ struct Params {
     theta: f32,
     lambda: f32,
     skip_eps: f32,
-    _pad: f32,
+    // cost = offset + code * scale
+    offset: f32,
+    scale: f32,
+    _pad0: f32,
+    _pad1: f32,
+    _pad2: f32,
 }
 
 // lo, hi, prior (-1: none), cost_prior, cost_min, cost_max.
@@ -24,15 +29,22 @@ struct Range {
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> costs: array<f32>;
+// 16-bit cost codes, two to a word, low half first (pixel-major like the CPU's).
+@group(0) @binding(1) var<storage, read> costs: array<u32>;
 @group(0) @binding(2) var<storage, read> depth: array<f32>;
 @group(0) @binding(3) var<storage, read> ranges: array<Range>;
 @group(0) @binding(4) var<storage, read_write> alpha: array<f32>;
 
+fn code(k: u32) -> f32 {
+    let word = costs[k >> 1u];
+    return f32(select(word & 0xffffu, word >> 16u, (k & 1u) == 1u));
+}
+
 fn level_energy(base: u32, l: u32, d: f32, step: f32) -> f32 {
     let x = f32(l) * step;
-    // as the CPU twin: one reciprocal of 2 theta, not a division per level
-    return p.lambda * costs[base + l] + (d - x) * (d - x) * (0.5 / p.theta);
+    // as the CPU twin: one reciprocal of 2 theta, not a division per level, and the codes'
+    // offset (the same at every level) left out
+    return (p.lambda * p.scale) * code(base + l) + (d - x) * (d - x) * (0.5 / p.theta);
 }
 
 @compute @workgroup_size(16, 16, 1)
@@ -76,7 +88,7 @@ fn search(@builtin(global_invocation_id) gid: vec3<u32>) {
             e_best = e;
         }
     }
-    if (r.prior >= 0.0 && abs(costs[base + best] - r.cost_prior) < p.skip_eps) {
+    if (r.prior >= 0.0 && abs(p.offset + code(base + best) * p.scale - r.cost_prior) < p.skip_eps) {
         alpha[i] = r.prior;
         return;
     }

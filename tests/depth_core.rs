@@ -79,7 +79,7 @@ fn cost_volume_of_a_textured_plane_has_its_minimum_at_the_true_inverse_depth() {
             .accumulate(&img, &camera, &RelativePose::between(&source, &target))
             .unwrap();
     }
-    let costs = volume.mean_costs();
+    let costs = volume.mean_costs().unwrap();
     let argmin = costs.argmin();
     let mut exact = 0;
     let mut near_level = 0;
@@ -105,7 +105,7 @@ fn cost_volume_of_a_textured_plane_has_its_minimum_at_the_true_inverse_depth() {
     assert!(exact as f32 > 0.85 * n as f32, "{exact} of {n} at the true level");
     // Summed over pixels, the cost curve's minimum is exactly the true level.
     let total: Vec<f32> = (0..64)
-        .map(|l| (0..w * h).map(|i| costs.pixel(i)[l]).sum())
+        .map(|l| (0..w * h).map(|i| costs.pixel(i).get(l)).sum())
         .collect();
     let best = (0..64).min_by(|&a, &b| total[a].total_cmp(&total[b])).unwrap();
     assert_eq!(best, 31);
@@ -149,13 +149,7 @@ fn noisy_costs(truth: &Plane, levels: usize, noise: f32, seed: u64) -> (Costs, f
             data.push(0.3 * (x - m).abs().min(0.2));
         }
     }
-    let costs = Costs {
-        width: truth.width,
-        height: truth.height,
-        levels,
-        data,
-        seen: vec![2.0; truth.len()],
-    };
+    let costs = Costs::quantize(truth.width, truth.height, levels, &data, vec![2.0; truth.len()]).unwrap();
     (costs, (err2 / truth.len() as f32).sqrt())
 }
 

@@ -95,13 +95,7 @@ fn random_costs(w: usize, h: usize, levels: usize, seed: u64) -> facecap::depth:
             data.push(0.2 * (x - m).abs() + 0.02 * rng.gen_range(0.0f32..1.0));
         }
     }
-    facecap::depth::cost_volume::Costs {
-        width: w,
-        height: h,
-        levels,
-        data,
-        seen: vec![1.0; w * h],
-    }
+    facecap::depth::cost_volume::Costs::quantize(w, h, levels, &data, vec![1.0; w * h]).unwrap()
 }
 
 #[test]

@@ -203,7 +203,7 @@ impl CostVolume {
     /// The mean costs (Eq. 5.10 divided by the frames that saw each point). A level no frame
     /// saw gets the pixel's highest seen cost, so it is never preferred; a pixel no frame saw
     /// at any level is flat (0), leaving it to the regulariser.
-    pub fn mean_costs(&self) -> Costs {
+    pub fn mean_costs(&self) -> Result<Costs> {
         let levels = self.range.levels;
         let mut data = vec![0.0f32; self.sum.len()];
         let mut seen = vec![0.0f32; self.width * self.height];
@@ -227,13 +227,7 @@ impl CostVolume {
                     }
                 }
             });
-        Costs {
-            width: self.width,
-            height: self.height,
-            levels,
-            data,
-            seen,
-        }
+        Costs::quantize(self.width, self.height, levels, &data, seen)
     }
 }
 
@@ -283,29 +277,106 @@ pub fn sample_rotated(
     target.bilinear(u, v)
 }
 
-/// Mean photometric costs per pixel and level (pixel-major, like [`CostVolume`]).
+/// Mean photometric costs per pixel and level (pixel-major, like [`CostVolume`]), stored as
+/// 16-bit codes of the volume's cost interval: the point-wise search reads the whole volume
+/// every iteration and is bound by memory, so half the bytes is nearly half the time. A code
+/// is off its cost by at most half of [`Costs::scale`] (the interval over 65,535 steps).
 #[derive(Clone, Debug)]
 pub struct Costs {
     pub width: usize,
     pub height: usize,
     pub levels: usize,
-    pub data: Vec<f32>,
+    /// `cost = offset + code * scale`.
+    pub codes: Vec<u16>,
+    pub offset: f32,
+    pub scale: f32,
     /// Per pixel, the most measurement frames that saw any of its levels.
     pub seen: Vec<f32>,
 }
 
+/// One pixel's costs: its run of codes and the volume's code-to-cost map.
+#[derive(Clone, Copy, Debug)]
+pub struct PixelCosts<'a> {
+    pub codes: &'a [u16],
+    pub offset: f32,
+    pub scale: f32,
+}
+
+impl PixelCosts<'_> {
+    pub fn len(&self) -> usize {
+        self.codes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.codes.is_empty()
+    }
+
+    /// The cost at level `l`.
+    #[inline]
+    pub fn get(&self, l: usize) -> f32 {
+        self.offset + self.codes[l] as f32 * self.scale
+    }
+}
+
 impl Costs {
-    pub fn pixel(&self, i: usize) -> &[f32] {
-        &self.data[i * self.levels..(i + 1) * self.levels]
+    /// Codes `values` (pixel-major, `width * height * levels` finite costs) to 16 bits.
+    pub fn quantize(
+        width: usize,
+        height: usize,
+        levels: usize,
+        values: &[f32],
+        seen: Vec<f32>,
+    ) -> Result<Costs> {
+        let n = width * height;
+        if values.len() != n * levels || seen.len() != n {
+            return Err(Error::Dimension {
+                context: format!("costs of {width}x{height} pixels, {levels} levels"),
+                expected: n * levels,
+                got: if seen.len() != n { seen.len() } else { values.len() },
+            });
+        }
+        if let Some(bad) = values.par_iter().find_any(|v| !v.is_finite()) {
+            return Err(Error::invalid("photometric cost", bad, "must be finite"));
+        }
+        let (lo, hi) = values
+            .par_iter()
+            .fold(
+                || (f32::INFINITY, f32::NEG_INFINITY),
+                |(a, b), &v| (a.min(v), b.max(v)),
+            )
+            .reduce(
+                || (f32::INFINITY, f32::NEG_INFINITY),
+                |(a, b), (c, d)| (a.min(c), b.max(d)),
+            );
+        let offset = if values.is_empty() { 0.0 } else { lo };
+        let scale = if hi > lo { (hi - lo) / u16::MAX as f32 } else { 0.0 };
+        let inv = if scale > 0.0 { 1.0 / scale } else { 0.0 };
+        let codes = values
+            .par_iter()
+            .map(|&v| ((v - offset) * inv).round().clamp(0.0, u16::MAX as f32) as u16)
+            .collect();
+        Ok(Costs {
+            width,
+            height,
+            levels,
+            codes,
+            offset,
+            scale,
+            seen,
+        })
+    }
+
+    pub fn pixel(&self, i: usize) -> PixelCosts<'_> {
+        PixelCosts {
+            codes: &self.codes[i * self.levels..(i + 1) * self.levels],
+            offset: self.offset,
+            scale: self.scale,
+        }
     }
 
     /// Linear interpolation of pixel `i`'s costs at normalised inverse depth `x` (clamped).
     pub fn at(&self, i: usize, x: f32) -> f32 {
-        let c = self.pixel(i);
-        let f = (x.clamp(0.0, 1.0) * (self.levels - 1) as f32).min((self.levels - 1) as f32);
-        let l = (f.floor() as usize).min(self.levels - 2);
-        let a = f - l as f32;
-        c[l] + a * (c[l + 1] - c[l])
+        super::search::interpolate(self.pixel(i), x)
     }
 
     /// Per pixel, the normalised inverse depth of the lowest cost (the data term alone).
@@ -314,7 +385,7 @@ impl Costs {
         let data = (0..self.width * self.height)
             .into_par_iter()
             .map(|i| {
-                let c = self.pixel(i);
+                let c = self.pixel(i).codes;
                 let mut best = 0;
                 for l in 1..self.levels {
                     if c[l] < c[best] {
@@ -329,5 +400,36 @@ impl Costs {
             height: self.height,
             data,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sixteen_bit_codes_are_within_half_a_step_of_the_costs() {
+        let values: Vec<f32> = (0..6 * 5 * 7)
+            .map(|i| 0.02 + ((i * 37 % 101) as f32 / 101.0).powi(3))
+            .collect();
+        let costs = Costs::quantize(6, 5, 7, &values, vec![1.0; 30]).unwrap();
+        let hi = values.iter().cloned().fold(f32::MIN, f32::max);
+        assert!((costs.scale - (hi - costs.offset) / 65535.0).abs() < 1e-12);
+        for (i, &v) in values.iter().enumerate() {
+            let got = costs.pixel(i / 7).get(i % 7);
+            assert!((got - v).abs() <= 0.5 * costs.scale + 1e-7, "{i}: {got} vs {v}");
+        }
+        assert!((costs.at(3, 0.5) - 0.5 * (values[3 * 7 + 3] + values[3 * 7 + 3])).abs() < 1e-4);
+        // a flat volume codes exactly
+        let flat = Costs::quantize(2, 1, 3, &[0.25; 6], vec![1.0; 2]).unwrap();
+        assert_eq!((flat.scale, flat.pixel(1).get(2)), (0.0, 0.25));
+    }
+
+    #[test]
+    fn bad_costs_are_errors() {
+        let err = Costs::quantize(2, 1, 3, &[0.1, 0.2, f32::NAN, 0.0, 0.0, 0.0], vec![1.0; 2]).unwrap_err();
+        assert!(err.to_string().contains("finite"), "{err}");
+        let err = Costs::quantize(2, 2, 3, &[0.1; 6], vec![1.0; 4]).unwrap_err();
+        assert!(err.to_string().contains("2x2"), "{err}");
     }
 }

@@ -328,7 +328,7 @@ pub fn prepare(
         size: [ww, wh],
         camera: rv.camera,
         range,
-        costs: volume.mean_costs(),
+        costs: volume.mean_costs()?,
         g,
         prior,
         domain,

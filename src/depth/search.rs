@@ -4,7 +4,7 @@
 //! Each pixel is independent: this is the kernel the GPU runs per pixel, and its CPU form here
 //! is the reference the GPU twin is tested against.
 
-use super::cost_volume::Costs;
+use super::cost_volume::{Costs, PixelCosts};
 use rayon::prelude::*;
 
 /// [`PixelRange::prior`] of a pixel off the face model.
@@ -30,7 +30,7 @@ pub struct PixelRange {
 
 impl PixelRange {
     /// The whole volume with no prior: generic DTAM.
-    pub fn full(costs: &[f32]) -> PixelRange {
+    pub fn full(costs: PixelCosts<'_>) -> PixelRange {
         let (mn, mx) = min_max(costs, 0, costs.len() - 1);
         PixelRange {
             lo: 0.0,
@@ -47,14 +47,10 @@ impl PixelRange {
     }
 }
 
-fn min_max(c: &[f32], l0: usize, l1: usize) -> (f32, f32) {
-    let mut mn = f32::INFINITY;
-    let mut mx = f32::NEG_INFINITY;
-    for &v in &c[l0..=l1] {
-        mn = mn.min(v);
-        mx = mx.max(v);
-    }
-    (mn, mx)
+fn min_max(c: PixelCosts<'_>, l0: usize, l1: usize) -> (f32, f32) {
+    let run = &c.codes[l0..=l1];
+    let (mn, mx) = (run.iter().min().unwrap(), run.iter().max().unwrap());
+    (c.offset + *mn as f32 * c.scale, c.offset + *mx as f32 * c.scale)
 }
 
 /// The level interval of `[lo, hi]` (at least one level).
@@ -75,7 +71,7 @@ pub fn level_span(lo: f32, hi: f32, levels: usize) -> (usize, usize) {
 }
 
 /// Fills in the cost numbers of a range from the pixel's costs.
-pub fn with_costs(mut r: PixelRange, costs: &[f32]) -> PixelRange {
+pub fn with_costs(mut r: PixelRange, costs: PixelCosts<'_>) -> PixelRange {
     let (l0, l1) = level_span(r.lo, r.hi, costs.len());
     let (mn, mx) = min_max(costs, l0, l1);
     r.cost_min = mn;
@@ -90,12 +86,12 @@ pub fn with_costs(mut r: PixelRange, costs: &[f32]) -> PixelRange {
 
 /// Linear interpolation of one pixel's costs at normalised inverse depth `x` (clamped).
 #[inline]
-pub fn interpolate(c: &[f32], x: f32) -> f32 {
+pub fn interpolate(c: PixelCosts<'_>, x: f32) -> f32 {
     let n = c.len() - 1;
     let f = x.clamp(0.0, 1.0) * n as f32;
     let l = (f.floor() as usize).min(n - 1);
     let a = f - l as f32;
-    c[l] + a * (c[l + 1] - c[l])
+    c.get(l) + a * (c.get(l + 1) - c.get(l))
 }
 
 /// Settings of one search pass.
@@ -113,7 +109,7 @@ pub struct SearchStep {
 /// inside the pixel's range, then rule 2 or one Newton step (Eq. 5.13) on the same energy by
 /// central differences. Returns the new `alpha` (normalised inverse depth).
 #[inline]
-pub fn search_pixel(c: &[f32], d: f32, r: &PixelRange, s: &SearchStep) -> f32 {
+pub fn search_pixel(c: PixelCosts<'_>, d: f32, r: &PixelRange, s: &SearchStep) -> f32 {
     let levels = c.len();
     let step = 1.0 / (levels - 1) as f32;
     let (mut lo, mut hi) = (r.lo, r.hi);
@@ -131,11 +127,13 @@ pub fn search_pixel(c: &[f32], d: f32, r: &PixelRange, s: &SearchStep) -> f32 {
         }
     }
     let (l0, l1) = level_span(lo, hi, levels);
-    // one division per pixel rather than per level (theta = inf: the data term alone)
+    // one division per pixel rather than per level (theta = inf: the data term alone); the
+    // codes' offset is the same at every level, so the comparisons and the Newton step drop it
     let coupling = 0.5 / s.theta;
+    let (codes, weight) = (c.codes, s.lambda * c.scale);
     let energy = |l: usize| {
         let x = l as f32 * step;
-        s.lambda * c[l] + (d - x) * (d - x) * coupling
+        weight * codes[l] as f32 + (d - x) * (d - x) * coupling
     };
     let mut best = l0;
     let mut e_best = energy(l0);
@@ -146,7 +144,7 @@ pub fn search_pixel(c: &[f32], d: f32, r: &PixelRange, s: &SearchStep) -> f32 {
             e_best = e;
         }
     }
-    if r.has_prior() && (c[best] - r.cost_prior).abs() < s.skip_eps {
+    if r.has_prior() && (c.get(best) - r.cost_prior).abs() < s.skip_eps {
         return r.prior;
     }
     let x = best as f32 * step;
@@ -174,34 +172,40 @@ pub fn search(costs: &Costs, d: &[f32], ranges: &[PixelRange], s: &SearchStep, a
 mod tests {
     use super::*;
 
-    fn parabola(levels: usize, centre: f32) -> Vec<f32> {
-        (0..levels)
-            .map(|l| {
-                let x = l as f32 / (levels - 1) as f32;
-                (x - centre).powi(2)
-            })
-            .collect()
+    fn one_pixel(values: Vec<f32>) -> Costs {
+        Costs::quantize(1, 1, values.len(), &values, vec![1.0]).unwrap()
+    }
+
+    fn parabola(levels: usize, centre: f32) -> Costs {
+        one_pixel(
+            (0..levels)
+                .map(|l| {
+                    let x = l as f32 / (levels - 1) as f32;
+                    (x - centre).powi(2)
+                })
+                .collect(),
+        )
     }
 
     #[test]
     fn newton_step_finds_the_minimum_between_levels() {
         // A quadratic cost: the Newton step on samples is exact.
-        let c = parabola(33, 0.4137);
-        let r = PixelRange::full(&c);
+        let costs = parabola(33, 0.4137);
+        let r = PixelRange::full(costs.pixel(0));
         let s = SearchStep {
             theta: 1e6,
             lambda: 1.0,
             skip_eps: 0.0,
             shrink: false,
         };
-        let a = search_pixel(&c, 0.5, &r, &s);
+        let a = search_pixel(costs.pixel(0), 0.5, &r, &s);
         assert!((a - 0.4137).abs() < 1e-4, "{a}");
     }
 
     #[test]
     fn coupling_pulls_alpha_towards_d() {
-        let c = parabola(65, 0.2);
-        let r = PixelRange::full(&c);
+        let costs = parabola(65, 0.2);
+        let r = PixelRange::full(costs.pixel(0));
         // Energy (x - 0.2)^2 + (0.8 - x)^2 / (2 * 0.5): minimum at x = 0.5.
         let s = SearchStep {
             theta: 0.5,
@@ -209,15 +213,16 @@ mod tests {
             skip_eps: 0.0,
             shrink: false,
         };
-        let a = search_pixel(&c, 0.8, &r, &s);
+        let a = search_pixel(costs.pixel(0), 0.8, &r, &s);
         assert!((a - 0.5).abs() < 1e-3, "{a}");
     }
 
     #[test]
     fn rule_two_keeps_the_prior_when_its_cost_is_as_low() {
-        let mut c = vec![1.0; 17];
-        c[8] = 0.1;
-        c[9] = 0.1005;
+        let mut values = vec![1.0; 17];
+        values[8] = 0.1;
+        values[9] = 0.1005;
+        let costs = one_pixel(values);
         let prior = 9.0 / 16.0;
         let r = with_costs(
             PixelRange {
@@ -228,7 +233,7 @@ mod tests {
                 cost_min: 0.0,
                 cost_max: 0.0,
             },
-            &c,
+            costs.pixel(0),
         );
         let s = SearchStep {
             theta: 1e6,
@@ -236,14 +241,14 @@ mod tests {
             skip_eps: 0.01,
             shrink: false,
         };
-        assert_eq!(search_pixel(&c, 0.5, &r, &s), prior);
+        assert_eq!(search_pixel(costs.pixel(0), 0.5, &r, &s), prior);
         let s = SearchStep { skip_eps: 1e-5, ..s };
-        assert!((search_pixel(&c, 0.5, &r, &s) - 0.5).abs() < 0.5 / 16.0);
+        assert!((search_pixel(costs.pixel(0), 0.5, &r, &s) - 0.5).abs() < 0.5 / 16.0);
     }
 
     #[test]
     fn the_search_stays_inside_its_range() {
-        let c = parabola(65, 0.9);
+        let costs = parabola(65, 0.9);
         let r = with_costs(
             PixelRange {
                 lo: 0.1,
@@ -253,7 +258,7 @@ mod tests {
                 cost_min: 0.0,
                 cost_max: 0.0,
             },
-            &c,
+            costs.pixel(0),
         );
         let s = SearchStep {
             theta: 1e6,
@@ -261,7 +266,7 @@ mod tests {
             skip_eps: 0.0,
             shrink: true,
         };
-        let a = search_pixel(&c, 0.2, &r, &s);
+        let a = search_pixel(costs.pixel(0), 0.2, &r, &s);
         // The best level is the range's top; the Newton step may move at most one level.
         assert!((0.28..=0.3 + 1.0 / 64.0).contains(&a), "{a}");
     }

@@ -85,6 +85,16 @@ impl DepthSolver {
             .collect())
     }
 
+    /// The search settings of an iteration with coupling `theta`.
+    pub fn step(&self, theta: f32) -> SearchStep {
+        SearchStep {
+            theta,
+            lambda: self.lambda,
+            skip_eps: self.skip_eps,
+            shrink: self.shrink,
+        }
+    }
+
     /// Minimises Eq. 5.12 over `costs` with edge weights `g` and per-pixel search ranges.
     pub fn solve(&self, costs: &Costs, g: &Plane, ranges: &[PixelRange]) -> Result<SolveResult> {
         let n = costs.width * costs.height;
@@ -106,13 +116,7 @@ impl DepthSolver {
         for it in 0..self.iterations {
             let theta = self.theta(it);
             primal_dual_step(&mut pd, &g.data, &alpha, self.tau, self.sigma, self.eps, theta);
-            let step = SearchStep {
-                theta,
-                lambda: self.lambda,
-                skip_eps: self.skip_eps,
-                shrink: self.shrink,
-            };
-            search(costs, &pd.d, ranges, &step, &mut alpha);
+            search(costs, &pd.d, ranges, &self.step(theta), &mut alpha);
             if self.record_energy {
                 energies.push(energy(
                     &pd.d,

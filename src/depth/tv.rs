@@ -100,9 +100,6 @@ pub struct PrimalDual {
     pub d: Vec<f32>,
     pub qx: Vec<f32>,
     pub qy: Vec<f32>,
-    /// Scratch for `G q`, kept so an iteration allocates nothing.
-    gqx: Vec<f32>,
-    gqy: Vec<f32>,
 }
 
 impl PrimalDual {
@@ -114,8 +111,6 @@ impl PrimalDual {
             d: d.data.clone(),
             qx: vec![0.0; d.len()],
             qy: vec![0.0; d.len()],
-            gqx: vec![0.0; d.len()],
-            gqy: vec![0.0; d.len()],
         }
     }
 }
@@ -140,7 +135,11 @@ pub fn dual_step_at(
     let i = y * width + x;
     let dx = if x + 1 < width { d[i + 1] - d[i] } else { 0.0 };
     let dy = if y + 1 < height { d[i + width] - d[i] } else { 0.0 };
-    let s = 1.0 / (1.0 + sigma * eps);
+    project(qx, qy, g, dx, dy, sigma, 1.0 / (1.0 + sigma * eps))
+}
+
+#[inline(always)]
+fn project(qx: f32, qy: f32, g: f32, dx: f32, dy: f32, sigma: f32, s: f32) -> (f32, f32) {
     let ax = (qx + sigma * g * dx) * s;
     let ay = (qy + sigma * g * dy) * s;
     let n = (ax * ax + ay * ay).sqrt().max(1.0);
@@ -148,14 +147,16 @@ pub fn dual_step_at(
 }
 
 /// The primal step of Eq. 5.20 at one pixel:
-/// `D <- (D + tau (div(G q) + alpha / theta)) / (1 + tau / theta)`.
+/// `D <- (D + tau (div(G q) + alpha / theta)) / (1 + tau / theta)`, with `div(G q)` formed from
+/// `q` and `G` on the fly (Eq. 5.18 on the products).
 // one pixel of the WGSL kernel, which takes the same arguments as its bindings
 #[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn primal_step_at(
     pd_d: f32,
-    gqx: &[f32],
-    gqy: &[f32],
+    qx: &[f32],
+    qy: &[f32],
+    g: &[f32],
     alpha: f32,
     width: usize,
     height: usize,
@@ -164,12 +165,32 @@ pub fn primal_step_at(
     tau: f32,
     theta: f32,
 ) -> f32 {
-    let div = divergence_at(gqx, gqy, width, height, x, y);
-    (pd_d + tau * (div + alpha / theta)) / (1.0 + tau / theta)
+    let i = y * width + x;
+    let div_x = if width == 1 {
+        0.0
+    } else if x == 0 {
+        qx[i] * g[i]
+    } else if x + 1 == width {
+        -(qx[i - 1] * g[i - 1])
+    } else {
+        qx[i] * g[i] - qx[i - 1] * g[i - 1]
+    };
+    let div_y = if height == 1 {
+        0.0
+    } else if y == 0 {
+        qy[i] * g[i]
+    } else if y + 1 == height {
+        -(qy[i - width] * g[i - width])
+    } else {
+        qy[i] * g[i] - qy[i - width] * g[i - width]
+    };
+    (pd_d + tau * ((div_x + div_y) + alpha / theta)) / (1.0 + tau / theta)
 }
 
 /// One iteration of Eq. 5.20 with the auxiliary variable `alpha` fixed: the dual update, then
-/// the primal one from the new dual. `gq` is scratch for `G q` (two planes).
+/// the primal one from the new dual. Row by row with the image border peeled off, so the
+/// interior loops carry no branches and vectorise; the arithmetic is [`dual_step_at`]'s and
+/// [`primal_step_at`]'s, operation for operation (a test holds them equal bit for bit).
 pub fn primal_dual_step(
     pd: &mut PrimalDual,
     g: &[f32],
@@ -179,40 +200,94 @@ pub fn primal_dual_step(
     eps: f32,
     theta: f32,
 ) {
-    let (w, h) = (pd.width, pd.height);
+    let w = pd.width;
+    let s = 1.0 / (1.0 + sigma * eps);
     {
         let d = &pd.d;
         pd.qx
             .par_chunks_mut(w)
             .zip(pd.qy.par_chunks_mut(w))
             .enumerate()
-            .for_each(|(y, (qxr, qyr))| {
-                for x in 0..w {
-                    let i = y * w + x;
-                    let (a, b) = dual_step_at(d, qxr[x], qyr[x], g[i], w, h, x, y, sigma, eps);
-                    qxr[x] = a;
-                    qyr[x] = b;
-                }
-            });
+            .for_each(|(y, (qx, qy))| dual_row(d, g, w, y, qx, qy, sigma, s));
     }
-    let (gqx, gqy) = (&mut pd.gqx, &mut pd.gqy);
-    gqx.par_chunks_mut(w)
-        .zip(gqy.par_chunks_mut(w))
-        .zip(pd.qx.par_chunks(w).zip(pd.qy.par_chunks(w)))
-        .zip(g.par_chunks(w))
-        .for_each(|(((ax, ay), (qx, qy)), g)| {
-            for x in 0..ax.len() {
-                ax[x] = qx[x] * g[x];
-                ay[x] = qy[x] * g[x];
+    let (qx, qy) = (&pd.qx, &pd.qy);
+    pd.d.par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(y, d)| primal_row(qx, qy, g, alpha, w, y, d, tau, theta));
+}
+
+/// The dual step of row `y` (`s = 1 / (1 + sigma eps)`).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn dual_row(d: &[f32], g: &[f32], w: usize, y: usize, qxr: &mut [f32], qyr: &mut [f32], sigma: f32, s: f32) {
+    let h = d.len() / w;
+    let row = &d[y * w..(y + 1) * w];
+    let gr = &g[y * w..(y + 1) * w];
+    let next = (y + 1 < h).then(|| &d[(y + 1) * w..(y + 2) * w]);
+    for x in 0..w - 1 {
+        let dy = next.map_or(0.0, |n| n[x] - row[x]);
+        (qxr[x], qyr[x]) = project(qxr[x], qyr[x], gr[x], row[x + 1] - row[x], dy, sigma, s);
+    }
+    let x = w - 1;
+    let dy = next.map_or(0.0, |n| n[x] - row[x]);
+    (qxr[x], qyr[x]) = project(qxr[x], qyr[x], gr[x], 0.0, dy, sigma, s);
+}
+
+/// The primal step of row `y` from the new dual.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn primal_row(
+    qx: &[f32],
+    qy: &[f32],
+    g: &[f32],
+    alpha: &[f32],
+    w: usize,
+    y: usize,
+    dr: &mut [f32],
+    tau: f32,
+    theta: f32,
+) {
+    let h = qx.len() / w;
+    let denom = 1.0 + tau / theta;
+    let o = y * w;
+    let (qxr, qyr, gr, ar) = (&qx[o..o + w], &qy[o..o + w], &g[o..o + w], &alpha[o..o + w]);
+    let up = (y > 0).then(|| (&qy[o - w..o], &g[o - w..o]));
+    let div_y = |x: usize| -> f32 {
+        if h == 1 {
+            0.0
+        } else if let Some((qu, gu)) = up {
+            if y + 1 == h {
+                -(qu[x] * gu[x])
+            } else {
+                qyr[x] * gr[x] - qu[x] * gu[x]
             }
-        });
-    let (gqx, gqy) = (&pd.gqx, &pd.gqy);
-    pd.d.par_chunks_mut(w).enumerate().for_each(|(y, dr)| {
-        for (x, d) in dr.iter_mut().enumerate() {
-            let i = y * w + x;
-            *d = primal_step_at(*d, gqx, gqy, alpha[i], w, h, x, y, tau, theta);
+        } else {
+            qyr[x] * gr[x]
         }
-    });
+    };
+    let update = |d: f32, div: f32, a: f32| (d + tau * (div + a / theta)) / denom;
+    if w == 1 {
+        dr[0] = update(dr[0], 0.0 + div_y(0), ar[0]);
+        return;
+    }
+    dr[0] = update(dr[0], qxr[0] * gr[0] + div_y(0), ar[0]);
+    match up {
+        Some((qu, gu)) if y + 1 < h => {
+            for x in 1..w - 1 {
+                let div_x = qxr[x] * gr[x] - qxr[x - 1] * gr[x - 1];
+                let div_y = qyr[x] * gr[x] - qu[x] * gu[x];
+                dr[x] = update(dr[x], div_x + div_y, ar[x]);
+            }
+        }
+        _ => {
+            for x in 1..w - 1 {
+                let div_x = qxr[x] * gr[x] - qxr[x - 1] * gr[x - 1];
+                dr[x] = update(dr[x], div_x + div_y(x), ar[x]);
+            }
+        }
+    }
+    let x = w - 1;
+    dr[x] = update(dr[x], -(qxr[x - 1] * gr[x - 1]) + div_y(x), ar[x]);
 }
 
 /// The regulariser of Eq. 5.12: `sum_u G(u) |grad D(u)|_eps`.
@@ -288,6 +363,40 @@ mod tests {
         assert_eq!(gy[2 * 4 + 1], 0.0);
         assert_eq!(gx[1 * 4 + 1], 3.0); // 4 - 1
         assert_eq!(gy[0 * 4 + 2], 3.0);
+    }
+
+    #[test]
+    fn the_row_wise_step_equals_the_per_pixel_reference_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for &(w, h) in &[(1usize, 1usize), (1, 6), (7, 1), (2, 2), (13, 9), (64, 48)] {
+            let n = w * h;
+            let mut v = |a: f32, b: f32| -> Vec<f32> { (0..n).map(|_| rng.gen_range(a..b)).collect() };
+            let (d, g, alpha) = (v(0.0, 1.0), v(0.0, 1.0), v(0.0, 1.0));
+            let (qx, qy) = (v(-0.7, 0.7), v(-0.7, 0.7));
+            let (tau, sigma, eps, theta) = (0.25, 0.5, 0.02, 0.07);
+            let mut pd = PrimalDual::new(&Plane {
+                width: w,
+                height: h,
+                data: d.clone(),
+            });
+            pd.qx = qx.clone();
+            pd.qy = qy.clone();
+            primal_dual_step(&mut pd, &g, &alpha, tau, sigma, eps, theta);
+            let mut rx = qx.clone();
+            let mut ry = qy.clone();
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    (rx[i], ry[i]) = dual_step_at(&d, qx[i], qy[i], g[i], w, h, x, y, sigma, eps);
+                }
+            }
+            let rd: Vec<f32> = (0..n)
+                .map(|i| primal_step_at(d[i], &rx, &ry, &g, alpha[i], w, h, i % w, i / w, tau, theta))
+                .collect();
+            assert_eq!(pd.qx, rx, "{w}x{h} qx");
+            assert_eq!(pd.qy, ry, "{w}x{h} qy");
+            assert_eq!(pd.d, rd, "{w}x{h} d");
+        }
     }
 
     #[test]

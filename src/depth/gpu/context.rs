@@ -54,8 +54,8 @@ impl GpuContext {
     }
 
     /// A storage buffer holding `data` (readable and writable by kernels, copyable both ways).
-    pub fn storage(&self, label: &str, data: &[f32]) -> Result<wgpu::Buffer> {
-        let bytes = (data.len().max(1) * 4) as u64;
+    pub fn storage<T: bytemuck::Pod>(&self, label: &str, data: &[T]) -> Result<wgpu::Buffer> {
+        let bytes = (data.len().max(1) * std::mem::size_of::<T>()) as u64;
         if bytes > self.limits.max_storage_buffer_binding_size {
             return Err(gpu_error(format!(
                 "{label}: {bytes} bytes exceed the adapter's storage binding limit of {}",

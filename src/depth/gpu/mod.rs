@@ -52,7 +52,10 @@ struct SearchParams {
     theta: f32,
     lambda: f32,
     skip_eps: f32,
-    _pad: f32,
+    /// [`Costs::offset`] and [`Costs::scale`]: the kernel decodes the 16-bit costs itself.
+    offset: f32,
+    scale: f32,
+    _pad: [f32; 3],
 }
 
 #[repr(C)]
@@ -69,6 +72,15 @@ struct PrimalDualParams {
 
 fn cam(c: &Camera) -> [f32; 4] {
     [c.fx, c.fy, c.cx, c.cy]
+}
+
+/// The 16-bit cost codes two to a `u32` (WGSL has no 16-bit storage type), low half first.
+fn packed_codes(costs: &Costs) -> Vec<u32> {
+    costs
+        .codes
+        .chunks(2)
+        .map(|p| p[0] as u32 | (p.get(1).copied().unwrap_or(0) as u32) << 16)
+        .collect()
 }
 
 fn flat_ranges(ranges: &[PixelRange]) -> Vec<f32> {
@@ -199,7 +211,9 @@ impl GpuDepth {
             theta: s.theta,
             lambda: s.lambda,
             skip_eps: s.skip_eps,
-            _pad: 0.0,
+            offset: costs.offset,
+            scale: costs.scale,
+            _pad: [0.0; 3],
         }
     }
 
@@ -213,7 +227,7 @@ impl GpuDepth {
     ) -> Result<Vec<f32>> {
         let ctx = &self.ctx;
         let u = ctx.uniform("search params", &Self::search_params(costs, s));
-        let c = ctx.storage("costs", &costs.data)?;
+        let c = ctx.storage("costs", &packed_codes(costs))?;
         let db = ctx.storage("depth", d)?;
         let rb = ctx.storage("ranges", &flat_ranges(ranges))?;
         let ab = ctx.storage("alpha", &vec![0.0; d.len()])?;
@@ -290,7 +304,7 @@ impl GpuDepth {
         let zeros = vec![0.0; w * h];
         let qx = ctx.storage("qx", &zeros)?;
         let qy = ctx.storage("qy", &zeros)?;
-        let c = ctx.storage("costs", &costs.data)?;
+        let c = ctx.storage("costs", &packed_codes(costs))?;
         let rb = ctx.storage("ranges", &flat_ranges(ranges))?;
         let mut groups = Vec::with_capacity(solver.iterations);
         for it in 0..solver.iterations {
@@ -299,12 +313,7 @@ impl GpuDepth {
                 "primal-dual params",
                 &Self::pd_params(w, h, solver.tau, solver.sigma, solver.eps, theta),
             );
-            let step = SearchStep {
-                theta,
-                lambda: solver.lambda,
-                skip_eps: solver.skip_eps,
-                shrink: solver.shrink,
-            };
+            let step = solver.step(theta);
             let us = ctx.uniform("search params", &Self::search_params(costs, &step));
             let pd = [&up, &d, &gb, &qx, &qy, &ab];
             groups.push((
