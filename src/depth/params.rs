@@ -20,7 +20,9 @@ pub enum SearchMode {
 pub struct PriorParams {
     /// Rule 1: the search radius in front of the face model is `radius_min_mm +
     /// radius_gain_mm * e`, `e` the photometric error at the model's depth (mean absolute
-    /// intensity difference, intensities in [0, 1]).
+    /// intensity difference, intensities in [0, 1]). The gain was chosen on depth-video-1
+    /// with both the oracle and the landmark track (300 -> 100: scale-aligned RMSE 12.02 ->
+    /// 11.40 and 19.88 -> 17.91 mm there) and checked on videos 2 and 3 (README).
     pub radius_min_mm: f32,
     pub radius_gain_mm: f32,
     /// Rule 3 allows only points in front of the model (`d < r`); this much behind it is
@@ -34,7 +36,7 @@ impl Default for PriorParams {
     fn default() -> Self {
         PriorParams {
             radius_min_mm: 4.0,
-            radius_gain_mm: 300.0,
+            radius_gain_mm: 100.0,
             behind_mm: 4.0,
             skip_eps: 0.002,
         }
