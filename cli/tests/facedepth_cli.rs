@@ -8,7 +8,6 @@ mod common;
 use common::run_ok;
 use nalgebra::{Matrix3, Rotation3};
 use std::path::Path;
-use std::process::Command;
 
 const VIDEO: &str = "[dataset]\nsize = 192\nmodel_seed = 7\n[video]\nframes = 30\nseed = 31\n\
 width = 180\nheight = 240\nyaw_amplitude = 30.0\nyaw_full_range = true\npitch_amplitude = 4.0\n\
@@ -17,15 +16,7 @@ hair_volume = 20.0\ndepth = \"png16\"\n[camera]\nfov = [32.0, 32.0]\n\
 face_fraction = [0.42, 0.44]\ncentre_jitter = 0.0\n";
 
 fn facedepth(args: &[&str], cwd: &Path) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_facedepth"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("facedepth runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    common::run(env!("CARGO_BIN_EXE_facedepth"), args, cwd)
 }
 
 /// `track.jsonl` from the sidecars of `video`'s first `frames` frames: true pose, focal,

@@ -21,15 +21,7 @@ yaw_amplitude = 25.0\nglasses = false\nfringe = false\n[video.leave]\nframes = [
 travel_frames = 3\n[camera]\nfov = [40.0, 40.0]\nface_fraction = [0.45, 0.5]\n";
 
 fn facetrack(args: &[&str], cwd: &Path) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_facetrack"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("facetrack runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    common::run(env!("CARGO_BIN_EXE_facetrack"), args, cwd)
 }
 
 fn records(dir: &Path) -> Vec<serde_json::Value> {

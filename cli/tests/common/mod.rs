@@ -21,6 +21,19 @@ pub fn run_ok(bin: &str, args: &[&str], cwd: &Path) -> Output {
     out
 }
 
+/// Runs `bin` with `args` in `cwd`: whether it succeeded, and its stderr.
+pub fn run(bin: &str, args: &[&str], cwd: &Path) -> (bool, String) {
+    let out = Command::new(bin)
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// `per_image.csv` of a `faceeval ced` report as method -> [(image key, error)].
 pub fn errors_by_method(report: &Path) -> BTreeMap<String, Vec<(String, f64)>> {
     let csv = std::fs::read_to_string(report.join("per_image.csv")).unwrap();
