@@ -31,10 +31,8 @@ while [ $# -gt 0 ]; do
     *) echo "synth-to-real-scdm.sh: unknown argument $1" >&2; exit 2 ;;
   esac
 done
-bin="${FACECAP_BIN:-$root/target/release}"
-for b in facesynth facetrain faceeval; do
-  [ -x "$bin/$b" ] || (cd "$root" && cargo build --release -p facecap-cli --bin "$b")
-done
+. "$here/release-bins.sh"
+release_bins "$root" facesynth facetrain faceeval
 dataset="$(cd "$dataset" && pwd)"
 mkdir -p "$work" "$out"
 cd "$root"

@@ -1,19 +1,18 @@
 //! `facetrain scdm` rejects a bad config before any work starts, naming the file and the key.
 
-use std::process::Command;
+mod common;
+
+use common::{run, run_ok};
 
 fn run_with(config: &str) -> (bool, String) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("scdm.toml");
     let text = config.replace("DIR", &dir.path().display().to_string());
     std::fs::write(&path, text).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_facetrain"))
-        .args(["scdm", "--config", &path.display().to_string()])
-        .output()
-        .expect("facetrain runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).to_string(),
+    run(
+        env!("CARGO_BIN_EXE_facetrain"),
+        &["scdm", "--config", &path.display().to_string()],
+        dir.path(),
     )
 }
 
@@ -37,18 +36,23 @@ fn auto_targets_take_the_truth_where_sidecars_have_it_and_fit_the_rest() {
     let dir = tempfile::tempdir().unwrap();
     let r = dir.path();
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-    let synth = Command::new(env!("CARGO_BIN_EXE_facesynth"))
-        .args(["dataset", "--config"])
-        .arg(configs.join("synth-small.toml"))
-        .args(["--count", "18", "--size", "128", "--seed", "3", "--out"])
-        .arg(r.join("synth"))
-        .arg("--quiet")
-        .output()
-        .expect("facesynth runs");
-    assert!(
-        synth.status.success(),
-        "{}",
-        String::from_utf8_lossy(&synth.stderr)
+    run_ok(
+        env!("CARGO_BIN_EXE_facesynth"),
+        &[
+            "dataset",
+            "--config",
+            &configs.join("synth-small.toml").display().to_string(),
+            "--count",
+            "18",
+            "--size",
+            "128",
+            "--seed",
+            "3",
+            "--out",
+            &r.join("synth").display().to_string(),
+            "--quiet",
+        ],
+        r,
     );
     // Every other training sidecar loses its 3D parameters, as a real photo would have none.
     let mut sidecars: Vec<_> = std::fs::read_dir(r.join("synth/trainset"))
