@@ -205,29 +205,29 @@ impl CostVolume {
     /// at any level is flat (0), leaving it to the regulariser.
     pub fn mean_costs(&self) -> Result<Costs> {
         let levels = self.range.levels;
-        let mut data = vec![0.0f32; self.sum.len()];
-        let mut seen = vec![0.0f32; self.width * self.height];
-        data.par_chunks_mut(levels)
-            .zip(seen.par_iter_mut())
-            .enumerate()
-            .for_each(|(i, (out, seen))| {
-                let s = &self.sum[i * levels..(i + 1) * levels];
-                let c = &self.count[i * levels..(i + 1) * levels];
-                let mut max = 0.0f32;
-                for l in 0..levels {
-                    if c[l] > 0.0 {
-                        out[l] = s[l] / c[l];
-                        max = max.max(out[l]);
-                        *seen = seen.max(c[l]);
-                    }
+        let seen: Vec<f32> = self
+            .count
+            .par_chunks(levels)
+            .map(|c| c.iter().fold(0.0f32, |m, &v| m.max(v)))
+            .collect();
+        // the means are formed twice (for the interval, then for the codes) rather than held as
+        // f32: that would be twice the finished volume's memory at the peak
+        Costs::from_pixels(self.width, self.height, levels, seen, |i, out| {
+            let s = &self.sum[i * levels..(i + 1) * levels];
+            let c = &self.count[i * levels..(i + 1) * levels];
+            let mut max = 0.0f32;
+            for l in 0..levels {
+                if c[l] > 0.0 {
+                    out[l] = s[l] / c[l];
+                    max = max.max(out[l]);
                 }
-                for l in 0..levels {
-                    if c[l] <= 0.0 {
-                        out[l] = max;
-                    }
+            }
+            for l in 0..levels {
+                if c[l] <= 0.0 {
+                    out[l] = max;
                 }
-            });
-        Costs::quantize(self.width, self.height, levels, &data, seen)
+            }
+        })
     }
 }
 
@@ -335,26 +335,50 @@ impl Costs {
                 got: if seen.len() != n { seen.len() } else { values.len() },
             });
         }
-        if let Some(bad) = values.par_iter().find_any(|v| !v.is_finite()) {
+        Costs::from_pixels(width, height, levels, seen, |i, out| {
+            out.copy_from_slice(&values[i * levels..(i + 1) * levels])
+        })
+    }
+
+    /// Codes the costs `fill(i, run)` writes for each pixel `i`: one pass for the volume's
+    /// interval, one for the codes.
+    fn from_pixels(
+        width: usize,
+        height: usize,
+        levels: usize,
+        seen: Vec<f32>,
+        fill: impl Fn(usize, &mut [f32]) + Sync,
+    ) -> Result<Costs> {
+        let n = width * height;
+        let empty = (f32::INFINITY, f32::NEG_INFINITY, None);
+        let (lo, hi, bad) = (0..n)
+            .into_par_iter()
+            .map_init(
+                || vec![0.0f32; levels],
+                |run, i| {
+                    fill(i, run);
+                    run.iter().fold(empty, |(a, b, bad), &v| {
+                        (a.min(v), b.max(v), bad.or((!v.is_finite()).then_some(v)))
+                    })
+                },
+            )
+            .reduce(|| empty, |(a, b, x), (c, d, y)| (a.min(c), b.max(d), x.or(y)));
+        if let Some(bad) = bad {
             return Err(Error::invalid("photometric cost", bad, "must be finite"));
         }
-        let (lo, hi) = values
-            .par_iter()
-            .fold(
-                || (f32::INFINITY, f32::NEG_INFINITY),
-                |(a, b), &v| (a.min(v), b.max(v)),
-            )
-            .reduce(
-                || (f32::INFINITY, f32::NEG_INFINITY),
-                |(a, b), (c, d)| (a.min(c), b.max(d)),
-            );
-        let offset = if values.is_empty() { 0.0 } else { lo };
+        let offset = if n * levels == 0 { 0.0 } else { lo };
         let scale = if hi > lo { (hi - lo) / u16::MAX as f32 } else { 0.0 };
         let inv = if scale > 0.0 { 1.0 / scale } else { 0.0 };
-        let codes = values
-            .par_iter()
-            .map(|&v| ((v - offset) * inv).round().clamp(0.0, u16::MAX as f32) as u16)
-            .collect();
+        let mut codes = vec![0u16; n * levels];
+        codes.par_chunks_mut(levels.max(1)).enumerate().for_each_init(
+            || vec![0.0f32; levels],
+            |run, (i, out)| {
+                fill(i, run);
+                for (o, &v) in out.iter_mut().zip(run.iter()) {
+                    *o = ((v - offset) * inv).round().clamp(0.0, u16::MAX as f32) as u16;
+                }
+            },
+        );
         Ok(Costs {
             width,
             height,
