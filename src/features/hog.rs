@@ -240,7 +240,7 @@ fn l2_hys(v: &mut [f32], clip: f32) {
 pub fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
     let (ax, ay) = (gx.abs(), gy.abs());
     let (lo, hi) = (ax.min(ay), ax.max(ay));
-    let a = atan_unit(lo / hi.max(f32::MIN_POSITIVE));
+    let a = atan_ratio(lo, hi);
     // atan2(|gy|, |gx|) in [0, pi/2], then into the second quadrant when the signs differ.
     let a = if ay > ax { FRAC_PI_2 - a } else { a };
     if (gx < 0.0) != (gy < 0.0) {
@@ -250,14 +250,16 @@ pub fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
     }
 }
 
-/// arctan on [0, 1]: reduced to |w| <= tan(pi/8) by atan z = pi/4 + atan((z - 1)/(z + 1)), then
-/// the odd Taylor series to w^13 (truncation error < 2e-7 rad), a few times cheaper than
+/// arctan(lo / hi) for 0 <= lo <= hi: reduced to |w| <= tan(pi/8) by atan z = pi/4 + atan((z -
+/// 1)/(z + 1)), with w formed as (lo - hi) / (lo + hi) so one division serves both branches,
+/// then the odd Taylor series to w^13 (truncation error < 2e-7 rad), a few times cheaper than
 /// `atan2` and far below the bin width.
 #[inline(always)]
-fn atan_unit(z: f32) -> f32 {
+fn atan_ratio(lo: f32, hi: f32) -> f32 {
     const TAN_PI_8: f32 = 0.414_213_57;
-    let reduce = z > TAN_PI_8;
-    let w = if reduce { (z - 1.0) / (z + 1.0) } else { z };
+    let reduce = lo > TAN_PI_8 * hi;
+    let (num, den) = if reduce { (lo - hi, lo + hi) } else { (lo, hi) };
+    let w = num / den.max(f32::MIN_POSITIVE);
     let base = if reduce { FRAC_PI_4 } else { 0.0 };
     let w2 = w * w;
     let series = w

@@ -275,18 +275,23 @@ fn sample_inside(plane: &Plane, g: &Grid, patch: &mut [f32]) {
 }
 
 /// [`sample_inside`] eight samples at a time with AVX2 gathers (the compiler will not emit
-/// gathers itself for baseline-tuned code).
+/// gathers itself for baseline-tuned code). Each sample's two horizontal neighbours are adjacent
+/// floats, so they are gathered as one 64-bit element: four gathers of four pairs per eight
+/// samples instead of four of eight floats (a gather costs about per element); the arithmetic
+/// is `sample_inside`'s, value for value.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn sample_inside_avx2(plane: &Plane, g: &Grid, patch: &mut [f32]) {
     use std::arch::x86_64::*;
     let data = plane.data();
     let w = plane.width() as i32;
-    let base = data.as_ptr();
+    let base = data.as_ptr() as *const f64;
     let lanes = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
     let (dux, duy) = (_mm256_set1_ps(g.du[0]), _mm256_set1_ps(g.du[1]));
     let wv = _mm256_set1_epi32(w);
-    let one = _mm256_set1_epi32(1);
+    // Samples 0, 1, 4, 5 to one gather and 2, 3, 6, 7 to the other, so that one in-lane
+    // shuffle of the two results puts the left (right) neighbours back in sample order.
+    let split = _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7);
     for (r, row) in patch.chunks_exact_mut(g.side).enumerate() {
         let rx = g.ox + r as f32 * g.dv[0];
         let ry = g.oy + r as f32 * g.dv[1];
@@ -299,15 +304,24 @@ unsafe fn sample_inside_avx2(plane: &Plane, g: &Grid, patch: &mut [f32]) {
             let y0 = _mm256_cvttps_epi32(y);
             let fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(x0));
             let fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(y0));
-            let i = _mm256_add_epi32(_mm256_mullo_epi32(y0, wv), x0);
-            let i1 = _mm256_add_epi32(i, one);
+            let i = _mm256_permutevar8x32_epi32(_mm256_add_epi32(_mm256_mullo_epi32(y0, wv), x0), split);
             let iw = _mm256_add_epi32(i, wv);
-            let iw1 = _mm256_add_epi32(iw, one);
-            // SAFETY: as in `sample_inside`, every index lies in 0..data.len().
-            let p00 = _mm256_i32gather_ps::<4>(base, i);
-            let p01 = _mm256_i32gather_ps::<4>(base, i1);
-            let p10 = _mm256_i32gather_ps::<4>(base, iw);
-            let p11 = _mm256_i32gather_ps::<4>(base, iw1);
+            // SAFETY: as in `sample_inside`, every index and its right neighbour lie in
+            // 0..data.len(); a 64-bit gather at float offset k reads floats k and k + 1 (the
+            // scale is 4 bytes, so unaligned pairs are fine).
+            let pair = |idx: __m128i| _mm256_castpd_ps(_mm256_i32gather_pd::<4>(base, idx));
+            let (ta, tb) = (
+                pair(_mm256_castsi256_si128(i)),
+                pair(_mm256_extracti128_si256::<1>(i)),
+            );
+            let (ba, bb) = (
+                pair(_mm256_castsi256_si128(iw)),
+                pair(_mm256_extracti128_si256::<1>(iw)),
+            );
+            let p00 = _mm256_shuffle_ps::<0b10_00_10_00>(ta, tb);
+            let p01 = _mm256_shuffle_ps::<0b11_01_11_01>(ta, tb);
+            let p10 = _mm256_shuffle_ps::<0b10_00_10_00>(ba, bb);
+            let p11 = _mm256_shuffle_ps::<0b11_01_11_01>(ba, bb);
             let top = _mm256_add_ps(p00, _mm256_mul_ps(fx, _mm256_sub_ps(p01, p00)));
             let bot = _mm256_add_ps(p10, _mm256_mul_ps(fx, _mm256_sub_ps(p11, p10)));
             let v = _mm256_add_ps(top, _mm256_mul_ps(fy, _mm256_sub_ps(bot, top)));
