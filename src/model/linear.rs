@@ -109,6 +109,16 @@ impl HalfProjection {
         })
     }
 
+    /// Row-major `rows x d_in` weights rounded to the nearest f16.
+    pub fn rounded(rows: usize, d_in: usize, w: &[f32]) -> Self {
+        debug_assert_eq!(w.len(), rows * d_in);
+        HalfProjection {
+            d_in,
+            rows,
+            bits: w.iter().map(|&v| half::f16::from_f32(v).to_bits()).collect(),
+        }
+    }
+
     pub fn d_in(&self) -> usize {
         self.d_in
     }

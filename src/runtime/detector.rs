@@ -9,6 +9,7 @@ use crate::features::{PreparedImage, ShapeIndexedHog};
 use crate::model::cascade::{apply_canonical_increment, Cascade, CascadeModel};
 use crate::model::linear::{HalfProjection, Projection};
 use crate::runtime::descent::{descend, half_bases, DescentModel, DescentTrace, StepScratch};
+use crate::runtime::folded::FoldedStage;
 use crate::shape::{BBox, Shape, Similarity2};
 use crate::{Error, Result};
 use image::GrayImage;
@@ -33,8 +34,11 @@ impl Detection {
 pub struct LandmarkDetector {
     model: CascadeModel,
     hog: ShapeIndexedHog,
-    /// Per stage, the basis kept in f16 where it came from an f16 model file.
+    /// Per stage, the basis kept in f16 where it came from an f16 model file and the stage is
+    /// not folded.
     half: Vec<Option<HalfProjection>>,
+    /// Per stage, the basis multiplied into its rule and maps where that applies.
+    folded: Vec<Option<FoldedStage>>,
 }
 
 impl LandmarkDetector {
@@ -47,8 +51,37 @@ impl LandmarkDetector {
                 got: model.cascade.phi_star.len(),
             });
         }
-        let half = half_bases(model.cascade.stages.iter().map(|st| st.projection.as_ref()));
-        Ok(LandmarkDetector { model, hog, half })
+        Ok(Self::with_folding(model, hog, true))
+    }
+
+    /// As [`new`](Self::new) with the stage bases kept apart from the maps (`fold = false`):
+    /// the plain per-stage arithmetic, for comparisons with the folded detector.
+    pub fn unfolded(model: CascadeModel) -> Result<Self> {
+        let det = Self::new(model)?;
+        Ok(Self::with_folding(det.model, det.hog, false))
+    }
+
+    fn with_folding(model: CascadeModel, hog: ShapeIndexedHog, fold: bool) -> Self {
+        let folded: Vec<Option<FoldedStage>> = model
+            .cascade
+            .stages
+            .iter()
+            .map(|st| fold.then(|| FoldedStage::fold(st)).flatten())
+            .collect();
+        let half = half_bases(
+            model
+                .cascade
+                .stages
+                .iter()
+                .zip(&folded)
+                .map(|(st, f)| st.projection.as_ref().filter(|_| f.is_none())),
+        );
+        LandmarkDetector {
+            model,
+            hog,
+            half,
+            folded,
+        }
     }
 
     /// Loads a model file written by `facetrain`.
@@ -150,15 +183,19 @@ impl LandmarkDetector {
         history: Option<&mut Detection>,
     ) -> Result<Shape> {
         let mut shape = crate::features::initial_shape(&self.model.mean_in_box, box_in_crop);
+        let cascade = DetectionCascade {
+            cascade: &self.model.cascade,
+            folded: &self.folded,
+        };
         let Some(h) = history else {
-            return descend(&self.model.cascade, &self.hog, &self.half, crop, &mut shape, None);
+            return descend(&cascade, &self.hog, &self.half, crop, &mut shape, None);
         };
         let mut trace = DescentTrace {
             shapes: std::mem::take(&mut h.shapes),
             domains: std::mem::take(&mut h.domains),
         };
         let out = descend(
-            &self.model.cascade,
+            &cascade,
             &self.hog,
             &self.half,
             crop,
@@ -181,17 +218,23 @@ impl LandmarkDetector {
     }
 }
 
+/// A cascade and, per stage, its folded form where it has one.
+struct DetectionCascade<'a> {
+    cascade: &'a Cascade,
+    folded: &'a [Option<FoldedStage>],
+}
+
 /// SDM, GSDM-PCA and GSDM-SC in the detection loop: one step per stage, the shape increment of
 /// the domain the stage's rule picks from the features, mapped back to the image (Eq. 3.3).
-impl DescentModel for Cascade {
+impl DescentModel for DetectionCascade<'_> {
     type State = Shape;
 
     fn phi_star(&self) -> &[f32] {
-        &self.phi_star
+        &self.cascade.phi_star
     }
 
     fn stages(&self) -> usize {
-        self.stages.len()
+        self.cascade.stages.len()
     }
 
     fn steps(&self) -> usize {
@@ -199,7 +242,11 @@ impl DescentModel for Cascade {
     }
 
     fn projection(&self, stage: usize) -> Option<&Projection> {
-        self.stages[stage].projection.as_ref()
+        match self.folded[stage] {
+            // A folded stage's maps take the raw residual.
+            Some(_) => None,
+            None => self.cascade.stages[stage].projection.as_ref(),
+        }
     }
 
     fn landmarks(&self, shape: &Shape) -> Shape {
@@ -220,7 +267,12 @@ impl DescentModel for Cascade {
         shape: &mut Shape,
         scratch: &mut StepScratch,
     ) -> usize {
-        let d = self.stages[stage].increment_reduced(z, &mut scratch.delta, &mut scratch.estimate);
+        let d = match &self.folded[stage] {
+            Some(f) => f.increment(z, &mut scratch.delta, &mut scratch.estimate),
+            None => {
+                self.cascade.stages[stage].increment_reduced(z, &mut scratch.delta, &mut scratch.estimate)
+            }
+        };
         apply_canonical_increment(shape, &scratch.delta, to_canonical);
         d
     }

@@ -12,6 +12,7 @@ pub mod descent;
 pub mod detector;
 pub mod face_detect;
 pub mod family;
+pub mod folded;
 pub mod scdm;
 pub mod track;
 
