@@ -8,7 +8,9 @@
 //!
 //! On a busy machine wall-clock medians mostly measure the other processes; with
 //! `FACECAP_CPU_ITERS=N` each model also runs N detections and reports the thread's on-CPU time
-//! per face (Linux `schedstat`), which time slicing does not inflate.
+//! per face (Linux `schedstat`), which time slicing does not inflate. `FACECAP_UNFOLDED=1` also
+//! times each model with its stage bases kept apart from the maps
+//! (`LandmarkDetector::unfolded`), the rounds of the two interleaved.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 #[path = "support/mod.rs"]
@@ -40,7 +42,12 @@ fn detect(c: &mut Criterion) {
         };
         let name = format!("{} ({})", det.model().kind, path);
         if iters > 0 {
-            cpu_time_per_face(&det, &faces, iters, &name);
+            let mut dets = vec![(name.clone(), det.clone())];
+            if std::env::var_os("FACECAP_UNFOLDED").is_some() {
+                let plain = LandmarkDetector::unfolded(det.model().clone()).expect("the model loaded");
+                dets.push((format!("{name}, unfolded"), plain));
+            }
+            cpu_time_per_face(&dets, &faces, iters);
         }
         let mut i = 0usize;
         group.bench_function(BenchmarkId::new("face", name), |b| {
@@ -61,30 +68,34 @@ fn thread_cpu_ns() -> Option<u64> {
 }
 
 fn cpu_time_per_face(
-    det: &LandmarkDetector,
+    dets: &[(String, LandmarkDetector)],
     faces: &[(image::GrayImage, facecap::BBox)],
     iters: usize,
-    name: &str,
 ) {
-    let mut rounds = vec![];
-    // Five rounds; the fastest is the one least disturbed by cache sharing.
+    let mut rounds = vec![vec![]; dets.len()];
+    // Five rounds, the detectors taking turns; the fastest is the one least disturbed by cache
+    // sharing.
     for _ in 0..5 {
-        let Some(start) = thread_cpu_ns() else {
-            eprintln!("no /proc/thread-self/schedstat; skipping the on-CPU timing");
-            return;
-        };
-        for k in 0..iters {
-            let (img, bbox) = &faces[k % faces.len()];
-            black_box(det.detect(img, bbox).map(|s| s.len()).unwrap_or(0));
+        for (det, times) in dets.iter().zip(&mut rounds) {
+            let Some(start) = thread_cpu_ns() else {
+                eprintln!("no /proc/thread-self/schedstat; skipping the on-CPU timing");
+                return;
+            };
+            for k in 0..iters {
+                let (img, bbox) = &faces[k % faces.len()];
+                black_box(det.1.detect(img, bbox).map(|s| s.len()).unwrap_or(0));
+            }
+            let end = thread_cpu_ns().unwrap_or(start);
+            times.push((end - start) as f64 / iters as f64 / 1e6);
         }
-        let end = thread_cpu_ns().unwrap_or(start);
-        rounds.push((end - start) as f64 / iters as f64 / 1e6);
     }
-    rounds.sort_by(f64::total_cmp);
-    println!(
-        "on-CPU ms/face {name}: min {:.3} median {:.3} (5 rounds of {iters})",
-        rounds[0], rounds[2]
-    );
+    for ((name, _), times) in dets.iter().zip(&mut rounds) {
+        times.sort_by(f64::total_cmp);
+        println!(
+            "on-CPU ms/face {name}: min {:.3} median {:.3} (5 rounds of {iters})",
+            times[0], times[2]
+        );
+    }
 }
 
 criterion_group!(benches, detect);

@@ -4,7 +4,7 @@
 use facecap::train::config::TrainConfig;
 use std::path::Path;
 
-const SHIPPED: [&str; 11] = [
+const SHIPPED: [&str; 12] = [
     "sdm-synth",
     "gsdm-pca-synth",
     "gsdm-sc-synth",
@@ -15,6 +15,7 @@ const SHIPPED: [&str; 11] = [
     "gsdm-pca-lfpw",
     "gsdm-sc-lfpw",
     "gsdm-sc-lfpw-accurate",
+    "gsdm-sc-lfpw-fast",
     "gsdm-sc-scale",
 ];
 

@@ -1,7 +1,8 @@
 //! The cascade at detection time, written once for every fitted detector: from the initial
 //! estimate, each stage takes its coordinate steps, each step extracts the shape-indexed HOG at
 //! the current landmarks, reduces the residual `Φ̄* - Φ` by the stage basis (in f16 where the
-//! model file stored it so) and lets the model move its estimate by the step's map.
+//! model file stored it so; a model that folded the basis into its maps reports none) and lets
+//! the model move its estimate by the step's map.
 //!
 //! SDM, GSDM-PCA and GSDM-SC (`runtime::detector`) take one step per stage, a shape increment
 //! from the descent domain its rule picks from the features (Eq. 3.3); SCDM (`runtime::scdm`)

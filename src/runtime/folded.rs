@@ -108,3 +108,87 @@ fn times_basis(m: &[f32], rows: usize, basis: &Projection) -> Vec<f32> {
 fn half(w: &[f32], rows: usize, d_in: usize) -> HalfProjection {
     HalfProjection::rounded(rows, d_in, w)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+        (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect()
+    }
+
+    /// A stage with a 12-row basis over 40 features, a two-component sign-correlation rule
+    /// (four domains, domain 2 fallen back to the global map) and 6 outputs.
+    fn stage(rng: &mut ChaCha8Rng) -> CascadeStage {
+        let (d, k, out, r) = (40, 12, 6, 2);
+        let map =
+            |rng: &mut ChaCha8Rng| LinearMap::new(k, out, random(rng, k * out), random(rng, out)).unwrap();
+        CascadeStage {
+            projection: Some(Projection {
+                d_in: d,
+                rows: k,
+                basis: random(rng, k * d),
+            }),
+            rule: DomainRule::SignCorrelation {
+                mean: random(rng, k),
+                inv_std: (0..k).map(|_| rng.gen_range(0.5..2.0)).collect(),
+                p: random(rng, r * k),
+                r,
+            },
+            global: map(rng),
+            domains: vec![Some(map(rng)), Some(map(rng)), None, Some(map(rng))],
+        }
+    }
+
+    #[test]
+    fn folded_stage_picks_the_plain_domain_and_increment() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let st = stage(&mut rng);
+        let folded = FoldedStage::fold(&st).expect("a basis and a sign-correlation rule");
+        // The fallback domain shares the global map: four domains, four distinct maps.
+        assert_eq!(folded.maps.len(), 4);
+        assert_eq!(folded.map_of_domain.len(), 4);
+        let mut seen = [false; 4];
+        let mut flips = 0;
+        let (mut z, mut want, mut got, mut est, mut u) = (vec![], vec![], vec![], vec![], vec![]);
+        for _ in 0..200 {
+            let dphi = random(&mut rng, 40);
+            st.reduce(&dphi, &mut z);
+            let d_plain = st.increment_reduced(&z, &mut want, &mut est);
+            let d = folded.increment(&dphi, &mut got, &mut u);
+            // The rule's value is rounded through f16 weights: a residual within that rounding
+            // of a domain boundary may land on the other side, but only there.
+            if d != d_plain {
+                flips += 1;
+                continue;
+            }
+            seen[d] = true;
+            let scale = want.iter().map(|v| v.abs()).fold(1.0f32, f32::max);
+            for (g, w) in got.iter().zip(&want) {
+                // f16 weights: relative rounding 2^-11 on each of the 40 products.
+                assert!((g - w).abs() < 2e-3 * scale * 40f32.sqrt(), "{g} vs {w}");
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "every domain exercised: {seen:?}");
+        assert!(flips <= 4, "{flips} of 200 residuals changed domain");
+    }
+
+    #[test]
+    fn stages_without_a_basis_or_with_the_pca_rule_stay_plain() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut st = stage(&mut rng);
+        st.rule = DomainRule::Pca {
+            shape_mean: vec![0.0; 6],
+            shape_pcs: vec![0.0; 12],
+            feature_mean: vec![0.0; 12],
+            feature_pc: vec![0.0; 12],
+        };
+        assert!(FoldedStage::fold(&st).is_none());
+        st.rule = DomainRule::Single;
+        assert!(FoldedStage::fold(&st).is_some());
+        st.projection = None;
+        assert!(FoldedStage::fold(&st).is_none());
+    }
+}

@@ -2,7 +2,8 @@
 //! is `crate::fit`).
 //!
 //! * [`descent`]: the cascade at detection time, written once ([`descent::DescentModel`]).
-//! * [`detector`]: SDM / GSDM ([`detector::LandmarkDetector`]); [`scdm`]: SCDM
+//! * [`detector`]: SDM / GSDM ([`detector::LandmarkDetector`]), whose stages run folded
+//!   ([`folded`]: the feature basis multiplied into the rule and maps at load); [`scdm`]: SCDM
 //!   ([`scdm::ScdmDetector`]).
 //! * [`family`]: [`family::AnyDetector`], either family loaded by the kind its file records.
 //! * [`face_detect`]: the face detector that starts a track; [`track`]: the video tracker.
