@@ -126,6 +126,11 @@ impl PatchHog {
     pub fn describe(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         if super::simd_active() {
+            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512vl") {
+                // SAFETY: the CPU has just been checked for the features `describe_avx512`
+                // enables (AVX2 by `simd_active`).
+                return unsafe { self.describe_avx512(patch, work, out) };
+            }
             // SAFETY: the CPU has just been checked for the feature `describe_avx2` enables.
             return unsafe { self.describe_avx2(patch, work, out) };
         }
@@ -136,6 +141,15 @@ impl PatchHog {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn describe_avx2(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
+        self.describe_portable(patch, work, out)
+    }
+
+    /// The same code again with 16-wide vectors where the compiler finds them: the per-pixel
+    /// passes run over whole 16-sample rows. Lane for lane the same operations, so the same
+    /// values (the dot products keep their eight partial sums).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    unsafe fn describe_avx512(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
         self.describe_portable(patch, work, out)
     }
 
