@@ -207,6 +207,12 @@ impl ShapeIndexedHog {
         let patch = &mut patch[..side * side];
         #[cfg(target_arch = "x86_64")]
         if inside && super::simd_active() {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU has just been checked for the feature `sample_inside_avx512`
+                // enables.
+                unsafe { sample_inside_avx512(plane, &grid, patch) };
+                return;
+            }
             // SAFETY: the CPU has just been checked for the feature `sample_inside_avx2` enables.
             unsafe { sample_inside_avx2(plane, &grid, patch) };
             return;
@@ -244,33 +250,38 @@ const MAX_UNCLAMPED_SIDE: usize = 1 << 15;
 /// Bilinear sampling of a grid whose corners lie `INSIDE_MARGIN` inside the plane.
 #[inline(always)]
 fn sample_inside(plane: &Plane, g: &Grid, patch: &mut [f32]) {
-    let data = plane.data();
     debug_assert!(plane.width() <= MAX_UNCLAMPED_SIDE && plane.height() <= MAX_UNCLAMPED_SIDE);
     let w = plane.width() as i32;
     for (r, row) in patch.chunks_exact_mut(g.side).enumerate() {
-        let rx = g.ox + r as f32 * g.dv[0];
-        let ry = g.oy + r as f32 * g.dv[1];
-        for (c, v) in row.iter_mut().enumerate() {
-            let x = rx + c as f32 * g.du[0];
-            let y = ry + c as f32 * g.du[1];
-            // SAFETY: the caller checked that the grid corners, hence (the grid being affine)
-            // every sample up to rounding below INSIDE_MARGIN, lie in
-            // [0, width - 1) x [0, height - 1); so x and y are finite and non-negative,
-            // truncate to x0 <= width - 2, y0 <= height - 2, and i + w + 1 < data.len().
-            unsafe {
-                // 32-bit indices (planes are at most 2^15 pixels a side here).
-                let x0 = x.to_int_unchecked::<i32>();
-                let y0 = y.to_int_unchecked::<i32>();
-                let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-                let i = y0 * w + x0;
-                let at = |k: i32| *data.get_unchecked(k as usize);
-                let (p00, p01) = (at(i), at(i + 1));
-                let (p10, p11) = (at(i + w), at(i + w + 1));
-                let top = p00 + fx * (p01 - p00);
-                let bot = p10 + fx * (p11 - p10);
-                *v = top + fy * (bot - top);
-            }
-        }
+        let start = [g.ox + r as f32 * g.dv[0], g.oy + r as f32 * g.dv[1]];
+        // SAFETY: the caller checked that the grid lies inside the plane (see `sample_row_from`).
+        unsafe { sample_row_from(plane.data(), w, start, g.du, 0, row) };
+    }
+}
+
+/// Samples `from..` of one grid row starting at `start` (level coordinates), one at a time.
+///
+/// # Safety
+/// The grid's corners, hence (the grid being affine) every sample up to rounding below
+/// INSIDE_MARGIN, lie in [0, width - 1) x [0, height - 1) of the `w`-wide plane `data`; so x
+/// and y are finite and non-negative, truncate to x0 <= width - 2, y0 <= height - 2, and
+/// i + w + 1 < data.len().
+#[inline(always)]
+unsafe fn sample_row_from(data: &[f32], w: i32, start: [f32; 2], du: [f32; 2], from: usize, row: &mut [f32]) {
+    for (k, v) in row.iter_mut().enumerate().skip(from) {
+        let x = start[0] + k as f32 * du[0];
+        let y = start[1] + k as f32 * du[1];
+        // 32-bit indices (planes are at most 2^15 pixels a side here).
+        let x0 = x.to_int_unchecked::<i32>();
+        let y0 = y.to_int_unchecked::<i32>();
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let i = y0 * w + x0;
+        let at = |k: i32| *data.get_unchecked(k as usize);
+        let (p00, p01) = (at(i), at(i + 1));
+        let (p10, p11) = (at(i + w), at(i + w + 1));
+        let top = p00 + fx * (p01 - p00);
+        let bot = p10 + fx * (p11 - p10);
+        *v = top + fy * (bot - top);
     }
 }
 
@@ -328,18 +339,65 @@ unsafe fn sample_inside_avx2(plane: &Plane, g: &Grid, patch: &mut [f32]) {
             _mm256_storeu_ps(row.as_mut_ptr().add(c), v);
             c += 8;
         }
-        for (k, v) in row.iter_mut().enumerate().skip(c) {
-            let x = rx + k as f32 * g.du[0];
-            let y = ry + k as f32 * g.du[1];
-            let x0 = x.to_int_unchecked::<i32>();
-            let y0 = y.to_int_unchecked::<i32>();
-            let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-            let i = y0 * w + x0;
-            let at = |k: i32| *data.get_unchecked(k as usize);
-            let top = at(i) + fx * (at(i + 1) - at(i));
-            let bot = at(i + w) + fx * (at(i + w + 1) - at(i + w));
-            *v = top + fy * (bot - top);
+        sample_row_from(data, w, [rx, ry], g.du, c, row);
+    }
+}
+
+/// [`sample_inside_avx2`] sixteen samples at a time with AVX-512: two gathers of eight pixel
+/// pairs per row of neighbours, one two-source permute to split each into left and right
+/// neighbours; the arithmetic is `sample_inside`'s, value for value.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn sample_inside_avx512(plane: &Plane, g: &Grid, patch: &mut [f32]) {
+    use std::arch::x86_64::*;
+    let data = plane.data();
+    let w = plane.width() as i32;
+    let base = data.as_ptr() as *const f64;
+    let lanes = _mm512_setr_ps(
+        0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0,
+    );
+    let (dux, duy) = (_mm512_set1_ps(g.du[0]), _mm512_set1_ps(g.du[1]));
+    let wv = _mm512_set1_epi32(w);
+    // Of the 32 floats of two gathers (pairs of samples 0-7, then 8-15): the even ones are the
+    // left neighbours in sample order, the odd ones the right.
+    let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+    let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+    for (r, row) in patch.chunks_exact_mut(g.side).enumerate() {
+        let rx = g.ox + r as f32 * g.dv[0];
+        let ry = g.oy + r as f32 * g.dv[1];
+        let mut c = 0;
+        while c + 16 <= g.side {
+            let cc = _mm512_add_ps(_mm512_set1_ps(c as f32), lanes);
+            let x = _mm512_add_ps(_mm512_set1_ps(rx), _mm512_mul_ps(cc, dux));
+            let y = _mm512_add_ps(_mm512_set1_ps(ry), _mm512_mul_ps(cc, duy));
+            let x0 = _mm512_cvttps_epi32(x);
+            let y0 = _mm512_cvttps_epi32(y);
+            let fx = _mm512_sub_ps(x, _mm512_cvtepi32_ps(x0));
+            let fy = _mm512_sub_ps(y, _mm512_cvtepi32_ps(y0));
+            let i = _mm512_add_epi32(_mm512_mullo_epi32(y0, wv), x0);
+            let iw = _mm512_add_epi32(i, wv);
+            // SAFETY: as in `sample_inside`, every index and its right neighbour lie in
+            // 0..data.len(); a 64-bit gather at float offset k reads floats k and k + 1.
+            let pairs = |idx: __m512i| {
+                let lo = _mm512_castpd_ps(_mm512_i32gather_pd::<4>(_mm512_castsi512_si256(idx), base));
+                let hi = _mm512_castpd_ps(_mm512_i32gather_pd::<4>(
+                    _mm512_extracti64x4_epi64::<1>(idx),
+                    base,
+                ));
+                (
+                    _mm512_permutex2var_ps(lo, even, hi),
+                    _mm512_permutex2var_ps(lo, odd, hi),
+                )
+            };
+            let (p00, p01) = pairs(i);
+            let (p10, p11) = pairs(iw);
+            let top = _mm512_add_ps(p00, _mm512_mul_ps(fx, _mm512_sub_ps(p01, p00)));
+            let bot = _mm512_add_ps(p10, _mm512_mul_ps(fx, _mm512_sub_ps(p11, p10)));
+            let v = _mm512_add_ps(top, _mm512_mul_ps(fy, _mm512_sub_ps(bot, top)));
+            _mm512_storeu_ps(row.as_mut_ptr().add(c), v);
+            c += 16;
         }
+        sample_row_from(data, w, [rx, ry], g.du, c, row);
     }
 }
 

@@ -159,7 +159,9 @@ impl LandmarkDetector {
         self.check_box(image, bbox)?;
         let (data, to_crop) = self.model.crop.sample(image, bbox);
         let side = self.model.crop.side();
-        let prepared = PreparedImage::from_gray(side, side, data)?;
+        // A crop of an 8-bit image: side x side (side >= 8) values in [0, 1], so the finiteness
+        // scan of `from_gray` (2 % of a detection) has nothing to find.
+        let prepared = PreparedImage::from_checked_gray(side, side, data, usize::MAX);
         Ok((prepared, transform_box(bbox, &to_crop), to_crop))
     }
 
