@@ -17,8 +17,8 @@
 //! Descriptor layout: landmark-major, then scale, then block, cell, bin
 //! ([`ShapeIndexedHog::offset`]). With the default [`HogParams`] a landmark has 64 values
 //! (2 scales x 2x2 cells x 8 bins, one L2-Hys block per scale): 4352 for the 68-point scheme.
-//! The hot paths have AVX2 versions chosen at run time ([`set_simd`] turns them off), and the
-//! portable code is the same arithmetic.
+//! The hot paths have AVX2 and AVX-512 versions chosen at run time ([`set_simd`] turns them
+//! off), and the portable code is the same arithmetic.
 
 pub mod crop;
 pub mod hog;
@@ -36,7 +36,8 @@ pub use shape_indexed::{FeatureScratch, ShapeIndexedHog};
 
 static SIMD_ALLOWED: AtomicBool = AtomicBool::new(true);
 
-/// Allow (the default) or forbid the AVX2 kernels, which are used only when the CPU has AVX2.
+/// Allow (the default) or forbid the AVX2 and AVX-512 kernels, which are used only when the CPU
+/// has the instructions.
 /// The portable code computes the same values; this switch exists so tests and benchmarks can
 /// exercise and time both.
 pub fn set_simd(allowed: bool) {
