@@ -1,7 +1,9 @@
 //! The portable kernels (used on CPUs without AVX2) give the same descriptors as the AVX2 ones.
 //! Alone in its test binary because it flips the process-wide SIMD switch.
 
-use facecap::features::{set_simd, simd_active, HogParams, PreparedImage, ShapeIndexedHog};
+use facecap::features::{
+    avx512_active, set_avx512, set_simd, simd_active, HogParams, PreparedImage, ShapeIndexedHog,
+};
 use facecap::{Shape, Similarity2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,15 +30,23 @@ fn portable_and_simd_paths_agree() {
             let centre = if case % 5 == 0 { 10.0 } else { 150.0 };
             let t = Similarity2::from_parts(size, rng.gen_range(-3.0..3.0), centre, 130.0);
             let shape = mean.transformed(&t);
-            set_simd(true);
-            let simd = simd_active();
-            hog.extract(&img, &shape, &mut a).unwrap();
             set_simd(false);
-            assert!(!simd_active());
+            assert!(!simd_active() && !avx512_active());
             hog.extract(&img, &shape, &mut b).unwrap();
-            let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
-            // Identical arithmetic except the summation order of the gathered bilinear terms.
-            assert!(worst < 1e-5, "case {case} (simd available: {simd}): {worst}");
+            set_simd(true);
+            // The AVX-512 kernels where the CPU has them, then the AVX2 ones.
+            for wide in [true, false] {
+                set_avx512(wide);
+                let (simd, avx512) = (simd_active(), avx512_active());
+                hog.extract(&img, &shape, &mut a).unwrap();
+                let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+                // Identical arithmetic except the summation order of the gathered bilinear terms.
+                assert!(
+                    worst < 1e-5,
+                    "case {case} (simd: {simd}, avx512: {avx512}): {worst}"
+                );
+            }
+            set_avx512(true);
         }
     }
     set_simd(true);

@@ -2,7 +2,7 @@
 //! ones, so training (which shares the kernel) keeps producing the same models. Alone in its
 //! test binary because it flips the process-wide SIMD switch.
 
-use facecap::features::{set_simd, simd_active, HogParams, PatchHog};
+use facecap::features::{avx512_active, set_avx512, set_simd, simd_active, HogParams, PatchHog};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -28,22 +28,28 @@ fn simd_histograms_equal_the_portable_ones_bit_for_bit() {
                     _ => 0.25,
                 })
                 .collect();
-            let (mut fast, mut portable) = (vec![0.0; kernel.out_len()], vec![1.0; kernel.out_len()]);
-            set_simd(true);
-            let simd = simd_active();
-            kernel.describe(&patch, &mut work, &mut fast);
+            let mut portable = vec![1.0; kernel.out_len()];
             set_simd(false);
             kernel.describe(&patch, &mut work, &mut portable);
             set_simd(true);
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(
-                bits(&fast),
-                bits(&portable),
-                "{params:?} case {case} (simd: {simd})"
-            );
-            if case % 3 == 0 {
-                assert!(fast.iter().any(|&v| v > 0.05), "a real descriptor");
+            // The AVX-512 build where the CPU has it, then the AVX2 one (what CPUs without
+            // AVX-512 run).
+            for wide in [true, false] {
+                set_avx512(wide);
+                let (simd, avx512) = (simd_active(), avx512_active());
+                let mut fast = vec![0.0; kernel.out_len()];
+                kernel.describe(&patch, &mut work, &mut fast);
+                assert_eq!(
+                    bits(&fast),
+                    bits(&portable),
+                    "{params:?} case {case} (simd: {simd}, avx512: {avx512})"
+                );
+                if case % 3 == 0 {
+                    assert!(fast.iter().any(|&v| v > 0.05), "a real descriptor");
+                }
             }
+            set_avx512(true);
         }
     }
 }

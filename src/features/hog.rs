@@ -126,11 +126,9 @@ impl PatchHog {
     pub fn describe(&self, patch: &[f32], work: &mut [f32], out: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         if super::simd_active() {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-            {
+            if super::avx512_active() {
                 // SAFETY: the CPU has just been checked for the features `describe_avx512`
-                // enables (AVX2 by `simd_active`).
+                // enables.
                 return unsafe { self.describe_avx512(patch, work, out) };
             }
             // SAFETY: the CPU has just been checked for the feature `describe_avx2` enables.

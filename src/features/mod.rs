@@ -18,7 +18,7 @@
 //! ([`ShapeIndexedHog::offset`]). With the default [`HogParams`] a landmark has 64 values
 //! (2 scales x 2x2 cells x 8 bins, one L2-Hys block per scale): 4352 for the 68-point scheme.
 //! The hot paths have AVX2 and AVX-512 versions chosen at run time ([`set_simd`] turns them
-//! off), and the portable code is the same arithmetic.
+//! off, [`set_avx512`] the AVX-512 ones alone), and the portable code is the same arithmetic.
 
 pub mod crop;
 pub mod hog;
@@ -35,6 +35,7 @@ pub use pyramid::{Plane, PreparedImage};
 pub use shape_indexed::{FeatureScratch, ShapeIndexedHog};
 
 static SIMD_ALLOWED: AtomicBool = AtomicBool::new(true);
+static AVX512_ALLOWED: AtomicBool = AtomicBool::new(true);
 
 /// Allow (the default) or forbid the AVX2 and AVX-512 kernels, which are used only when the CPU
 /// has the instructions.
@@ -49,6 +50,27 @@ pub fn simd_active() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         SIMD_ALLOWED.load(Ordering::Relaxed) && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Allow (the default) or forbid the AVX-512 kernels alone, so that a CPU which has them also
+/// tests and times the AVX2 ones that CPUs without them run.
+pub fn set_avx512(allowed: bool) {
+    AVX512_ALLOWED.store(allowed, Ordering::Relaxed);
+}
+
+/// Whether the AVX-512 kernels run on this CPU now (only where the AVX2 ones do too).
+pub fn avx512_active() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        simd_active()
+            && AVX512_ALLOWED.load(Ordering::Relaxed)
+            && std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {

@@ -207,7 +207,7 @@ impl ShapeIndexedHog {
         let patch = &mut patch[..side * side];
         #[cfg(target_arch = "x86_64")]
         if inside && super::simd_active() {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            if super::avx512_active() {
                 // SAFETY: the CPU has just been checked for the feature `sample_inside_avx512`
                 // enables.
                 unsafe { sample_inside_avx512(plane, &grid, patch) };
