@@ -276,12 +276,14 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
             .as_ref()
             .and_then(HalfProjection::from_projection)
             .is_some()));
+        // The detector folds each basis into its maps; the unfolded one keeps the plain path.
+        let plain = LandmarkDetector::unfolded(model.clone()).unwrap();
         let fresh = LandmarkDetector::new(model).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(50 + k as u64);
         let mut moved = 0.0f32;
         for _ in 0..8 {
             let f = draw_random(&mut rng);
-            for det in [&loaded, &fresh] {
+            for det in [&loaded, &fresh, &plain] {
                 let want = reference_detect(det, &f);
                 let got = det.detect_with_history(&f.image, &f.bbox).unwrap();
                 assert_eq!(got.shapes.len(), want.len());

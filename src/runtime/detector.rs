@@ -43,6 +43,16 @@ pub struct LandmarkDetector {
 
 impl LandmarkDetector {
     pub fn new(model: CascadeModel) -> Result<Self> {
+        Self::with_folding(model, true)
+    }
+
+    /// As [`new`](Self::new) with the stage bases kept apart from the maps: the plain per-stage
+    /// arithmetic, for comparisons with the folded detector.
+    pub fn unfolded(model: CascadeModel) -> Result<Self> {
+        Self::with_folding(model, false)
+    }
+
+    fn with_folding(model: CascadeModel, fold: bool) -> Result<Self> {
         let hog = ShapeIndexedHog::new(model.hog.check()?, &model.mean_in_box)?;
         if hog.dim() != model.cascade.phi_star.len() {
             return Err(Error::Dimension {
@@ -51,17 +61,10 @@ impl LandmarkDetector {
                 got: model.cascade.phi_star.len(),
             });
         }
-        Ok(Self::with_folding(model, hog, true))
+        Ok(Self::assemble(model, hog, fold))
     }
 
-    /// As [`new`](Self::new) with the stage bases kept apart from the maps (`fold = false`):
-    /// the plain per-stage arithmetic, for comparisons with the folded detector.
-    pub fn unfolded(model: CascadeModel) -> Result<Self> {
-        let det = Self::new(model)?;
-        Ok(Self::with_folding(det.model, det.hog, false))
-    }
-
-    fn with_folding(model: CascadeModel, hog: ShapeIndexedHog, fold: bool) -> Self {
+    fn assemble(model: CascadeModel, hog: ShapeIndexedHog, fold: bool) -> Self {
         let folded: Vec<Option<FoldedStage>> = model
             .cascade
             .stages
