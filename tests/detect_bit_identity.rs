@@ -1,14 +1,15 @@
 //! The fast detection paths against straightforward reference implementations kept here: the
 //! separable face crop and the clamp-free pyramid are bit-identical, the f16 projection equals
 //! the f32 one, and a small trained cascade saved in f16 predicts what the plain per-stage
-//! update (`CascadeStage::update` on the expanded weights) predicts; the tracker's appearance
+//! update (`CascadeStage::update` on the expanded weights, with each stage's own features where
+//! the stages sample coarse to fine) predicts; the tracker's appearance
 //! score read off the detection's own crop equals the score computed from a fresh one.
 
 mod drawn_faces;
 
 use drawn_faces::{draw_random, Drawn};
 use facecap::features::{initial_shape, transform_box, FaceCrop};
-use facecap::features::{HogParams, PreparedImage};
+use facecap::features::{HogParams, PreparedImage, ShapeIndexedHog};
 use facecap::model::cascade::{read_model, write_model, CascadeModel, StageScratch};
 use facecap::model::linear::{HalfProjection, Projection};
 use facecap::runtime::detector::LandmarkDetector;
@@ -210,8 +211,14 @@ fn spec(kind: PartitionKind) -> PipelineSpec {
 }
 
 fn train(kind: PartitionKind, seed: u64) -> CascadeModel {
+    train_scaled(kind, seed, vec![])
+}
+
+/// As [`train`], each stage sampling at its own factor of the scales (`stage_scales`).
+fn train_scaled(kind: PartitionKind, seed: u64, stage_scales: Vec<f32>) -> CascadeModel {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let s = spec(kind);
+    let mut s = spec(kind);
+    s.hog = s.hog.stage_scales(stage_scales);
     let faces: Vec<CropFace> = (0..50)
         .map(|i| {
             let f = draw_random(&mut rng);
@@ -228,21 +235,28 @@ fn train(kind: PartitionKind, seed: u64) -> CascadeModel {
     train_on_faces(&faces, &s, serde_json::json!({})).unwrap().0
 }
 
+/// Stage `k`'s features built from the model's parameters, apart from the detector's.
+fn stage_hog(model: &CascadeModel, k: usize) -> ShapeIndexedHog {
+    ShapeIndexedHog::new(model.hog.at_stage(k).check().unwrap(), &model.mean_in_box).unwrap()
+}
+
 /// Detection the plain way: the reference crop, then `CascadeStage::update` per stage on the
-/// model's f32 weights; every stage's shape in image pixels.
+/// model's f32 weights, each stage with its own features and mean feature; every stage's shape
+/// in image pixels.
 fn reference_detect(det: &LandmarkDetector, f: &Drawn) -> Vec<Shape> {
     let model = det.model();
     let (data, to_crop) = reference_crop(&model.crop, &f.image, &f.bbox);
     let side = model.crop.side();
     let img = PreparedImage::from_gray(side, side, data).unwrap();
     let mut shape = initial_shape(&model.mean_in_box, &transform_box(&f.bbox, &to_crop));
-    let mut phi = vec![0.0; det.features().dim()];
     let mut scratch = StageScratch::default();
     let back = to_crop.inverse();
     let mut shapes = vec![shape.transformed(&back)];
-    for stage in &model.cascade.stages {
-        let t = det.features().extract(&img, &shape, &mut phi).unwrap();
-        stage.update(&phi, &model.cascade.phi_star, &t, &mut shape, &mut scratch);
+    for (k, stage) in model.cascade.stages.iter().enumerate() {
+        let hog = stage_hog(model, k);
+        let mut phi = vec![0.0; hog.dim()];
+        let t = hog.extract(&img, &shape, &mut phi).unwrap();
+        stage.update(&phi, model.cascade.phi_star(k), &t, &mut shape, &mut scratch);
         shapes.push(shape.transformed(&back));
     }
     shapes
@@ -259,15 +273,23 @@ fn worst_px(a: &Shape, b: &Shape) -> f32 {
 #[test]
 fn f16_models_detect_what_the_plain_stage_updates_detect() {
     let dir = tempfile::tempdir().unwrap();
-    for (k, kind) in [
-        PartitionKind::None,
-        PartitionKind::SignCorrelation,
-        PartitionKind::Pca,
+    // The last case samples coarse to fine: its own features and mean feature per stage.
+    for (k, (kind, stage_scales)) in [
+        (PartitionKind::None, vec![]),
+        (PartitionKind::SignCorrelation, vec![]),
+        (PartitionKind::Pca, vec![]),
+        (PartitionKind::SignCorrelation, vec![1.5, 1.0, 0.6]),
     ]
     .into_iter()
     .enumerate()
     {
-        let model = train(kind, 40 + k as u64);
+        let scaled = !stage_scales.is_empty();
+        let model = train_scaled(kind, 40 + k as u64, stage_scales);
+        assert_eq!(model.cascade.phi_star.len(), if scaled { 3 } else { 1 });
+        if scaled {
+            let p = &model.cascade.phi_star;
+            assert!(p[0] != p[1] && p[1] != p[2], "each stage's mean feature is its own");
+        }
         let path = dir.path().join(format!("m{k}.bin"));
         write_model(&model, &path, false).unwrap();
         let loaded = LandmarkDetector::load(&path).unwrap();
@@ -300,6 +322,10 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
         assert!(moved > 0.5, "{kind:?}: largest move {moved} px");
     }
     // A reloaded f32 file keeps predicting exactly what the in-memory model predicts.
+    let scaled = train_scaled(PartitionKind::SignCorrelation, 62, vec![1.25, 1.0, 0.75]);
+    let path = dir.path().join("scaled.bin");
+    write_model(&scaled, &path, true).unwrap();
+    assert_eq!(read_model(&path).unwrap(), scaled);
     let model = train(PartitionKind::SignCorrelation, 60);
     let path = dir.path().join("full.bin");
     write_model(&model, &path, true).unwrap();
@@ -322,7 +348,7 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
 fn the_appearance_score_is_the_mean_feature_distance_at_the_final_landmarks() {
     let det = LandmarkDetector::new(train(PartitionKind::SignCorrelation, 70)).unwrap();
     let model = det.model();
-    let star = &model.cascade.phi_star;
+    let star = model.cascade.phi_star(model.cascade.stages.len() - 1);
     let mut rng = ChaCha8Rng::seed_from_u64(71);
     let (mut face_scores, mut noise_scores) = (Vec::new(), Vec::new());
     for _ in 0..6 {
@@ -333,10 +359,9 @@ fn the_appearance_score_is_the_mean_feature_distance_at_the_final_landmarks() {
         let (data, to_crop) = reference_crop(&model.crop, &f.image, &f.bbox);
         let side = model.crop.side();
         let img = PreparedImage::from_gray(side, side, data).unwrap();
-        let mut phi = vec![0.0; det.features().dim()];
-        det.features()
-            .extract(&img, &shape.transformed(&to_crop), &mut phi)
-            .unwrap();
+        let hog = stage_hog(model, model.cascade.stages.len() - 1);
+        let mut phi = vec![0.0; hog.dim()];
+        hog.extract(&img, &shape.transformed(&to_crop), &mut phi).unwrap();
         let num: f64 = phi.iter().zip(star).map(|(a, b)| ((a - b) as f64).powi(2)).sum();
         let den: f64 = star.iter().map(|b| (*b as f64).powi(2)).sum();
         let want = (num / den).sqrt();

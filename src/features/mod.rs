@@ -32,7 +32,7 @@ pub use crop::{box_frame, initial_shape, transform_box, FaceCrop};
 pub use hog::PatchHog;
 pub use params::{HogParams, HogSpec};
 pub use pyramid::{Plane, PreparedImage};
-pub use shape_indexed::{FeatureScratch, ShapeIndexedHog};
+pub use shape_indexed::{FeatureScratch, ShapeIndexedHog, StageFeatures};
 
 static SIMD_ALLOWED: AtomicBool = AtomicBool::new(true);
 static AVX512_ALLOWED: AtomicBool = AtomicBool::new(true);

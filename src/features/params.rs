@@ -22,6 +22,11 @@ pub struct HogParams {
     pub block_size: usize,
     /// Patch scale multipliers: at scale `s` the samples are `s` canonical pixels apart.
     pub scales: Vec<f32>,
+    /// Per cascade stage, a factor on every scale: coarse-to-fine sampling (wide patches while
+    /// the shape is far off, fine ones once it is close) at the same feature length. Empty:
+    /// every stage samples at `scales`. Otherwise one factor per stage.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub stage_scales: Vec<f32>,
     /// L2-Hys clipping threshold applied after the first L2 normalisation.
     pub clip: f32,
     /// Spread each gradient bilinearly over the four nearest cell centres (Dalal-Triggs).
@@ -45,6 +50,7 @@ impl HogParams {
             n_bins: 8,
             block_size: 2,
             scales: vec![1.0, 2.0],
+            stage_scales: vec![],
             clip: 0.2,
             spatial_interpolation: true,
         }
@@ -84,6 +90,35 @@ impl HogParams {
     pub fn scales(mut self, v: Vec<f32>) -> Self {
         self.scales = v;
         self
+    }
+
+    /// Set the per-stage scale factors (empty: the same scales at every stage).
+    pub fn stage_scales(mut self, v: Vec<f32>) -> Self {
+        self.stage_scales = v;
+        self
+    }
+
+    /// The parameters stage `k` samples with: `scales` times the stage's factor, without
+    /// per-stage factors of their own.
+    pub fn at_stage(&self, k: usize) -> HogParams {
+        let f = self.stage_scales.get(k).copied().unwrap_or(1.0);
+        HogParams {
+            scales: self.scales.iter().map(|s| s * f).collect(),
+            stage_scales: vec![],
+            ..self.clone()
+        }
+    }
+
+    /// Checks that there is one per-stage scale factor per stage, or none.
+    pub fn check_stages(&self, stages: usize) -> Result<()> {
+        if !self.stage_scales.is_empty() && self.stage_scales.len() != stages {
+            return Err(Error::invalid(
+                "stage_scales",
+                format!("{:?}", self.stage_scales),
+                format!("needs one factor per cascade stage ({stages}) or none"),
+            ));
+        }
+        Ok(())
     }
 
     /// Set the L2-Hys clip threshold.
@@ -138,6 +173,18 @@ impl HogParams {
             .find(|s| !(s.is_finite() && **s > 0.0 && **s <= 64.0))
         {
             return Err(Error::invalid("scales", s, "every scale must be in (0, 64]"));
+        }
+        let widest = p.scales.iter().fold(0.0f32, |a, b| a.max(*b));
+        if let Some(f) = p
+            .stage_scales
+            .iter()
+            .find(|f| !(f.is_finite() && **f > 0.0 && **f * widest <= 64.0))
+        {
+            return Err(Error::invalid(
+                "stage_scales",
+                f,
+                "every factor must be positive and keep every scale in (0, 64]",
+            ));
         }
         if !(p.clip.is_finite() && p.clip > 0.0 && p.clip <= 1.0) {
             return Err(Error::invalid("clip", p.clip, "must be in (0, 1]"));
@@ -227,6 +274,8 @@ mod tests {
             (HogParams::new().scales(vec![]), "scales"),
             (HogParams::new().scales(vec![1.0, f32::NAN]), "scales"),
             (HogParams::new().clip(0.0), "clip"),
+            (HogParams::new().stage_scales(vec![1.0, 0.0]), "stage_scales"),
+            (HogParams::new().stage_scales(vec![40.0]), "stage_scales"),
             (HogParams::new().canonical_face_size(-1.0), "canonical_face_size"),
         ];
         for (p, name) in cases {
@@ -247,5 +296,19 @@ mod tests {
         assert_eq!(partial.n_bins, 9);
         assert_eq!(partial.patch_size, HogParams::new().patch_size);
         assert!(toml::from_str::<HogParams>("n_binz = 9").is_err());
+        // No per-stage factors: the key is left out, so existing model files keep their bytes.
+        assert!(!toml::to_string(&HogParams::new()).unwrap().contains("stage_scales"));
+    }
+
+    #[test]
+    fn stage_factors_scale_every_scale() {
+        let p = HogParams::new().scales(vec![1.0, 2.0]).stage_scales(vec![1.5, 0.5]);
+        assert_eq!(p.at_stage(0).scales, vec![1.5, 3.0]);
+        assert_eq!(p.at_stage(1).scales, vec![0.5, 1.0]);
+        assert!(p.at_stage(1).stage_scales.is_empty());
+        assert_eq!(HogParams::new().at_stage(3), HogParams::new());
+        assert!(p.check_stages(2).is_ok());
+        assert!(p.check_stages(3).is_err());
+        assert!(HogParams::new().check_stages(3).is_ok());
     }
 }

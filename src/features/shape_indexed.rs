@@ -8,7 +8,7 @@
 //! spacing. Rotating, scaling or resizing the image therefore leaves the descriptor unchanged.
 
 use super::hog::PatchHog;
-use super::params::HogSpec;
+use super::params::{HogParams, HogSpec};
 use super::pyramid::{Plane, PreparedImage};
 use crate::{Error, Result, Shape, Similarity2};
 use std::cell::RefCell;
@@ -37,6 +37,54 @@ impl FeatureScratch {
 
 thread_local! {
     static SCRATCH: RefCell<FeatureScratch> = RefCell::new(FeatureScratch::new());
+}
+
+/// The shape-indexed HOG of every cascade stage: one extractor the stages share, or one per
+/// stage where the parameters' `stage_scales` sample coarse to fine. Every extractor has the
+/// same length and the same canonical frame.
+#[derive(Clone, Debug)]
+pub struct StageFeatures {
+    hogs: Vec<ShapeIndexedHog>,
+}
+
+impl StageFeatures {
+    /// The extractors of a `stages`-stage cascade (see [`HogParams::at_stage`]).
+    pub fn new(params: &HogParams, stages: usize, mean_shape: &Shape) -> Result<Self> {
+        params.check_stages(stages)?;
+        let hogs = if params.stage_scales.is_empty() {
+            vec![ShapeIndexedHog::new(params.check()?, mean_shape)?]
+        } else {
+            params.check()?;
+            (0..stages)
+                .map(|k| ShapeIndexedHog::new(params.at_stage(k).check()?, mean_shape))
+                .collect::<Result<_>>()?
+        };
+        Ok(StageFeatures { hogs })
+    }
+
+    /// One extractor for every stage.
+    pub fn shared(hog: ShapeIndexedHog) -> Self {
+        StageFeatures { hogs: vec![hog] }
+    }
+
+    /// The extractor of stage `k`.
+    pub fn stage(&self, k: usize) -> &ShapeIndexedHog {
+        &self.hogs[k.min(self.hogs.len() - 1)]
+    }
+
+    /// Distinct extractors: 1 when the stages share one, else one per stage.
+    pub fn count(&self) -> usize {
+        self.hogs.len()
+    }
+
+    pub fn dim(&self) -> usize {
+        self.hogs[0].dim()
+    }
+
+    /// The mean shape in the canonical frame (the same for every stage).
+    pub fn canonical_mean(&self) -> &Shape {
+        self.hogs[0].canonical_mean()
+    }
 }
 
 /// The shape-indexed multi-scale HOG feature function.

@@ -118,9 +118,18 @@ pub fn apply_canonical_increment(shape: &mut Shape, dx: &[f32], to_canonical: &S
 /// The regression part of a detector: the stages and the mean ground-truth feature.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cascade {
-    /// `phi_mean*`, the mean feature at the ground-truth shapes (thesis Eq. 3.3).
-    pub phi_star: Vec<f32>,
+    /// `phi_mean*`, the mean feature at the ground-truth shapes (thesis Eq. 3.3): one that every
+    /// stage shares, or one per stage where the stages sample at their own scales
+    /// (`HogParams::stage_scales`).
+    pub phi_star: Vec<Vec<f32>>,
     pub stages: Vec<CascadeStage>,
+}
+
+impl Cascade {
+    /// The mean feature at the truth that stage `k`'s residual is taken against.
+    pub fn phi_star(&self, k: usize) -> &[f32] {
+        &self.phi_star[k.min(self.phi_star.len().saturating_sub(1))]
+    }
 }
 
 /// Per-domain bookkeeping kept with the model, for reports.
@@ -200,12 +209,11 @@ impl CascadeModel {
             self.mean_in_box.as_flat(),
             false,
         );
-        push(
-            "phi_star".into(),
-            vec![self.cascade.phi_star.len()],
-            &self.cascade.phi_star,
-            false,
-        );
+        // One shared feature keeps the layout of files without per-stage scales.
+        let phi = &self.cascade.phi_star;
+        let d = phi.first().map_or(0, Vec::len);
+        let phi_shape = if phi.len() == 1 { vec![d] } else { vec![phi.len(), d] };
+        push("phi_star".into(), phi_shape, &phi.concat(), false);
         let mut stages = vec![];
         for (k, st) in self.cascade.stages.iter().enumerate() {
             let pre = format!("stage{k}");
@@ -287,6 +295,20 @@ impl CascadeModel {
         mut get: impl FnMut(&str) -> Result<(Vec<usize>, Vec<f32>)>,
     ) -> Result<CascadeModel> {
         layout.scheme.check()?;
+        layout.hog.check_stages(layout.stages.len())?;
+        let (phi_shape, phi_all) = get("phi_star")?;
+        let per_stage = !layout.hog.stage_scales.is_empty();
+        let phi_rows = if per_stage { layout.stages.len() } else { 1 };
+        let got_rows = if phi_shape.len() == 2 { phi_shape[0] } else { 1 };
+        if got_rows != phi_rows || phi_all.len() % phi_rows.max(1) != 0 {
+            return Err(Error::Dimension {
+                context: "model array `phi_star` (rows: one, or one per stage with stage_scales)".into(),
+                expected: phi_rows,
+                got: got_rows,
+            });
+        }
+        let d = phi_all.len() / phi_rows.max(1);
+        let phi_star: Vec<Vec<f32>> = phi_all.chunks(d.max(1)).map(<[f32]>::to_vec).collect();
         let mut vector = |name: &str, len: Option<usize>| -> Result<Vec<f32>> {
             let (_, v) = get(name)?;
             if let Some(l) = len {
@@ -302,8 +324,6 @@ impl CascadeModel {
         };
         let coords = 2 * layout.scheme.n_points;
         let mean = vector("mean_in_box", Some(coords))?;
-        let phi_star = vector("phi_star", None)?;
-        let d = phi_star.len();
         let mut stages = vec![];
         for (k, sl) in layout.stages.iter().enumerate() {
             let pre = format!("stage{k}");

@@ -190,6 +190,9 @@ impl ModelContent for ScdmModel {
         if kind != SCDM_KIND {
             return Some(format!("an SCDM model is of kind `{SCDM_KIND}`"));
         }
+        if !self.hog.stage_scales.is_empty() {
+            return Some("an SCDM model samples every stage at the same scales (no stage_scales)".into());
+        }
         if self.stages.is_empty() {
             return Some("no stages".into());
         }

@@ -9,7 +9,7 @@
 //! takes four, the pose, displacement, expression and identity updates of the domain its yaw
 //! picks at the stage's start (Eq. 3.23).
 
-use crate::features::{PreparedImage, ShapeIndexedHog};
+use crate::features::{PreparedImage, StageFeatures};
 use crate::model::linear::{HalfProjection, Projection};
 use crate::shape::{Shape, Similarity2};
 use crate::Result;
@@ -28,8 +28,8 @@ pub trait DescentModel {
     /// The estimate the cascade moves (a shape, or SCDM's parameters).
     type State;
 
-    /// `Φ̄*`, the mean feature at the ground-truth shapes.
-    fn phi_star(&self) -> &[f32];
+    /// `Φ̄*`, the mean feature at the ground-truth shapes, of stage `stage`'s features.
+    fn phi_star(&self, stage: usize) -> &[f32];
 
     fn stages(&self) -> usize;
 
@@ -68,12 +68,13 @@ pub struct DescentTrace {
     pub domains: Vec<usize>,
 }
 
-/// Runs `model`'s cascade on a prepared crop from `state`; `half` holds each stage's basis in
-/// f16 where the file stored it so (the same sums as the f32 basis). Returns the final
-/// landmarks; every step's landmarks and domain go to `trace` if given.
+/// Runs `model`'s cascade on a prepared crop from `state`, each stage reading its own features
+/// from `hog`; `half` holds each stage's basis in f16 where the file stored it so (the same sums
+/// as the f32 basis). Returns the final landmarks; every step's landmarks and domain go to
+/// `trace` if given.
 pub fn descend<M: DescentModel>(
     model: &M,
-    hog: &ShapeIndexedHog,
+    hog: &StageFeatures,
     half: &[Option<HalfProjection>],
     crop: &PreparedImage,
     state: &mut M::State,
@@ -89,10 +90,10 @@ pub fn descend<M: DescentModel>(
     for k in 0..model.stages() {
         let stage_domain = model.stage_domain(k, state);
         for s in 0..model.steps() {
-            let to_canonical = hog.extract(crop, &shape, &mut phi)?;
+            let to_canonical = hog.stage(k).extract(crop, &shape, &mut phi)?;
             // ΔΦ = Φ̄* - Φ (Eq. 3.3, 3.24), reduced by the stage basis.
             phi.iter_mut()
-                .zip(model.phi_star())
+                .zip(model.phi_star(k))
                 .for_each(|(v, s)| *v = s - *v);
             match (half.get(k).and_then(|h| h.as_ref()), model.projection(k)) {
                 (Some(h), _) => {

@@ -5,7 +5,7 @@
 //! mapped back to image pixels.
 
 use crate::features::transform_box;
-use crate::features::{PreparedImage, ShapeIndexedHog};
+use crate::features::{PreparedImage, ShapeIndexedHog, StageFeatures};
 use crate::model::cascade::{apply_canonical_increment, Cascade, CascadeModel};
 use crate::model::linear::{HalfProjection, Projection};
 use crate::runtime::descent::{descend, half_bases, DescentModel, DescentTrace, StepScratch};
@@ -33,7 +33,7 @@ impl Detection {
 #[derive(Clone, Debug)]
 pub struct LandmarkDetector {
     model: CascadeModel,
-    hog: ShapeIndexedHog,
+    hog: StageFeatures,
     /// Per stage, the basis kept in f16 where it came from an f16 model file and the stage is
     /// not folded.
     half: Vec<Option<HalfProjection>>,
@@ -53,18 +53,25 @@ impl LandmarkDetector {
     }
 
     fn with_folding(model: CascadeModel, fold: bool) -> Result<Self> {
-        let hog = ShapeIndexedHog::new(model.hog.check()?, &model.mean_in_box)?;
-        if hog.dim() != model.cascade.phi_star.len() {
+        let hog = StageFeatures::new(&model.hog, model.cascade.stages.len(), &model.mean_in_box)?;
+        if let Some(bad) = model.cascade.phi_star.iter().find(|p| p.len() != hog.dim()) {
             return Err(Error::Dimension {
                 context: "model features (phi_star) against its HOG parameters".into(),
                 expected: hog.dim(),
+                got: bad.len(),
+            });
+        }
+        if hog.count() != model.cascade.phi_star.len() {
+            return Err(Error::Dimension {
+                context: "mean features (phi_star) against the stages' feature sets".into(),
+                expected: hog.count(),
                 got: model.cascade.phi_star.len(),
             });
         }
         Ok(Self::assemble(model, hog, fold))
     }
 
-    fn assemble(model: CascadeModel, hog: ShapeIndexedHog, fold: bool) -> Self {
+    fn assemble(model: CascadeModel, hog: StageFeatures, fold: bool) -> Self {
         let folded: Vec<Option<FoldedStage>> = model
             .cascade
             .stages
@@ -96,8 +103,9 @@ impl LandmarkDetector {
         &self.model
     }
 
-    pub fn features(&self) -> &ShapeIndexedHog {
-        &self.hog
+    /// The features stage `k` reads.
+    pub fn features(&self, k: usize) -> &ShapeIndexedHog {
+        self.hog.stage(k)
     }
 
     fn check_box(&self, image: &GrayImage, bbox: &BBox) -> Result<()> {
@@ -134,9 +142,11 @@ impl LandmarkDetector {
     pub fn detect_with_appearance(&self, image: &GrayImage, bbox: &BBox) -> Result<(Shape, Option<f64>)> {
         let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
         let shape = self.run(&prepared, &box_in_crop, None)?;
+        // The last stage's features: the finest where the stages sample coarse to fine.
+        let last = self.model.cascade.stages.len().saturating_sub(1);
         let mut phi = vec![0.0f32; self.hog.dim()];
-        self.hog.extract(&prepared, &shape, &mut phi)?;
-        let star = &self.model.cascade.phi_star;
+        self.hog.stage(last).extract(&prepared, &shape, &mut phi)?;
+        let star = self.model.cascade.phi_star(last);
         let (mut num, mut den) = (0.0f64, 0.0f64);
         for (a, b) in phi.iter().zip(star) {
             num += ((a - b) as f64).powi(2);
@@ -234,8 +244,8 @@ struct DetectionCascade<'a> {
 impl DescentModel for DetectionCascade<'_> {
     type State = Shape;
 
-    fn phi_star(&self) -> &[f32] {
-        &self.cascade.phi_star
+    fn phi_star(&self, stage: usize) -> &[f32] {
+        self.cascade.phi_star(stage)
     }
 
     fn stages(&self) -> usize {

@@ -5,7 +5,7 @@
 
 use crate::face3d::{Blendshapes, Camera, FaceModel, Pose};
 use crate::features::transform_box;
-use crate::features::{PreparedImage, ShapeIndexedHog};
+use crate::features::{PreparedImage, ShapeIndexedHog, StageFeatures};
 use crate::model::linear::{HalfProjection, Projection};
 use crate::model::scdm::{Block, FaceParams, ScdmModel};
 use crate::runtime::descent::{descend, half_bases, DescentModel, DescentTrace, StepScratch};
@@ -44,7 +44,7 @@ impl ScdmFit {
 
 pub struct ScdmDetector {
     model: ScdmModel,
-    hog: ShapeIndexedHog,
+    hog: StageFeatures,
     /// `C ×2 ū` and the landmark-vertex positions of `P̄`, shared by every detection.
     mean_person: Blendshapes,
     /// Each stage's basis kept in f16 when the file stored it so (half the bytes read per step;
@@ -68,7 +68,7 @@ impl ScdmDetector {
         let half = half_bases(model.stages.iter().map(|st| Some(&st.projection)));
         Ok(ScdmDetector {
             model,
-            hog,
+            hog: StageFeatures::shared(hog),
             mean_person,
             half,
         })
@@ -198,7 +198,7 @@ pub struct ScdmState {
 impl DescentModel for ScdmModel {
     type State = ScdmState;
 
-    fn phi_star(&self) -> &[f32] {
+    fn phi_star(&self, _stage: usize) -> &[f32] {
         &self.phi_star
     }
 

@@ -490,7 +490,7 @@ impl ShapeIncrements<'_> {
 }
 
 /// `phi_mean*`: the mean feature at the ground-truth shapes, one vote per image.
-fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample]) -> Result<Vec<f32>> {
+fn mean_truth_features<F: ShapeFeatures>(features: &F, samples: &[TrainingSample]) -> Result<Vec<Vec<f32>>> {
     let mut seen = std::collections::HashSet::new();
     let firsts: Vec<(usize, &Shape)> = samples
         .iter()
@@ -524,7 +524,7 @@ mod tests {
         fn dim(&self) -> usize {
             self.d
         }
-        fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
+        fn extract(&self, _stage: usize, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
             let off: Vec<f32> = shape
                 .as_flat()
                 .iter()

@@ -376,12 +376,15 @@ impl TrainConfig {
         }
         .check()
         .map_err(named)?;
-        self.features.check().map_err(|e| match e {
-            Error::InvalidParam { name, value, reason } => {
-                cfg_err(&format!("features.{name}"), format!("{value}: {reason}"))
-            }
-            other => cfg_err("features", other.to_string()),
-        })?;
+        self.features
+            .check()
+            .and_then(|_| self.features.check_stages(self.stages))
+            .map_err(|e| match e {
+                Error::InvalidParam { name, value, reason } => {
+                    cfg_err(&format!("features.{name}"), format!("{value}: {reason}"))
+                }
+                other => cfg_err("features", other.to_string()),
+            })?;
         self.crop.check().map_err(named)?;
         if self.output.as_os_str().is_empty() {
             return Err(cfg_err("output", "must name a file".into()));
@@ -592,6 +595,12 @@ impl ScdmConfig {
             }
             other => cfg_err("features", other.to_string()),
         })?;
+        if !self.features.stage_scales.is_empty() {
+            return Err(cfg_err(
+                "features.stage_scales",
+                "SCDM samples every stage at the same scales; leave the key out".into(),
+            ));
+        }
         self.crop.check().map_err(|e| cfg_err("crop", e.to_string()))?;
         if self.output.as_os_str().is_empty() {
             return Err(cfg_err("output", "must name a file".into()));

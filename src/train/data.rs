@@ -1,7 +1,7 @@
 //! Training faces in the model's normalised crop, and the HOG feature function over them.
 
 use crate::features::{transform_box, FaceCrop};
-use crate::features::{PreparedImage, ShapeIndexedHog};
+use crate::features::{PreparedImage, StageFeatures};
 use crate::io::Sample;
 use crate::scheme::LandmarkScheme;
 use crate::shape::{BBox, Shape, Similarity2};
@@ -159,9 +159,9 @@ pub fn flip(
     (out, shape, b)
 }
 
-/// The shape-indexed HOG over a set of cropped faces.
+/// The shape-indexed HOG of each stage over a set of cropped faces.
 pub struct HogFeatures<'a> {
-    pub hog: &'a ShapeIndexedHog,
+    pub hog: &'a StageFeatures,
     pub faces: &'a [CropFace],
 }
 
@@ -170,8 +170,14 @@ impl ShapeFeatures for HogFeatures<'_> {
         self.hog.dim()
     }
 
-    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
-        self.hog.extract(&self.faces[image].image.prepared()?, shape, out)
+    fn stage_sets(&self) -> usize {
+        self.hog.count()
+    }
+
+    fn extract(&self, stage: usize, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
+        self.hog
+            .stage(stage)
+            .extract(&self.faces[image].image.prepared()?, shape, out)
     }
 }
 

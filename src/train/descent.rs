@@ -24,11 +24,17 @@ use crate::Result;
 use rayon::prelude::*;
 use std::time::Instant;
 
-/// The feature function a cascade is trained over: shape-indexed features of training image
-/// `image` at `shape`, returning the similarity from the image to the mean-shape frame.
+/// The feature function a cascade is trained over: stage `stage`'s shape-indexed features of
+/// training image `image` at `shape`, returning the similarity from the image to the
+/// mean-shape frame.
 pub trait ShapeFeatures: Sync {
     fn dim(&self) -> usize;
-    fn extract(&self, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2>;
+    /// Distinct feature functions: 1 when every stage extracts the same features, else one per
+    /// stage (coarse-to-fine sampling).
+    fn stage_sets(&self) -> usize {
+        1
+    }
+    fn extract(&self, stage: usize, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2>;
 }
 
 /// One coordinate step's training data: the reduced feature residuals `z` of every sample
@@ -118,15 +124,17 @@ impl Drop for SequentialFaer {
     }
 }
 
-/// Runs `stages` stages of `variant` over `features` (`phi_star` is `Φ̄*`).
+/// Runs `stages` stages of `variant` over `features` (`phi_star` is `Φ̄*`, one per feature set
+/// of [`ShapeFeatures::stage_sets`]).
 pub fn train_stages<V: DescentVariant, F: ShapeFeatures>(
     variant: &mut V,
     features: &F,
-    phi_star: &[f32],
+    phi_star: &[Vec<f32>],
     stages: usize,
 ) -> Result<()> {
     let _sequential = SequentialFaer::new();
     for k in 0..stages {
+        let phi_star = &phi_star[k.min(phi_star.len() - 1)];
         let mut projection: Option<Projection> = None;
         let mut fits = Vec::with_capacity(variant.steps());
         for s in 0..variant.steps() {
@@ -140,13 +148,14 @@ pub fn train_stages<V: DescentVariant, F: ShapeFeatures>(
                         subset,
                         components,
                         phi_star,
-                        |i, row| features.extract(images[i], &shapes[i], row).map(|_| ()),
+                        |i, row| features.extract(k, images[i], &shapes[i], row).map(|_| ()),
                     )?),
                     None => None,
                 };
             }
             let (z, to_canonical) = reduced_features(
                 features,
+                k,
                 images,
                 &shapes,
                 phi_star,
@@ -175,6 +184,7 @@ pub fn train_stages<V: DescentVariant, F: ShapeFeatures>(
 /// the image -> mean-shape similarity of each.
 fn reduced_features<F: ShapeFeatures>(
     features: &F,
+    stage: usize,
     images: &[usize],
     shapes: &[Shape],
     phi_star: &[f32],
@@ -193,7 +203,7 @@ fn reduced_features<F: ShapeFeatures>(
         .try_for_each_init(
             || vec![0.0f32; d],
             |buf, (i, (zr, t))| -> Result<()> {
-                *t = features.extract(images[i], &shapes[i], buf)?;
+                *t = features.extract(stage, images[i], &shapes[i], buf)?;
                 buf.iter_mut().zip(phi_star).for_each(|(v, s)| *v = s - *v);
                 match projection {
                     Some(p) => p.apply(buf, zr),
@@ -365,16 +375,23 @@ pub fn ridge_blocks(
     tree(0, rows.len().div_ceil(BLOCK), &empty, &add_block)
 }
 
-/// `Φ̄*`: the mean feature at `(image, shape)` pairs (the ground truths), extracted in parallel
-/// and summed in f64 in the pairs' order, so the sum does not depend on the thread count.
-pub fn mean_feature<F: ShapeFeatures>(features: &F, at: &[(usize, &Shape)]) -> Result<Vec<f32>> {
+/// `Φ̄*`: per feature set, the mean feature at `(image, shape)` pairs (the ground truths),
+/// extracted in parallel and summed in f64 in the pairs' order, so the sum does not depend on
+/// the thread count.
+pub fn mean_feature<F: ShapeFeatures>(features: &F, at: &[(usize, &Shape)]) -> Result<Vec<Vec<f32>>> {
+    (0..features.stage_sets())
+        .map(|stage| mean_stage_feature(features, stage, at))
+        .collect()
+}
+
+fn mean_stage_feature<F: ShapeFeatures>(features: &F, stage: usize, at: &[(usize, &Shape)]) -> Result<Vec<f32>> {
     let d = features.dim();
     let mut sum = vec![0.0f64; d];
     let mut rows = vec![0.0f32; BLOCK.min(at.len()) * d];
     for chunk in at.chunks(BLOCK) {
         rows.par_chunks_mut(d)
             .zip(chunk.par_iter())
-            .try_for_each(|(row, &(image, shape))| features.extract(image, shape, row).map(|_| ()))?;
+            .try_for_each(|(row, &(image, shape))| features.extract(stage, image, shape, row).map(|_| ()))?;
         for row in rows.chunks_exact(d).take(chunk.len()) {
             sum.iter_mut().zip(row).for_each(|(a, b)| *a += *b as f64);
         }

@@ -2,7 +2,7 @@
 //! shapes, the HOG feature function and the cascade trainer put together.
 
 use crate::features::FaceCrop;
-use crate::features::{HogParams, ShapeIndexedHog};
+use crate::features::{HogParams, StageFeatures};
 pub use crate::metrics::normalising_distance;
 use crate::model::cascade::CascadeModel;
 use crate::scheme::LandmarkScheme;
@@ -34,7 +34,7 @@ pub fn train_on_faces(
 ) -> Result<(CascadeModel, TrainingReport)> {
     let pairs: Vec<(&Shape, crate::BBox)> = faces.iter().map(|f| (&f.truth, f.bbox)).collect();
     let mean_in_box = mean_shape_in_box(&pairs)?;
-    let hog = ShapeIndexedHog::new(spec.hog.check()?, &mean_in_box)?;
+    let hog = StageFeatures::new(&spec.hog, spec.cascade.params.stages, &mean_in_box)?;
     let seed = spec.cascade.params.seed;
     let samples: Vec<TrainingSample> = faces
         .iter()

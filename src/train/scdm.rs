@@ -10,7 +10,7 @@
 
 use crate::face3d::Pose;
 use crate::features::FaceCrop;
-use crate::features::{HogParams, ShapeIndexedHog};
+use crate::features::{HogParams, ShapeIndexedHog, StageFeatures};
 use crate::fit::{fit_single_image, LandmarkFitter, PinholeCamera};
 use crate::io::Sample;
 use crate::metrics::{normalised_error, normalising_distance};
@@ -273,6 +273,13 @@ impl ScdmTrainer {
         crop: FaceCrop,
     ) -> Result<(ScdmModel, ScdmReport)> {
         let t0 = Instant::now();
+        if !hog_params.stage_scales.is_empty() {
+            return Err(Error::invalid(
+                "features.stage_scales",
+                format!("{:?}", hog_params.stage_scales),
+                "SCDM samples every stage at the same scales; leave the key out",
+            ));
+        }
         let p = &self.spec.params;
         if faces.len() != targets.len() || faces.len() < 4 {
             return Err(Error::numerical(
@@ -288,12 +295,13 @@ impl ScdmTrainer {
         let mean = FaceParams::mean(targets)?;
         let mean_positions = g.positions(&g.person(&mean.identity), &mean.expression);
         let mean_shape = g.shape(&mean, &mean_positions);
-        let hog = ShapeIndexedHog::new(hog_params.check()?, &mean_shape)?;
+        let hog = StageFeatures::shared(ShapeIndexedHog::new(hog_params.check()?, &mean_shape)?);
         let d = hog.dim();
         // Φ̄*: the mean feature at the annotations, which `s(P*)` reproduces.
         let features = HogFeatures { hog: &hog, faces };
         let truths: Vec<(usize, &Shape)> = faces.iter().enumerate().map(|(i, f)| (i, &f.truth)).collect();
         let phi_star = mean_feature(&features, &truths)?;
+        let shared_phi_star = phi_star[0].clone();
         let norms: Vec<f64> = faces
             .iter()
             .map(|f| normalising_distance(scheme, &f.truth))
@@ -355,7 +363,7 @@ impl ScdmTrainer {
             crop,
             geometry,
             mean,
-            phi_star,
+            phi_star: shared_phi_star,
             stages,
             info: serde_json::to_value(&report).unwrap_or_default(),
         };
