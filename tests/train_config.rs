@@ -60,3 +60,26 @@ fn a_typo_in_a_shipped_config_is_reported_with_file_and_key() {
     let e = cfg.resolve(&path).unwrap_err().to_string();
     assert!(e.contains("`components`") && e.contains("12"), "{e}");
 }
+
+#[test]
+fn per_stage_scales_need_one_factor_per_stage() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/gsdm-sc-lfpw.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let resolve = |text: &str| {
+        let mut cfg = TrainConfig::parse(text, &path).unwrap();
+        cfg.dataset.path = dir.path().to_path_buf();
+        cfg.resolve(&path).map(|_| ()).map_err(|e| e.to_string())
+    };
+    let stages = |t: &str, n: &str| t.replace("\nstages = 4\n", &format!("\nstages = {n}\n"));
+    // The shipped four factors against three stages, and a factor of zero.
+    let e = resolve(&stages(&text, "3")).unwrap_err();
+    assert!(e.contains("features.stage_scales") && e.contains("(3)"), "{e}");
+    let zero = text.replace("stage_scales = [1.0, 0.7, 0.5, 0.5]", "stage_scales = [1.0, 0.7, 0.0, 0.5]");
+    let e = resolve(&zero).unwrap_err();
+    assert!(e.contains("features.stage_scales") && e.contains('0'), "{e}");
+    // Left out, any stage count resolves.
+    let none = text.replace("stage_scales = [1.0, 0.7, 0.5, 0.5]\n", "");
+    assert!(!none.contains("stage_scales ="));
+    resolve(&stages(&none, "3")).unwrap();
+}
