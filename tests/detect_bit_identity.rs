@@ -378,3 +378,21 @@ fn the_appearance_score_is_the_mean_feature_distance_at_the_final_landmarks() {
         "faces {face_scores:?}, noise {noise_scores:?}"
     );
 }
+
+#[test]
+fn a_file_whose_mean_features_disagree_with_its_stage_scales_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let scaled = train_scaled(PartitionKind::SignCorrelation, 80, vec![1.25, 1.0, 0.75]);
+    // Three mean features but no per-stage scales, then one factor too few.
+    let mut shared = scaled.clone();
+    shared.hog.stage_scales.clear();
+    let mut short = scaled.clone();
+    short.hog.stage_scales.pop();
+    for (name, model, want) in [("shared", shared, "phi_star"), ("short", short, "stage_scales")] {
+        let path = dir.path().join(format!("{name}.bin"));
+        write_model(&model, &path, true).unwrap();
+        let e = read_model(&path).unwrap_err().to_string();
+        assert!(e.contains(want) && e.contains(&format!("{name}.bin")), "{name}: {e}");
+        assert!(LandmarkDetector::new(model).is_err(), "{name}");
+    }
+}
