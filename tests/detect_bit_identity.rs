@@ -288,7 +288,10 @@ fn f16_models_detect_what_the_plain_stage_updates_detect() {
         assert_eq!(model.cascade.phi_star.len(), if scaled { 3 } else { 1 });
         if scaled {
             let p = &model.cascade.phi_star;
-            assert!(p[0] != p[1] && p[1] != p[2], "each stage's mean feature is its own");
+            assert!(
+                p[0] != p[1] && p[1] != p[2],
+                "each stage's mean feature is its own"
+            );
         }
         let path = dir.path().join(format!("m{k}.bin"));
         write_model(&model, &path, false).unwrap();
@@ -392,7 +395,10 @@ fn a_file_whose_mean_features_disagree_with_its_stage_scales_is_refused() {
         let path = dir.path().join(format!("{name}.bin"));
         write_model(&model, &path, true).unwrap();
         let e = read_model(&path).unwrap_err().to_string();
-        assert!(e.contains(want) && e.contains(&format!("{name}.bin")), "{name}: {e}");
+        assert!(
+            e.contains(want) && e.contains(&format!("{name}.bin")),
+            "{name}: {e}"
+        );
         assert!(LandmarkDetector::new(model).is_err(), "{name}");
     }
 }

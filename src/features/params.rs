@@ -297,12 +297,16 @@ mod tests {
         assert_eq!(partial.patch_size, HogParams::new().patch_size);
         assert!(toml::from_str::<HogParams>("n_binz = 9").is_err());
         // No per-stage factors: the key is left out, so existing model files keep their bytes.
-        assert!(!toml::to_string(&HogParams::new()).unwrap().contains("stage_scales"));
+        assert!(!toml::to_string(&HogParams::new())
+            .unwrap()
+            .contains("stage_scales"));
     }
 
     #[test]
     fn stage_factors_scale_every_scale() {
-        let p = HogParams::new().scales(vec![1.0, 2.0]).stage_scales(vec![1.5, 0.5]);
+        let p = HogParams::new()
+            .scales(vec![1.0, 2.0])
+            .stage_scales(vec![1.5, 0.5]);
         assert_eq!(p.at_stage(0).scales, vec![1.5, 3.0]);
         assert_eq!(p.at_stage(1).scales, vec![0.5, 1.0]);
         assert!(p.at_stage(1).stage_scales.is_empty());

@@ -212,7 +212,11 @@ impl CascadeModel {
         // One shared feature keeps the layout of files without per-stage scales.
         let phi = &self.cascade.phi_star;
         let d = phi.first().map_or(0, Vec::len);
-        let phi_shape = if phi.len() == 1 { vec![d] } else { vec![phi.len(), d] };
+        let phi_shape = if phi.len() == 1 {
+            vec![d]
+        } else {
+            vec![phi.len(), d]
+        };
         push("phi_star".into(), phi_shape, &phi.concat(), false);
         let mut stages = vec![];
         for (k, st) in self.cascade.stages.iter().enumerate() {

@@ -524,7 +524,13 @@ mod tests {
         fn dim(&self) -> usize {
             self.d
         }
-        fn extract(&self, _stage: usize, image: usize, shape: &Shape, out: &mut [f32]) -> Result<Similarity2> {
+        fn extract(
+            &self,
+            _stage: usize,
+            image: usize,
+            shape: &Shape,
+            out: &mut [f32],
+        ) -> Result<Similarity2> {
             let off: Vec<f32> = shape
                 .as_flat()
                 .iter()

@@ -384,7 +384,11 @@ pub fn mean_feature<F: ShapeFeatures>(features: &F, at: &[(usize, &Shape)]) -> R
         .collect()
 }
 
-fn mean_stage_feature<F: ShapeFeatures>(features: &F, stage: usize, at: &[(usize, &Shape)]) -> Result<Vec<f32>> {
+fn mean_stage_feature<F: ShapeFeatures>(
+    features: &F,
+    stage: usize,
+    at: &[(usize, &Shape)],
+) -> Result<Vec<f32>> {
     let d = features.dim();
     let mut sum = vec![0.0f64; d];
     let mut rows = vec![0.0f32; BLOCK.min(at.len()) * d];
