@@ -241,6 +241,8 @@ fn mirroring_real_lfpw_faces_adds_no_horizontal_bias() {
         seed: 2026,
     };
     cfg.stages = 3;
+    // The shipped coarse-to-fine schedule for three stages (configs/gsdm-sc-lfpw-fast.toml).
+    cfg.features.stage_scales.truncate(3);
     cfg.perturbations.count = 4;
     cfg.pca_samples = 800;
     let scheme = LandmarkScheme::ibug68();
