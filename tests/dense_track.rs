@@ -179,6 +179,7 @@ fn ramp_frame(w: usize, h: usize, g: [f32; 2]) -> GradientFrame {
         image: img(&|x, y| 100.0 + g[0] * x + g[1] * y),
         gx: img(&|_, _| g[0]),
         gy: img(&|_, _| g[1]),
+        origin: [0, 0],
     }
 }
 

@@ -110,22 +110,63 @@ impl GrayF32 {
 #[derive(Clone, Debug)]
 pub struct GradientFrame {
     pub image: GrayF32,
-    /// d/dx and d/dy in grey levels per pixel: imageproc's 3x3 Sobel responses divided by 8.
+    /// d/dx and d/dy in grey levels per pixel: imageproc's 3x3 Sobel responses divided by 8,
+    /// over the whole frame or over a window of it (see `origin`).
     pub gx: GrayF32,
     pub gy: GrayF32,
+    /// The frame pixel at the gradients' (0, 0); zero where they cover the whole frame.
+    pub origin: [usize; 2],
 }
 
 impl GradientFrame {
     pub fn new(img: &GrayImage) -> GradientFrame {
-        let to_f32 = |g: image::ImageBuffer<image::Luma<i16>, Vec<i16>>| GrayF32 {
-            width: g.width() as usize,
-            height: g.height() as usize,
-            data: g.as_raw().iter().map(|&v| v as f32 / 8.0).collect(),
-        };
+        let (gx, gy) = sobel_f32(img);
         GradientFrame {
             image: GrayF32::from_gray(img),
-            gx: to_f32(imageproc::gradients::horizontal_sobel(img)),
-            gy: to_f32(imageproc::gradients::vertical_sobel(img)),
+            gx,
+            gy,
+            origin: [0, 0],
+        }
+    }
+
+    /// The frame `img` (whose grey levels `image` holds) with its gradients only inside
+    /// `window = [x0, y0, x1, y1)`: the face's part of the frame, where the solve samples. The
+    /// Sobel filter reads each pixel's eight neighbours, so the crop it runs on keeps one more
+    /// pixel on every side the frame has; inside the window the gradients equal the whole
+    /// frame's, and outside it they are not sampled (`None`). An empty window takes the whole
+    /// frame.
+    pub fn within(img: &GrayImage, image: GrayF32, window: [usize; 4]) -> GradientFrame {
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let [x0, y0] = [window[0].min(w), window[1].min(h)];
+        let [x1, y1] = [window[2].min(w), window[3].min(h)];
+        if x1 <= x0 || y1 <= y0 || (x1 - x0 == w && y1 - y0 == h) {
+            let (gx, gy) = sobel_f32(img);
+            return GradientFrame {
+                image,
+                gx,
+                gy,
+                origin: [0, 0],
+            };
+        }
+        let (cx0, cy0) = (x0.saturating_sub(1), y0.saturating_sub(1));
+        let (cx1, cy1) = ((x1 + 1).min(w), (y1 + 1).min(h));
+        let crop =
+            image::imageops::crop_imm(img, cx0 as u32, cy0 as u32, (cx1 - cx0) as u32, (cy1 - cy0) as u32)
+                .to_image();
+        let (cgx, cgy) = sobel_f32(&crop);
+        let inner = |g: &GrayF32| {
+            let mut out = GrayF32::new(x1 - x0, y1 - y0, 0.0);
+            for (y, row) in out.data.chunks_exact_mut(x1 - x0).enumerate() {
+                let from = (y + y0 - cy0) * g.width + (x0 - cx0);
+                row.copy_from_slice(&g.data[from..from + (x1 - x0)]);
+            }
+            out
+        };
+        GradientFrame {
+            image,
+            gx: inner(&cgx),
+            gy: inner(&cgy),
+            origin: [x0, y0],
         }
     }
 
@@ -137,16 +178,63 @@ impl GradientFrame {
 
     /// Value and gradient at a pixel position.
     pub fn sample(&self, x: f32, y: f32) -> Option<(f32, [f32; 2])> {
+        let (gx, gy) = (x - self.origin[0] as f32, y - self.origin[1] as f32);
         Some((
             self.image.sample(x, y)?,
-            [self.gx.sample(x, y)?, self.gy.sample(x, y)?],
+            [self.gx.sample(gx, gy)?, self.gy.sample(gx, gy)?],
         ))
     }
+}
+
+/// imageproc's 3x3 Sobel responses of `img` divided by 8: grey levels per pixel.
+fn sobel_f32(img: &GrayImage) -> (GrayF32, GrayF32) {
+    let to_f32 = |g: image::ImageBuffer<image::Luma<i16>, Vec<i16>>| GrayF32 {
+        width: g.width() as usize,
+        height: g.height() as usize,
+        data: g.as_raw().iter().map(|&v| v as f32 / 8.0).collect(),
+    };
+    (
+        to_f32(imageproc::gradients::horizontal_sobel(img)),
+        to_f32(imageproc::gradients::vertical_sobel(img)),
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn gradients_in_a_window_equal_the_whole_frames_there() {
+        let img = GrayImage::from_fn(41, 33, |x, y| image::Luma([((x * 37 + y * 91 + x * y * 7) % 251) as u8]));
+        let full = GradientFrame::new(&img);
+        // An interior window, one on the frame's corner and one past its edge.
+        for window in [[5, 7, 30, 25], [0, 0, 12, 9], [30, 20, 60, 50]] {
+            let part = GradientFrame::within(&img, GrayF32::from_gray(&img), window);
+            let [x1, y1] = [window[2].min(41), window[3].min(33)];
+            let mut inside = 0;
+            for yi in 0..66 {
+                for xi in 0..82 {
+                    let (x, y) = (xi as f32 * 0.5 + 0.25, yi as f32 * 0.5);
+                    let got = part.sample(x, y);
+                    let in_window = x >= window[0] as f32
+                        && y >= window[1] as f32
+                        && x + 1.0 < x1 as f32
+                        && y + 1.0 < y1 as f32;
+                    if in_window {
+                        assert_eq!(got, full.sample(x, y), "{window:?} at ({x}, {y})");
+                        inside += 1;
+                    } else if x < window[0] as f32 || y < window[1] as f32 {
+                        assert_eq!(got, None, "{window:?} at ({x}, {y})");
+                    }
+                }
+            }
+            assert!(inside > 50, "{window:?}: {inside}");
+        }
+        // An empty window keeps the whole frame's gradients.
+        let empty = GradientFrame::within(&img, GrayF32::from_gray(&img), [0, 0, 0, 0]);
+        assert_eq!(empty.origin, [0, 0]);
+        assert_eq!(empty.gx, full.gx);
+    }
 
     #[test]
     fn bilinear_and_sobel_are_exact_on_a_linear_ramp() {

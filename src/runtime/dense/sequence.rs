@@ -257,6 +257,24 @@ impl<'a> DenseTracker<'a> {
         out
     }
 
+    /// The part of a `width x height` frame whose gradients a solve started at `p` reads: the
+    /// tracked vertices' box there, widened by a quarter of its larger side and at least 24
+    /// pixels, room for the solve's steps (a frame's change from its start is a few pixels).
+    pub fn gradient_window(&self, p: &FrameParams, width: usize, height: usize) -> [usize; 4] {
+        let cam = Camera::from(&self.camera);
+        let mesh = self.camera_mesh(&p.pose, &p.expression);
+        let pixels: Vec<Option<[f32; 2]>> = self
+            .region
+            .tracked
+            .iter()
+            .map(|&v| cam.project_checked(mesh[v]))
+            .collect();
+        let all = vec![true; pixels.len()];
+        let [x0, y0, x1, y1] = bounds_of(&pixels, &all, width, height, 0);
+        let margin = (x1.saturating_sub(x0).max(y1.saturating_sub(y0)) / 4).max(24);
+        bounds_of(&pixels, &all, width, height, margin)
+    }
+
     /// The coarse level of the coarse-to-fine solve, when `coarse_sigma > 0`.
     pub fn coarse_frame(&self, img: &GrayImage) -> Option<GradientFrame> {
         (self.spec.coarse_sigma > 0.0).then(|| GradientFrame::blurred(img, self.spec.coarse_sigma as f32))
@@ -557,13 +575,17 @@ impl<'a> DenseTracker<'a> {
                     .into_par_iter()
                     .map(|i| match (&params[i], &targets[i]) {
                         (Some(_), Some(target)) => {
-                            let frame = GradientFrame::new(&frames[i]);
                             let coarse = self.coarse_frame(&frames[i]);
                             // Two pulls on one scale are one pull to their weighted mean.
                             let target = match (&landmark_fits[i], anchor > 0.0) {
                                 (Some(a), true) => blend(target, a, anchor / (beta + anchor)),
                                 _ => target.clone(),
                             };
+                            // Gradients where the solve reads them only: the Sobel pass over the
+                            // whole frame cost as much as the solve itself.
+                            let (w, h) = (frames[i].width() as usize, frames[i].height() as usize);
+                            let window = self.gradient_window(&target, w, h);
+                            let frame = GradientFrame::within(&frames[i], grays[i].clone(), window);
                             let weight = if landmark_fits[i].is_some() {
                                 beta + anchor
                             } else {
