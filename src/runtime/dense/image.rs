@@ -150,9 +150,14 @@ impl GradientFrame {
         }
         let (cx0, cy0) = (x0.saturating_sub(1), y0.saturating_sub(1));
         let (cx1, cy1) = ((x1 + 1).min(w), (y1 + 1).min(h));
-        let crop =
-            image::imageops::crop_imm(img, cx0 as u32, cy0 as u32, (cx1 - cx0) as u32, (cy1 - cy0) as u32)
-                .to_image();
+        let crop = image::imageops::crop_imm(
+            img,
+            cx0 as u32,
+            cy0 as u32,
+            (cx1 - cx0) as u32,
+            (cy1 - cy0) as u32,
+        )
+        .to_image();
         let (cgx, cgy) = sobel_f32(&crop);
         let inner = |g: &GrayF32| {
             let mut out = GrayF32::new(x1 - x0, y1 - y0, 0.0);
@@ -205,7 +210,9 @@ mod tests {
 
     #[test]
     fn gradients_in_a_window_equal_the_whole_frames_there() {
-        let img = GrayImage::from_fn(41, 33, |x, y| image::Luma([((x * 37 + y * 91 + x * y * 7) % 251) as u8]));
+        let img = GrayImage::from_fn(41, 33, |x, y| {
+            image::Luma([((x * 37 + y * 91 + x * y * 7) % 251) as u8])
+        });
         let full = GradientFrame::new(&img);
         // An interior window, one on the frame's corner and one past its edge.
         for window in [[5, 7, 30, 25], [0, 0, 12, 9], [30, 20, 60, 50]] {
