@@ -257,18 +257,22 @@ impl<'a> DenseTracker<'a> {
         out
     }
 
+    /// Where each tracked vertex of the camera-space `mesh` lands in the frame (`None` behind
+    /// the camera).
+    fn tracked_pixels(&self, mesh: &[[f32; 3]], cam: &Camera) -> Vec<Option<[f32; 2]>> {
+        self.region
+            .tracked
+            .iter()
+            .map(|&v| cam.project_checked(mesh[v]))
+            .collect()
+    }
+
     /// The part of a `width x height` frame whose gradients a solve started at `p` reads: the
     /// tracked vertices' box there, widened by a quarter of its larger side and at least 24
     /// pixels, room for the solve's steps (a frame's change from its start is a few pixels).
     pub fn gradient_window(&self, p: &FrameParams, width: usize, height: usize) -> [usize; 4] {
-        let cam = Camera::from(&self.camera);
         let mesh = self.camera_mesh(&p.pose, &p.expression);
-        let pixels: Vec<Option<[f32; 2]>> = self
-            .region
-            .tracked
-            .iter()
-            .map(|&v| cam.project_checked(mesh[v]))
-            .collect();
+        let pixels = self.tracked_pixels(&mesh, &Camera::from(&self.camera));
         let all = vec![true; pixels.len()];
         let [x0, y0, x1, y1] = bounds_of(&pixels, &all, width, height, 0);
         let margin = (x1.saturating_sub(x0).max(y1.saturating_sub(y0)) / 4).max(24);
@@ -364,12 +368,7 @@ impl<'a> DenseTracker<'a> {
                 let m = rt * nalgebra::Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
                 d.normal = [m.x, m.y, m.z];
             }
-            let pixels: Vec<Option<[f32; 2]>> = self
-                .region
-                .tracked
-                .iter()
-                .map(|&v| cam32.project_checked(mesh[v]))
-                .collect();
+            let pixels = self.tracked_pixels(&mesh, &cam32);
             for (i, &v) in self.region.tracked.iter().enumerate() {
                 let pt = mesh[v];
                 let len = crate::render::dot(pt, pt).sqrt();
