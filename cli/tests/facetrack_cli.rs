@@ -55,6 +55,10 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
         &["video", "--config", "video.toml", "--out", "video", "--quiet"],
         r,
     );
+    // An older run's landmarks for a frame this run loses (22) must not outlive it.
+    std::fs::create_dir_all(r.join("tracked/pts")).unwrap();
+    let stale = r.join("tracked/pts/frame_00022.pts");
+    std::fs::write(&stale, "version: 1\nn_points: 1\n{\n1 1\n}\n").unwrap();
 
     let (ok, err) = facetrack(
         &[
@@ -103,13 +107,15 @@ fn tracks_a_rendered_video_and_reports_bad_input() {
         "{status:?}"
     );
     assert!(status[1..15].iter().all(|s| *s == "tracked"), "{status:?}");
-    // a .pts for every frame with a face, none for lost ones
+    // a .pts for every frame with a face, none for lost ones (frame 22's, planted before the
+    // first run as an older run's, is gone)
     for (t, s) in tracked.iter().zip(&status) {
         let pts = r
             .join("tracked/pts")
             .join(format!("{}.pts", t["name"].as_str().unwrap()));
         assert_eq!(pts.is_file(), *s != "lost", "{}", pts.display());
     }
+    assert!(!stale.exists(), "an older run's .pts of a lost frame survived");
     assert!(r.join("tracked/overlay/frame_00000.png").is_file());
     // frame 20 is out of the frame: lost, so no mesh for it
     assert!(r.join("tracked/mesh/frame_00000.obj").is_file());

@@ -118,7 +118,8 @@ impl TrackPrediction {
         }
         let records = read_track(&jsonl)?;
         let mut shapes = HashMap::new();
-        for r in &records {
+        // A lost frame has no landmarks, whatever file an older run left under its name.
+        for r in records.iter().filter(|r| !r.is_lost()) {
             let pts = dir.join("pts").join(format!("{}.pts", r.name));
             if pts.is_file() {
                 shapes.insert(r.name.clone(), crate::io::pts::read_pts(&pts)?);

@@ -222,8 +222,9 @@ impl TrackWriter {
         fitter: &LandmarkFitter,
         image: Option<&RgbImage>,
     ) -> Result<()> {
-        if let Some(shape) = &frame.landmarks {
-            write_pts(self.dir.join("pts").join(format!("{name}.pts")), shape)?;
+        match &frame.landmarks {
+            Some(shape) => write_pts(self.dir.join("pts").join(format!("{name}.pts")), shape)?,
+            None => self.forget_landmarks(name)?,
         }
         let every = |n: usize| n > 0 && frame.index.is_multiple_of(n);
         let mesh = match (&frame.pose, &frame.expression) {
@@ -261,8 +262,19 @@ impl TrackWriter {
         self.push_record(FrameRecord::from_frame(frame, name))
     }
 
+    /// Removes a `.pts` an earlier run into this folder left for a frame this run has no face
+    /// in, so the folder's landmarks are this run's alone.
+    fn forget_landmarks(&self, name: &str) -> Result<()> {
+        let stale = self.dir.join("pts").join(format!("{name}.pts"));
+        if stale.is_file() {
+            std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+        }
+        Ok(())
+    }
+
     /// Records a frame that could not be read (the track goes on).
     pub fn write_unreadable(&mut self, index: usize, name: &str, error: &str) -> Result<()> {
+        self.forget_landmarks(name)?;
         self.pending.push(FrameRecord::unreadable(index, name, error));
         self.pending.sort_by_key(|r| r.frame);
         Ok(())
