@@ -76,13 +76,13 @@ fn per_stage_scales_need_one_factor_per_stage() {
     let e = resolve(&stages(&text, "3")).unwrap_err();
     assert!(e.contains("features.stage_scales") && e.contains("(3)"), "{e}");
     let zero = text.replace(
-        "stage_scales = [1.0, 0.7, 0.5, 0.5]",
-        "stage_scales = [1.0, 0.7, 0.0, 0.5]",
+        "stage_scales = [1.0, 0.7, 0.5, 0.35]",
+        "stage_scales = [1.0, 0.7, 0.0, 0.35]",
     );
     let e = resolve(&zero).unwrap_err();
     assert!(e.contains("features.stage_scales") && e.contains('0'), "{e}");
     // Left out, any stage count resolves.
-    let none = text.replace("stage_scales = [1.0, 0.7, 0.5, 0.5]\n", "");
+    let none = text.replace("stage_scales = [1.0, 0.7, 0.5, 0.35]\n", "");
     assert!(!none.contains("stage_scales ="));
     resolve(&stages(&none, "3")).unwrap();
 }
