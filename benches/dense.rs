@@ -12,7 +12,7 @@
 use facecap::fit::rigid::Rigid;
 use facecap::fit::{FitParams, LandmarkFitter, PinholeCamera};
 use facecap::runtime::dense::image::{GradientFrame, GrayF32};
-use facecap::runtime::dense::texture::TextureBuilder;
+use facecap::runtime::dense::texture::{render_depth, TextureBuilder};
 use facecap::runtime::dense::{DenseParams, DenseTracker, FrameParams};
 use facecap_synth::scene::morphable_face::MorphableFace;
 use facecap_synth::scene::{self, rotation_from_euler, FaceSource, SceneRanges};
@@ -114,6 +114,8 @@ fn main() -> anyhow::Result<()> {
         rayon::current_num_threads()
     );
     let (mut t_dense, mut t_no_occ, mut t_fit, mut t_grad) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut t_lift, mut t_raster) = (Vec::new(), Vec::new());
+    let cam32 = facecap::face3d::Camera::from(&cam);
     for _ in 0..rounds {
         for (i, (p, g, lm)) in shots.iter().enumerate() {
             // Start a little off the truth, as a landmark track would.
@@ -139,6 +141,16 @@ fn main() -> anyhow::Result<()> {
             let out = fitter.fit_frame_person(lm, &cam, &u64s, &person, Some(&inits[i]))?;
             t_fit.push(t.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(out);
+            // Algorithm 3 line 3 for one frame: the whole mesh's depth render and the lift of
+            // every region texel through it (six times per frame at two outer iterations).
+            let gray = GrayF32::from_gray(g);
+            let t = Instant::now();
+            std::hint::black_box(dense.lift_frame(&gray, &rigid(p), &e64(p), None));
+            t_lift.push(t.elapsed().as_secs_f64() * 1e3);
+            let mesh = dense.camera_mesh(&rigid(p), &e64(p));
+            let t = Instant::now();
+            std::hint::black_box(render_depth(&face.model, &mesh, &cam32, 640, 360));
+            t_raster.push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
     let row = |name: &str, v: Vec<f64>| {
@@ -149,5 +161,7 @@ fn main() -> anyhow::Result<()> {
     row("dense track step (occlusion test off)", t_no_occ);
     row("  of which frame gradients (blur, Sobel)", t_grad);
     row("landmark-only: warm 3D fit from 68 landmarks", t_fit);
+    row("texture lift of one frame (render + visibility)", t_lift);
+    row("  of which the whole mesh's depth render", t_raster);
     Ok(())
 }

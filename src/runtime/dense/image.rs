@@ -191,22 +191,56 @@ impl GradientFrame {
     }
 }
 
-/// imageproc's 3x3 Sobel responses of `img` divided by 8: grey levels per pixel.
+/// The 3x3 Sobel responses of `img` divided by 8: grey levels per pixel. The kernels are
+/// separable (`[-1 0 1]` times `[1 2 1]`), so imageproc's separable filter on an f32 copy
+/// gives imageproc's `horizontal_sobel` / `vertical_sobel` exactly (every partial sum is a
+/// small integer, held exactly in f32; both replicate the border) in a third of the time.
 fn sobel_f32(img: &GrayImage) -> (GrayF32, GrayF32) {
-    let to_f32 = |g: image::ImageBuffer<image::Luma<i16>, Vec<i16>>| GrayF32 {
-        width: g.width() as usize,
-        height: g.height() as usize,
-        data: g.as_raw().iter().map(|&v| v as f32 / 8.0).collect(),
+    let (w, h) = img.dimensions();
+    let f: image::ImageBuffer<image::Luma<f32>, Vec<f32>> =
+        image::ImageBuffer::from_raw(w, h, img.as_raw().iter().map(|&v| v as f32).collect())
+            .expect("one f32 per u8 pixel");
+    let to_f32 = |g: image::ImageBuffer<image::Luma<f32>, Vec<f32>>| GrayF32 {
+        width: w as usize,
+        height: h as usize,
+        data: g.into_raw().into_iter().map(|v| v / 8.0).collect(),
     };
+    let (diff, smooth) = ([-1.0f32, 0.0, 1.0], [1.0f32, 2.0, 1.0]);
     (
-        to_f32(imageproc::gradients::horizontal_sobel(img)),
-        to_f32(imageproc::gradients::vertical_sobel(img)),
+        to_f32(imageproc::filter::separable_filter(&f, &diff, &smooth)),
+        to_f32(imageproc::filter::separable_filter(&f, &smooth, &diff)),
     )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn separable_sobel_equals_imageprocs_3x3_sobel() {
+        // Noise with saturated patches and the border: every value must agree exactly.
+        let img = GrayImage::from_fn(37, 23, |x, y| {
+            let v = (x * 97 + y * 61 + x * y * 13) % 256;
+            image::Luma([if (x + y) % 11 == 0 {
+                255
+            } else if x % 7 == 0 {
+                0
+            } else {
+                v as u8
+            }])
+        });
+        let (gx, gy) = sobel_f32(&img);
+        let hx = imageproc::gradients::horizontal_sobel(&img);
+        let hy = imageproc::gradients::vertical_sobel(&img);
+        assert_eq!((gx.width, gx.height), (37, 23));
+        for (i, (&a, &b)) in gx.data.iter().zip(hx.as_raw()).enumerate() {
+            assert_eq!(a, b as f32 / 8.0, "gx at {i}");
+        }
+        for (i, (&a, &b)) in gy.data.iter().zip(hy.as_raw()).enumerate() {
+            assert_eq!(a, b as f32 / 8.0, "gy at {i}");
+        }
+        assert!(gx.data.iter().any(|&v| v.abs() > 20.0) && gy.data.iter().any(|&v| v < -20.0));
+    }
 
     #[test]
     fn gradients_in_a_window_equal_the_whole_frames_there() {

@@ -168,20 +168,17 @@ impl<'a> DenseTracker<'a> {
             image,
             gbuffer: &gb,
         };
-        let raw = lift(&self.atlas, self.model, &view, &self.lift_params(), excluded);
+        let params = self.lift_params();
         if p.gain == 1.0 && p.bias == 0.0 && p.light == [0.0; 3] {
-            return raw;
+            return lift(&self.atlas, self.model, &view, &params, excluded, |v, _, _| {
+                Some(v)
+            });
         }
         let normals = crate::render::vertex_normals(&verts, &self.model.triangles);
-        raw.into_iter()
-            .enumerate()
-            .map(|(k, v)| {
-                let v = v?;
-                let tri = self.model.triangles[self.atlas.triangle[k] as usize];
-                let shade = p.shading(interpolate(tri, self.atlas.bary[k], &normals));
-                (shade > 0.05).then(|| ((v as f64 - p.bias) / shade) as f32)
-            })
-            .collect()
+        lift(&self.atlas, self.model, &view, &params, excluded, |v, tri, w| {
+            let shade = p.shading(interpolate(tri, w, &normals));
+            (shade > 0.05).then(|| ((v as f64 - p.bias) / shade) as f32)
+        })
     }
 
     /// The per-vertex solve data for the tracked vertices under `texture`; `None` where the

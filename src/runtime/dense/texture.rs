@@ -11,7 +11,7 @@ use super::image::GrayF32;
 use super::region::FaceRegion;
 use crate::face3d::{Camera, FaceModel};
 pub use crate::render::uv::{
-    away_from_edges, depth_visible, lift_pixels, render_depth, seen, LiftParams, UvAtlas,
+    away_from_edges, depth_visible, for_each_seen, lift_pixels, render_depth, seen, LiftParams, UvAtlas,
 };
 use crate::render::GBuffer;
 
@@ -112,15 +112,18 @@ pub struct FrameView<'a> {
 }
 
 /// The frame's grey level at every region texel it shows (`None`: hidden, grazing, outside
-/// the frame, or on a vertex listed in `excluded`).
+/// the frame, or on a vertex listed in `excluded`), passed through `correct(value, model
+/// triangle, barycentric weights)` (`None` drops the texel).
 pub fn lift(
     atlas: &UvAtlas,
     model: &FaceModel,
     view: &FrameView,
     params: &LiftParams,
     excluded: Option<&[bool]>,
+    mut correct: impl FnMut(f32, [u32; 3], [f32; 3]) -> Option<f32>,
 ) -> Vec<Option<f32>> {
-    lift_pixels(
+    let mut out = vec![None; atlas.len()];
+    for_each_seen(
         atlas,
         model,
         view.vertices,
@@ -128,10 +131,9 @@ pub fn lift(
         view.gbuffer,
         params,
         excluded,
-    )
-    .into_iter()
-    .map(|q| q.and_then(|q| view.image.sample(q[0], q[1])))
-    .collect()
+        |k, q, tri, w| out[k] = view.image.sample(q[0], q[1]).and_then(|v| correct(v, tri, w)),
+    );
+    out
 }
 
 /// Accumulates lifted frames: the running mean (coarse pass) and, for frames marked good, the
