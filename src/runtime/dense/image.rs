@@ -183,6 +183,33 @@ impl GradientFrame {
 
     /// Value and gradient at a pixel position.
     pub fn sample(&self, x: f32, y: f32) -> Option<(f32, [f32; 2])> {
+        // Inside all three grids the bilinear weights are shared: `x - origin` is exact (both
+        // are multiples of x's ulp), so its fraction and cell are x's. The values equal the
+        // three separate samples below, which take the borders.
+        if x >= 0.0 && y >= 0.0 {
+            let (x0, y0) = (x as usize, y as usize);
+            let [ox, oy] = self.origin;
+            let (w, h) = (self.gx.width, self.gx.height);
+            if x0 + 1 < self.image.width
+                && y0 + 1 < self.image.height
+                && x0 >= ox
+                && y0 >= oy
+                && x0 - ox + 1 < w
+                && y0 - oy + 1 < h
+            {
+                let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+                let lerp = |g: &GrayF32, i: usize| {
+                    let (a, b, c, d) = (g.data[i], g.data[i + 1], g.data[i + g.width], g.data[i + g.width + 1]);
+                    let v = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
+                    v.is_finite().then_some(v)
+                };
+                let gi = (y0 - oy) * w + (x0 - ox);
+                return Some((
+                    lerp(&self.image, y0 * self.image.width + x0)?,
+                    [lerp(&self.gx, gi)?, lerp(&self.gy, gi)?],
+                ));
+            }
+        }
         let (gx, gy) = (x - self.origin[0] as f32, y - self.origin[1] as f32);
         Some((
             self.image.sample(x, y)?,
@@ -271,6 +298,30 @@ mod tests {
             }
             assert!(inside > 50, "{window:?}: {inside}");
         }
+        // The shared-weight path equals three separate samples everywhere, borders, unrendered
+        // (NaN) pixels and positions off the window included.
+        let mut part = GradientFrame::within(&img, GrayF32::from_gray(&img), [5, 7, 30, 25]);
+        for i in [300, 301, 555, 900] {
+            part.image.data[i] = f32::NAN;
+        }
+        let mut some = 0;
+        for yi in 0..140 {
+            for xi in 0..180 {
+                let (x, y) = (xi as f32 * 0.2361 - 1.0, yi as f32 * 0.2417 - 0.5);
+                let [gx, gy] = [x - part.origin[0] as f32, y - part.origin[1] as f32];
+                let separate = (|| {
+                    Some((
+                        part.image.sample(x, y)?,
+                        [part.gx.sample(gx, gy)?, part.gy.sample(gx, gy)?],
+                    ))
+                })();
+                let got = part.sample(x, y);
+                assert_eq!(got.map(|v| (v.0.to_bits(), v.1.map(f32::to_bits))),
+                    separate.map(|v| (v.0.to_bits(), v.1.map(f32::to_bits))), "at ({x}, {y})");
+                some += usize::from(got.is_some());
+            }
+        }
+        assert!(some > 1000 && some < 140 * 180 / 2, "{some}");
         // An empty window keeps the whole frame's gradients.
         let empty = GradientFrame::within(&img, GrayF32::from_gray(&img), [0, 0, 0, 0]);
         assert_eq!(empty.origin, [0, 0]);
