@@ -199,7 +199,12 @@ impl GradientFrame {
             {
                 let (fx, fy) = (x - x0 as f32, y - y0 as f32);
                 let lerp = |g: &GrayF32, i: usize| {
-                    let (a, b, c, d) = (g.data[i], g.data[i + 1], g.data[i + g.width], g.data[i + g.width + 1]);
+                    let (a, b, c, d) = (
+                        g.data[i],
+                        g.data[i + 1],
+                        g.data[i + g.width],
+                        g.data[i + g.width + 1],
+                    );
                     let v = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
                     v.is_finite().then_some(v)
                 };
@@ -316,8 +321,11 @@ mod tests {
                     ))
                 })();
                 let got = part.sample(x, y);
-                assert_eq!(got.map(|v| (v.0.to_bits(), v.1.map(f32::to_bits))),
-                    separate.map(|v| (v.0.to_bits(), v.1.map(f32::to_bits))), "at ({x}, {y})");
+                assert_eq!(
+                    got.map(|v| (v.0.to_bits(), v.1.map(f32::to_bits))),
+                    separate.map(|v| (v.0.to_bits(), v.1.map(f32::to_bits))),
+                    "at ({x}, {y})"
+                );
                 some += usize::from(got.is_some());
             }
         }
