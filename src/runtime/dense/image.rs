@@ -48,8 +48,13 @@ impl GrayF32 {
             }
             return None;
         }
-        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-        let i = y0 * self.width + x0;
+        self.lerp(y0 * self.width + x0, x - x0 as f32, y - y0 as f32)
+    }
+
+    /// The bilinear blend of the cell whose top-left pixel is `i`, at fractions `fx`, `fy`;
+    /// `None` when not finite.
+    #[inline]
+    fn lerp(&self, i: usize, fx: f32, fy: f32) -> Option<f32> {
         let (a, b, c, d) = (
             self.data[i],
             self.data[i + 1],
@@ -198,20 +203,10 @@ impl GradientFrame {
                 && y0 - oy + 1 < h
             {
                 let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-                let lerp = |g: &GrayF32, i: usize| {
-                    let (a, b, c, d) = (
-                        g.data[i],
-                        g.data[i + 1],
-                        g.data[i + g.width],
-                        g.data[i + g.width + 1],
-                    );
-                    let v = (a * (1.0 - fx) + b * fx) * (1.0 - fy) + (c * (1.0 - fx) + d * fx) * fy;
-                    v.is_finite().then_some(v)
-                };
                 let gi = (y0 - oy) * w + (x0 - ox);
                 return Some((
-                    lerp(&self.image, y0 * self.image.width + x0)?,
-                    [lerp(&self.gx, gi)?, lerp(&self.gy, gi)?],
+                    self.image.lerp(y0 * self.image.width + x0, fx, fy)?,
+                    [self.gx.lerp(gi, fx, fy)?, self.gy.lerp(gi, fx, fy)?],
                 ));
             }
         }
