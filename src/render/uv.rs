@@ -293,35 +293,10 @@ impl<'a> Visibility<'a> {
     }
 }
 
-/// Where the frame shows every atlas texel: its pixel, or `None` when hidden (depth test),
-/// grazing or back-facing, outside the frame, or on a vertex listed in `excluded`. The same
-/// visibility serves grey lifting in the dense tracker and colour lifting in `facesynth profile`.
-pub fn lift_pixels(
-    atlas: &UvAtlas,
-    model: &FaceModel,
-    vertices: &[[f32; 3]],
-    camera: &Camera,
-    gbuffer: &GBuffer,
-    params: &LiftParams,
-    excluded: Option<&[bool]>,
-) -> Vec<Option<[f32; 2]>> {
-    let mut out = vec![None; atlas.len()];
-    for_each_seen(
-        atlas,
-        model,
-        vertices,
-        camera,
-        gbuffer,
-        params,
-        excluded,
-        |k, q, _, _| out[k] = Some(q),
-    );
-    out
-}
-
 /// Calls `f(k, pixel, model triangle, barycentric weights)` for every atlas texel `k` the frame
-/// shows, in atlas order ([`lift_pixels`]'s visibility), so a caller can sample and correct
-/// each texel in the same pass.
+/// shows, in atlas order: not hidden (depth test), grazing or back-facing, outside the frame, or
+/// on a vertex listed in `excluded`. The same visibility serves grey lifting in the dense tracker
+/// and colour lifting in `facesynth profile`, and each caller samples its texel in the same pass.
 #[allow(clippy::too_many_arguments)]
 pub fn for_each_seen(
     atlas: &UvAtlas,

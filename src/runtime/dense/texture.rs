@@ -11,7 +11,7 @@ use super::image::GrayF32;
 use super::region::FaceRegion;
 use crate::face3d::{Camera, FaceModel};
 pub use crate::render::uv::{
-    away_from_edges, depth_visible, for_each_seen, lift_pixels, render_depth, seen, LiftParams, UvAtlas,
+    away_from_edges, depth_visible, for_each_seen, render_depth, seen, LiftParams, UvAtlas,
 };
 use crate::render::GBuffer;
 

@@ -1,13 +1,13 @@
 //! The photo's colours on the model (the texture generation of the thesis's Fig. 4.6, in
 //! colour): each atlas texel the photo shows (the visibility test of
-//! `facecap::render::uv::lift_pixels`) takes the photo's colour there; unseen texels take the
+//! `facecap::render::uv::for_each_seen`) takes the photo's colour there; unseen texels take the
 //! colour of their mirror image on the other half of the face when that was seen; the rest is
 //! filled by push-pull from its surroundings. Every texel remembers which of the three it is,
 //! so a rendered view can say how much of it was invented.
 
 use super::fill::push_pull;
 use facecap::face3d::{Camera, FaceModel, MirrorMap};
-use facecap::render::uv::{lift_pixels, LiftParams, UvAtlas};
+use facecap::render::uv::{for_each_seen, LiftParams, UvAtlas};
 use facecap::render::GBuffer;
 use image::RgbImage;
 
@@ -140,17 +140,25 @@ pub fn lift_colour(
         rgb: vec![[0.0; 3]; n * n],
         source: vec![TexelSource::Outside; n * n],
     };
-    let pixels = lift_pixels(atlas, model, vertices, camera, gbuffer, params, None);
-    for (&t, q) in atlas.texels.iter().zip(pixels) {
-        let t = t as usize;
-        match q.and_then(|q| sample_rgb(image, q[0], q[1])) {
-            Some(c) => {
+    for &t in &atlas.texels {
+        tex.source[t as usize] = TexelSource::Filled;
+    }
+    for_each_seen(
+        atlas,
+        model,
+        vertices,
+        camera,
+        gbuffer,
+        params,
+        None,
+        |k, q, _, _| {
+            if let Some(c) = sample_rgb(image, q[0], q[1]) {
+                let t = atlas.texels[k] as usize;
                 tex.rgb[t] = c;
                 tex.source[t] = TexelSource::Seen;
             }
-            None => tex.source[t] = TexelSource::Filled,
-        }
-    }
+        },
+    );
     tex
 }
 
