@@ -1,12 +1,13 @@
 //! Speed of the depth reconstruction at the thesis's size (Sec. 5.4): one 600x800 depth map,
 //! 64 inverse-depth levels, 100 primal-dual iterations. Groups: the cost-volume accumulation
-//! of one measurement frame, the solve as generic DTAM (the whole volume) and with face-prior
+//! of one measurement frame, the photometric refinement of its pose, the solve as generic DTAM (the whole volume) and with face-prior
 //! ranges (a band of +-6 levels around a known surface), on the CPU; and, built with
 //! `--features gpu` and an adapter present, the same solve through the WGSL kernels.
 //!   cargo bench --bench depth                 # CPU
 //!   cargo bench --bench depth --features gpu  # CPU and GPU in one run (scripts/gpu-bench.sh)
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use facecap::depth::align::{AlignParams, AlignReference};
 use facecap::depth::cost_volume::{CostVolume, Costs, InverseDepthRange, RelativePose};
 use facecap::depth::prior::full_ranges;
 use facecap::depth::search::{with_costs, PixelRange};
@@ -79,6 +80,27 @@ fn bench(c: &mut Criterion) {
     g.bench_function("cost_volume_one_frame_cpu", |b| {
         let mut v = CostVolume::new(reference.clone(), camera, range);
         b.iter(|| v.accumulate(&target, &camera, &rel).unwrap())
+    });
+    // The pose refinement of one measurement frame: a face-sized ellipse (300x400 pixels) of
+    // known depth in a smooth texture, the target shifted by a few pixels.
+    let smooth = |x: usize, y: usize| {
+        let (x, y) = (x as f32, y as f32);
+        0.5 + 0.2 * (x / 9.0).sin() * (y / 13.0).cos() + 0.1 * ((x + y) / 29.0).sin()
+    };
+    let face = Plane::from_fn(W, H, |x, y| {
+        let (u, v) = ((x as f32 - 300.0) / 150.0, (y as f32 - 400.0) / 200.0);
+        if u * u + v * v < 1.0 {
+            650.0 - 30.0 * (1.0 - u * u - v * v)
+        } else {
+            0.0
+        }
+    });
+    let smooth_ref = Plane::from_fn(W, H, smooth);
+    let smooth_target = Plane::from_fn(W, H, |x, y| smooth(x + 4, y + 1));
+    let aligner = AlignReference::new(&smooth_ref, &face, &camera, &AlignParams::default());
+    let still = RelativePose::between(&src, &src);
+    g.bench_function("pose_refinement_one_frame_cpu", |b| {
+        b.iter(|| aligner.refine(&smooth_target, &camera, &still))
     });
     let (costs, truth) = synthetic_costs();
     let spec = DepthParams::default().check().unwrap();

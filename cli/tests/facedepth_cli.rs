@@ -22,6 +22,12 @@ fn facedepth(args: &[&str], cwd: &Path) -> (bool, String) {
 /// `track.jsonl` from the sidecars of `video`'s first `frames` frames: true pose, focal,
 /// expression and identity.
 fn truth_track(video: &Path, out: &Path, frames: usize) {
+    perturbed_track(video, out, frames, 0.0)
+}
+
+/// [`truth_track`] with each frame's head turned by `yaw_error_deg * sin(1.7 i)` more about
+/// the camera's vertical axis than it is: a tracker's rotation error.
+fn perturbed_track(video: &Path, out: &Path, frames: usize, yaw_error_deg: f64) {
     std::fs::create_dir_all(out).unwrap();
     let mut lines = String::new();
     for i in 0..frames {
@@ -33,7 +39,9 @@ fn truth_track(video: &Path, out: &Path, frames: usize) {
         let m: Vec<f64> = (0..9)
             .map(|k| p["rotation"][k / 3][k % 3].as_f64().unwrap())
             .collect();
-        let w = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(&m)).scaled_axis();
+        let error =
+            Rotation3::from_euler_angles(0.0, (yaw_error_deg * (1.7 * i as f64).sin()).to_radians(), 0.0);
+        let w = (error * Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(&m))).scaled_axis();
         let record = serde_json::json!({
             "frame": i, "name": name, "status": "tracked", "blurry": false, "blur": 0.0,
             "bbox": g["bbox"], "rotation": [w.x, w.y, w.z],
@@ -48,6 +56,16 @@ fn truth_track(video: &Path, out: &Path, frames: usize) {
         lines += &format!("{record}\n");
     }
     std::fs::write(out.join("track.jsonl"), lines).unwrap();
+}
+
+fn vector(v: &serde_json::Value) -> nalgebra::Vector3<f64> {
+    let a: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    nalgebra::Vector3::new(a[0], a[1], a[2])
 }
 
 fn read_u16(path: &Path) -> (u32, u32, Vec<u16>) {
@@ -102,9 +120,12 @@ fn reconstructs_a_rendered_video_and_reports_bad_input() {
             (sidecar["width"].as_u64(), sidecar["height"].as_u64()),
             (Some(180), Some(240))
         );
-        assert!(
-            sidecar["measurement_frames"].as_array().unwrap().len() >= 3,
-            "{sidecar}"
+        let n_measurements = sidecar["measurement_frames"].as_array().unwrap().len();
+        assert!(n_measurements >= 3, "{sidecar}");
+        // The default refines every measurement frame's pose and says how.
+        assert_eq!(
+            sidecar["measurement_alignment"].as_array().unwrap().len(),
+            n_measurements
         );
         let reference = sidecar["reference_frame"].as_str().unwrap().to_string();
         let (w, h, map) = read_u16(&dir.join("depth.png"));
@@ -135,6 +156,57 @@ fn reconstructs_a_rendered_video_and_reports_bad_input() {
         "prior {} mm against DTAM {} mm",
         medians[0],
         medians[1]
+    );
+
+    // A track whose head turns are off by up to 2 degrees (up to 4 between two frames): the
+    // photometric refinement brings the relative poses closer to the true ones. Measured: mean
+    // error 1.68 -> 0.77 degrees over the five measurement frames.
+    perturbed_track(&r.join("video"), &r.join("rough"), 30, 2.0);
+    let rotation = |track: &str, name: &str| -> Rotation3<f64> {
+        let text = std::fs::read_to_string(r.join(track).join("track.jsonl")).unwrap();
+        let line = text.lines().find(|l| l.contains(&format!("\"{name}\""))).unwrap();
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        Rotation3::from_scaled_axis(vector(&v["rotation"]))
+    };
+    let mut errors = [0.0f64; 2];
+    for (k, (out, extra)) in [
+        ("rough-aligned", None),
+        ("rough-tracked", Some("--tracked-poses")),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut args = vec!["--quiet", "--video", "video", "--track", "rough", "--out", out];
+        args.extend(extra);
+        let (ok, err) = facedepth(&args, r);
+        assert!(ok, "facedepth {out}: {err}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(r.join(out).join("summary.json")).unwrap())
+                .unwrap();
+        let c = &summary["clusters_reconstructed"][0];
+        let refined = c["measurement_alignment"].as_array().unwrap();
+        let frames = c["measurement_frames"].as_array().unwrap();
+        assert_eq!(
+            refined.len(),
+            if extra.is_some() { 0 } else { frames.len() },
+            "{c}"
+        );
+        let reference = c["reference_frame"].as_str().unwrap();
+        for (i, m) in frames.iter().enumerate() {
+            let m = m.as_str().unwrap();
+            let truth = rotation("track", m) * rotation("track", reference).inverse();
+            let tracked = rotation("rough", m) * rotation("rough", reference).inverse();
+            let correction = refined.get(i).map_or(Rotation3::identity(), |a| {
+                Rotation3::from_scaled_axis(vector(&a["correction_axis_angle"]))
+            });
+            errors[k] += (correction * tracked * truth.inverse()).angle().to_degrees() / frames.len() as f64;
+        }
+    }
+    assert!(
+        errors[1] > 1.0 && errors[0] < 0.6 * errors[1],
+        "mean relative rotation error: refined {:.2}, tracked {:.2} degrees",
+        errors[0],
+        errors[1]
     );
 
     // Too short a track for a cluster: a clear message and no output.

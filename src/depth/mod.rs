@@ -1,7 +1,8 @@
 //! Dynamic depth reconstruction with the tracked face as prior (thesis Sec. 5.3).
 //!
 //! The video is split into expression clusters ([`cluster`]); per cluster, the frames other than
-//! the reference are accumulated into an inverse-depth photometric cost volume ([`cost_volume`],
+//! the reference, each with its tracked relative pose refined photometrically ([`align`]), are
+//! accumulated into an inverse-depth photometric cost volume ([`cost_volume`],
 //! Eq. 5.10), which the TV-Huber energy of Eq. 5.12 regularises ([`tv`]) through the primal-dual
 //! scheme of Eq. 5.17-5.21 with a point-wise search for the auxiliary variable ([`search`]). The
 //! face prior ([`prior`]) restricts that search around the rendered face (rules 1-3, Eq.
@@ -12,6 +13,7 @@
 //! `y * width + x`. Depth values inside the solver are *normalised inverse depth*: 0 at the far
 //! end of the cost volume, 1 at its near end (see [`cost_volume::InverseDepthRange`]).
 
+pub mod align;
 pub mod cluster;
 pub mod cost_volume;
 #[cfg(feature = "gpu")]

@@ -1,6 +1,7 @@
 //! Hyperparameters of the depth reconstruction, validated once into a [`DepthSpec`].
 //! `configs/depth.toml` documents every key; a test holds it equal to the defaults.
 
+pub use super::align::AlignParams;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -114,6 +115,8 @@ pub struct DepthParams {
     pub max_cost: f32,
     pub prior: PriorParams,
     pub cluster: ClusterParams,
+    /// Photometric refinement of the tracked relative poses ([`super::align`]).
+    pub align: AlignParams,
 }
 
 impl Default for DepthParams {
@@ -138,6 +141,7 @@ impl Default for DepthParams {
             max_cost: 0.12,
             prior: PriorParams::default(),
             cluster: ClusterParams::default(),
+            align: AlignParams::default(),
         }
     }
 }
@@ -248,6 +252,21 @@ impl DepthParams {
                 0,
                 "must be at least 1",
             ));
+        }
+        let a = &self.align;
+        if !(1..=6).contains(&a.pyramid_levels) {
+            return Err(Error::invalid(
+                "align.pyramid_levels",
+                a.pyramid_levels,
+                "must be in 1..=6",
+            ));
+        }
+        if a.iterations == 0 {
+            return Err(Error::invalid("align.iterations", 0, "must be at least 1"));
+        }
+        positive("align.huber", a.huber)?;
+        if !(1..=16).contains(&a.stride) {
+            return Err(Error::invalid("align.stride", a.stride, "must be in 1..=16"));
         }
         Ok(DepthSpec { params: self.clone() })
     }

@@ -2,6 +2,7 @@
 //! frame and measurements, the cost volume over the face's window, the face prior, and the
 //! solve (Sec. 5.3). `facedepth` and the benchmark report call these.
 
+use super::align::{AlignReference, Alignment};
 use super::cluster::ExpressionClusters;
 use super::cost_volume::{CostVolume, Costs, InverseDepthRange, RelativePose};
 use super::output::DepthMap;
@@ -232,6 +233,8 @@ pub struct Prepared {
     pub domain: Vec<bool>,
     /// The face model's depth over the whole frame (mm, 0 off the model).
     pub model_depth: Vec<f32>,
+    /// Per measurement frame, what the pose refinement did (empty when it is off).
+    pub alignments: Vec<Alignment>,
 }
 
 /// Renders the tracked face's depth (mm, 0 off the model) over the whole frame.
@@ -307,6 +310,15 @@ pub fn prepare(
     let ref_crop = crop(&reference.data);
     let g = edge_weights(&ref_crop, p.edge_alpha, p.edge_beta);
     let mut volume = CostVolume::window(ref_crop, [x0, y0], [fw, fh], rv.camera, range);
+    let aligner = p.align.enabled.then(|| {
+        let depth = Plane {
+            width: fw,
+            height: fh,
+            data: model_depth.clone(),
+        };
+        AlignReference::new(reference, &depth, &rv.camera, &p.align)
+    });
+    let mut alignments = Vec::with_capacity(plan.measurements.len());
     for &m in &plan.measurements {
         let v = &views[m];
         let img = frames
@@ -318,7 +330,16 @@ pub fn prepare(
                 v.name, img.width, img.height, rv.name
             )));
         }
-        volume.accumulate(img, &v.camera, &RelativePose::between(&rv.pose, &v.pose))?;
+        let tracked = RelativePose::between(&rv.pose, &v.pose);
+        let pose = match &aligner {
+            Some(a) => {
+                let (pose, info) = a.refine(img, &v.camera, &tracked);
+                alignments.push(info);
+                pose
+            }
+            None => tracked,
+        };
+        volume.accumulate(img, &v.camera, &pose)?;
     }
     Ok(Prepared {
         plan: plan.clone(),
@@ -333,6 +354,7 @@ pub fn prepare(
         prior,
         domain,
         model_depth,
+        alignments,
     })
 }
 

@@ -49,6 +49,10 @@ pub struct Sidecar {
     pub depth_range_mm: [f32; 2],
     pub known_pixels: usize,
     pub solve_ms: f64,
+    /// Per measurement frame (in `measurement_frames` order), the photometric refinement of
+    /// its tracked relative pose; empty when `align.enabled` is false.
+    pub measurement_alignment: Vec<super::align::Alignment>,
+    pub alignment_summary: Option<super::align::AlignmentSummary>,
 }
 
 /// One reconstructed cluster, ready to write.
@@ -176,6 +180,8 @@ fn reconstruct_cluster(
         depth_range_mm: [prep.range.near, prep.range.far],
         known_pixels: map.known(),
         solve_ms,
+        measurement_alignment: prep.alignments.clone(),
+        alignment_summary: super::align::AlignmentSummary::of(&prep.alignments),
     };
     let colour = colour
         .get(&rv.frame)

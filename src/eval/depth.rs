@@ -118,7 +118,9 @@ pub struct ClusterScore {
     pub scales: [f64; 3],
     pub dtam_ms: f64,
     pub prior_ms: f64,
+    /// The accumulation of the measurement frames, their pose refinement included.
     pub volume_ms: f64,
+    pub alignment: Option<crate::depth::align::AlignmentSummary>,
 }
 
 /// A video's clusters and their sums.
@@ -300,6 +302,7 @@ pub fn score_video(
             dtam_ms,
             prior_ms,
             volume_ms,
+            alignment: crate::depth::align::AlignmentSummary::of(&prep.alignments),
         });
     }
     Ok((

@@ -22,6 +22,10 @@ pub struct Args {
     /// Generic DTAM instead of the face prior (the baseline: full range, no rules).
     #[arg(long)]
     pub dtam: bool,
+    /// Use the tracked relative poses as they are, without the photometric refinement
+    /// (`align.enabled = false`; the thesis's setting).
+    #[arg(long)]
+    pub tracked_poses: bool,
     /// A stored face model; without it the procedural model of the video folder's
     /// facesynth.toml, or of --synth-seed, is built (as facetrack does).
     #[arg(long)]
@@ -37,7 +41,7 @@ pub struct Args {
     pub novel_yaw: f32,
 }
 
-pub fn depth_params(config: Option<&Path>, dtam: bool) -> Result<DepthParams> {
+pub fn depth_params(config: Option<&Path>, dtam: bool, tracked_poses: bool) -> Result<DepthParams> {
     let mut p = match config {
         Some(path) => {
             let text =
@@ -49,11 +53,14 @@ pub fn depth_params(config: Option<&Path>, dtam: bool) -> Result<DepthParams> {
     if dtam {
         p.mode = SearchMode::Dtam;
     }
+    if tracked_poses {
+        p.align.enabled = false;
+    }
     Ok(p)
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let spec = depth_params(args.config.as_deref(), args.dtam)?
+    let spec = depth_params(args.config.as_deref(), args.dtam, args.tracked_poses)?
         .check()
         .context("depth options")?;
     let backend = match args.backend.as_str() {

@@ -20,6 +20,10 @@ pub struct DepthArgs {
     /// Depth options (configs/depth.toml); the face-prior run uses them, DTAM the same in DTAM mode.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Use the tracked relative poses as they are, without the photometric refinement
+    /// (`align.enabled = false`; the thesis's setting, and the right one for an oracle track).
+    #[arg(long)]
+    pub tracked_poses: bool,
     /// Score at most this many clusters per video (the largest).
     #[arg(long, default_value_t = 3)]
     pub max_clusters: usize,
@@ -37,7 +41,7 @@ fn row(name: &str, r: &RegionErrors) -> String {
 }
 
 pub fn run(args: &DepthArgs) -> Result<()> {
-    let spec = crate::facedepth::depth_params(args.config.as_deref(), false)?
+    let spec = crate::facedepth::depth_params(args.config.as_deref(), false, args.tracked_poses)?
         .check()
         .context("depth options")?;
     create_dir_all(&args.out)?;
@@ -68,11 +72,11 @@ pub fn run(args: &DepthArgs) -> Result<()> {
             "## {name}\n\n{} tracked frames, {} expression clusters; scored clusters:\n",
             score.tracked_frames, score.n_clusters
         )?;
-        writeln!(md, "| cluster | reference | measurements | parallax (deg) | model | DTAM | prior | cost volume (ms) | DTAM solve (ms) | prior solve (ms) |\n|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+        writeln!(md, "| cluster | reference | measurements | parallax (deg) | model | DTAM | prior | pose refinement (deg, median / max) | cost volume (ms) | DTAM solve (ms) | prior solve (ms) |\n|---:|---|---:|---:|---:|---:|---:|---|---:|---:|---:|")?;
         for c in &score.clusters {
             writeln!(
                 md,
-                "| {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.0} | {:.0} | {:.0} |",
+                "| {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {} | {:.0} | {:.0} | {:.0} |",
                 c.cluster,
                 c.reference,
                 c.measurements,
@@ -80,6 +84,13 @@ pub fn run(args: &DepthArgs) -> Result<()> {
                 c.model.overall().rmse(),
                 c.dtam.overall().rmse(),
                 c.prior.overall().rmse(),
+                c.alignment.map_or_else(
+                    || "off".to_string(),
+                    |a| format!(
+                        "{:.2} / {:.2}",
+                        a.median_rotation_change_deg, a.max_rotation_change_deg
+                    )
+                ),
                 c.volume_ms,
                 c.dtam_ms,
                 c.prior_ms
