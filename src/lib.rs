@@ -13,6 +13,7 @@ pub mod eval;
 pub mod face3d;
 pub mod features;
 pub mod fit;
+pub mod gradient;
 pub mod io;
 pub mod metrics;
 pub mod model;

@@ -32,9 +32,7 @@ fn perturbed_track(video: &Path, out: &Path, frames: usize, yaw_error_deg: f64) 
     let mut lines = String::new();
     for i in 0..frames {
         let name = format!("frame_{i:05}");
-        let g: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(video.join(format!("{name}.json"))).unwrap())
-                .unwrap();
+        let g: serde_json::Value = read_json(&video.join(format!("{name}.json")));
         let p = &g["params"];
         let m: Vec<f64> = (0..9)
             .map(|k| p["rotation"][k / 3][k % 3].as_f64().unwrap())
@@ -56,6 +54,10 @@ fn perturbed_track(video: &Path, out: &Path, frames: usize, yaw_error_deg: f64) 
         lines += &format!("{record}\n");
     }
     std::fs::write(out.join("track.jsonl"), lines).unwrap();
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 fn vector(v: &serde_json::Value) -> nalgebra::Vector3<f64> {
@@ -104,17 +106,14 @@ fn reconstructs_a_rendered_video_and_reports_bad_input() {
         args.extend(extra);
         let (ok, err) = facedepth(&args, r);
         assert!(ok, "facedepth {out}: {err}");
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(r.join(out).join("summary.json")).unwrap())
-                .unwrap();
+        let summary: serde_json::Value = read_json(&r.join(out).join("summary.json"));
         let clusters = summary["clusters_reconstructed"].as_array().unwrap();
         assert!(!clusters.is_empty(), "{summary}");
         let c = &clusters[0];
         let dir = r
             .join(out)
             .join(format!("cluster_{:03}", c["cluster"].as_u64().unwrap()));
-        let sidecar: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("depth.json")).unwrap()).unwrap();
+        let sidecar: serde_json::Value = read_json(&dir.join("depth.json"));
         assert_eq!(sidecar, *c, "the sidecar is the summary's entry");
         assert_eq!(
             (sidecar["width"].as_u64(), sidecar["height"].as_u64()),
@@ -180,9 +179,7 @@ fn reconstructs_a_rendered_video_and_reports_bad_input() {
         args.extend(extra);
         let (ok, err) = facedepth(&args, r);
         assert!(ok, "facedepth {out}: {err}");
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(r.join(out).join("summary.json")).unwrap())
-                .unwrap();
+        let summary: serde_json::Value = read_json(&r.join(out).join("summary.json"));
         let c = &summary["clusters_reconstructed"][0];
         let refined = c["measurement_alignment"].as_array().unwrap();
         let frames = c["measurement_frames"].as_array().unwrap();

@@ -148,21 +148,15 @@ fn scaled_camera(c: &Camera, k: usize) -> Camera {
     }
 }
 
-/// Sobel responses divided by 8 (imageproc, border replicated): intensity change per pixel.
+/// Sobel responses divided by 8 ([`crate::gradient::sobel`]): intensity change per pixel.
 fn gradients(p: &Plane) -> (Plane, Plane) {
-    let img: image::ImageBuffer<image::Luma<f32>, Vec<f32>> =
-        image::ImageBuffer::from_raw(p.width as u32, p.height as u32, p.data.clone())
-            .expect("one value per pixel");
-    let (diff, smooth) = ([-1.0f32, 0.0, 1.0], [1.0f32, 2.0, 1.0]);
-    let to_plane = |g: image::ImageBuffer<image::Luma<f32>, Vec<f32>>| Plane {
+    let (gx, gy) = crate::gradient::sobel(p.width, p.height, p.data.clone());
+    let plane = |data| Plane {
         width: p.width,
         height: p.height,
-        data: g.into_raw().into_iter().map(|v| v / 8.0).collect(),
+        data,
     };
-    (
-        to_plane(imageproc::filter::separable_filter(&img, &diff, &smooth)),
-        to_plane(imageproc::filter::separable_filter(&img, &smooth, &diff)),
-    )
+    (plane(gx), plane(gy))
 }
 
 fn pyramid(image: &Plane, camera: &Camera, levels: usize) -> Vec<Level> {

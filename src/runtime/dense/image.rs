@@ -218,25 +218,16 @@ impl GradientFrame {
     }
 }
 
-/// The 3x3 Sobel responses of `img` divided by 8: grey levels per pixel. The kernels are
-/// separable (`[-1 0 1]` times `[1 2 1]`), so imageproc's separable filter on an f32 copy
-/// gives imageproc's `horizontal_sobel` / `vertical_sobel` exactly (every partial sum is a
-/// small integer, held exactly in f32; both replicate the border) in a third of the time.
+/// The 3x3 Sobel responses of `img` divided by 8: grey levels per pixel ([`crate::gradient::sobel`]).
 fn sobel_f32(img: &GrayImage) -> (GrayF32, GrayF32) {
-    let (w, h) = img.dimensions();
-    let f: image::ImageBuffer<image::Luma<f32>, Vec<f32>> =
-        image::ImageBuffer::from_raw(w, h, img.as_raw().iter().map(|&v| v as f32).collect())
-            .expect("one f32 per u8 pixel");
-    let to_f32 = |g: image::ImageBuffer<image::Luma<f32>, Vec<f32>>| GrayF32 {
-        width: w as usize,
-        height: h as usize,
-        data: g.into_raw().into_iter().map(|v| v / 8.0).collect(),
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let (gx, gy) = crate::gradient::sobel(w, h, img.as_raw().iter().map(|&v| v as f32).collect());
+    let wrap = |data| GrayF32 {
+        width: w,
+        height: h,
+        data,
     };
-    let (diff, smooth) = ([-1.0f32, 0.0, 1.0], [1.0f32, 2.0, 1.0]);
-    (
-        to_f32(imageproc::filter::separable_filter(&f, &diff, &smooth)),
-        to_f32(imageproc::filter::separable_filter(&f, &smooth, &diff)),
-    )
+    (wrap(gx), wrap(gy))
 }
 
 #[cfg(test)]
