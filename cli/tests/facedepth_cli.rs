@@ -205,6 +205,34 @@ fn reconstructs_a_rendered_video_and_reports_bad_input() {
         errors[0],
         errors[1]
     );
+    // `faceeval depth` scores the same track against the video's truth and reports the same
+    // relative-rotation errors (medians there, means here: both must fall).
+    run_ok(
+        env!("CARGO_BIN_EXE_faceeval"),
+        &[
+            "depth",
+            "--video",
+            "video=rough",
+            "--out",
+            "eval",
+            "--max-clusters",
+            "1",
+        ],
+        r,
+    );
+    let report = read_json(&r.join("eval").join("depth.json"));
+    let text = report.to_string();
+    let rotation_errors = report
+        .pointer("/0/1/clusters/0/relative_rotation")
+        .unwrap_or_else(|| panic!("no relative_rotation in {}", &text[..text.len().min(600)]));
+    let (before, after) = (
+        rotation_errors["tracked_median_deg"].as_f64().unwrap(),
+        rotation_errors["used_median_deg"].as_f64().unwrap(),
+    );
+    assert!(before > 0.5 && after < 0.75 * before, "{rotation_errors}");
+    assert!(std::fs::read_to_string(r.join("eval").join("depth.md"))
+        .unwrap()
+        .contains(&format!("{before:.2} -> {after:.2}")));
 
     // Too short a track for a cluster: a clear message and no output.
     truth_track(&r.join("video"), &r.join("short"), 2);

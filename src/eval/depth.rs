@@ -121,6 +121,53 @@ pub struct ClusterScore {
     /// The accumulation of the measurement frames, their pose refinement included.
     pub volume_ms: f64,
     pub alignment: Option<crate::depth::align::AlignmentSummary>,
+    /// The measurement frames' relative rotations against the video's true ones; `None` when
+    /// the video has no per-frame parameters.
+    pub relative_rotation: Option<RelativeRotationErrors>,
+}
+
+/// Medians over a cluster's measurement frames of the angle between the relative rotation
+/// (reference to measurement) and the true one: as tracked, and as used in the cost volume
+/// (refined, or as tracked when the refinement is off or kept the tracked pose).
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct RelativeRotationErrors {
+    pub tracked_median_deg: f64,
+    pub used_median_deg: f64,
+}
+
+/// [`RelativeRotationErrors`] of a cluster, from the video's `frame_NNNNN.json` parameters.
+pub fn relative_rotation_errors(
+    video: &Path,
+    views: &[TrackedView],
+    prep: &Prepared,
+) -> Result<RelativeRotationErrors> {
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+    let truth = |i: usize| -> Result<Matrix3<f64>> {
+        Ok(crate::eval::dense::true_frame(video, &views[i].name)?
+            .pose
+            .rotation)
+    };
+    let tracked = |i: usize| -> Matrix3<f64> { views[i].pose.rotation.matrix().cast::<f64>() };
+    let angle = |m: Matrix3<f64>| ((m.trace() - 1.0) * 0.5).clamp(-1.0, 1.0).acos().to_degrees();
+    let r = prep.plan.reference;
+    let (true_ref, tracked_ref) = (truth(r)?, tracked(r));
+    let mut before = Vec::new();
+    let mut after = Vec::new();
+    for (k, &m) in prep.plan.measurements.iter().enumerate() {
+        let true_rel = truth(m)? * true_ref.transpose();
+        let tracked_rel = tracked(m) * tracked_ref.transpose();
+        let correction = prep.alignments.get(k).map_or(Matrix3::identity(), |a| {
+            let w = a.correction_axis_angle;
+            Rotation3::from_scaled_axis(Vector3::new(w[0], w[1], w[2])).into_inner()
+        });
+        before.push(angle(tracked_rel * true_rel.transpose()));
+        after.push(angle(correction * tracked_rel * true_rel.transpose()));
+    }
+    let median = |v: Vec<f64>| crate::stats::median(v).unwrap_or(f64::NAN);
+    Ok(RelativeRotationErrors {
+        tracked_median_deg: median(before),
+        used_median_deg: median(after),
+    })
 }
 
 /// A video's clusters and their sums.
@@ -303,6 +350,7 @@ pub fn score_video(
             prior_ms,
             volume_ms,
             alignment: crate::depth::align::AlignmentSummary::of(&prep.alignments),
+            relative_rotation: relative_rotation_errors(video, &views, &prep).ok(),
         });
     }
     Ok((

@@ -72,11 +72,11 @@ pub fn run(args: &DepthArgs) -> Result<()> {
             "## {name}\n\n{} tracked frames, {} expression clusters; scored clusters:\n",
             score.tracked_frames, score.n_clusters
         )?;
-        writeln!(md, "| cluster | reference | measurements | parallax (deg) | model | DTAM | prior | pose refinement (deg, median / max) | cost volume (ms) | DTAM solve (ms) | prior solve (ms) |\n|---:|---|---:|---:|---:|---:|---:|---|---:|---:|---:|")?;
+        writeln!(md, "| cluster | reference | measurements | parallax (deg) | model | DTAM | prior | pose refinement (deg, median / max) | relative rotation error, tracked -> used (deg, median) | cost volume (ms) | DTAM solve (ms) | prior solve (ms) |\n|---:|---|---:|---:|---:|---:|---:|---|---|---:|---:|---:|")?;
         for c in &score.clusters {
             writeln!(
                 md,
-                "| {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {} | {:.0} | {:.0} | {:.0} |",
+                "| {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {} | {} | {:.0} | {:.0} | {:.0} |",
                 c.cluster,
                 c.reference,
                 c.measurements,
@@ -90,6 +90,10 @@ pub fn run(args: &DepthArgs) -> Result<()> {
                         "{:.2} / {:.2}",
                         a.median_rotation_change_deg, a.max_rotation_change_deg
                     )
+                ),
+                c.relative_rotation.map_or_else(
+                    || "-".to_string(),
+                    |e| format!("{:.2} -> {:.2}", e.tracked_median_deg, e.used_median_deg)
                 ),
                 c.volume_ms,
                 c.dtam_ms,
