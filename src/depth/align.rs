@@ -28,6 +28,8 @@ pub struct AlignParams {
     pub pyramid_levels: usize,
     /// Gauss-Newton iterations per level at most.
     pub iterations: usize,
+    /// A level stops when an iteration lowers the mean cost by less than this fraction.
+    pub min_decrease: f32,
     /// Huber threshold on the intensity residual (intensities in [0, 1]).
     pub huber: f32,
     /// Every `stride`-th face pixel in x and y at the finest level (1 at coarser levels).
@@ -40,6 +42,7 @@ impl Default for AlignParams {
             enabled: true,
             pyramid_levels: 3,
             iterations: 20,
+            min_decrease: 1e-3,
             huber: 0.04,
             stride: 2,
         }
@@ -400,7 +403,8 @@ impl AlignReference {
                     break;
                 }
                 s = next;
-                let small = w.norm() < 1e-6 && Vector3::new(delta[3], delta[4], delta[5]).norm() < 1e-4;
+                let small = (w.norm() < 1e-6 && Vector3::new(delta[3], delta[4], delta[5]).norm() < 1e-4)
+                    || cost - c < self.params.min_decrease as f64 * cost;
                 cost = c;
                 if small {
                     break;

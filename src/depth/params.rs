@@ -265,6 +265,7 @@ impl DepthParams {
             return Err(Error::invalid("align.iterations", 0, "must be at least 1"));
         }
         positive("align.huber", a.huber)?;
+        non_negative("align.min_decrease", a.min_decrease)?;
         if !(1..=16).contains(&a.stride) {
             return Err(Error::invalid("align.stride", a.stride, "must be in 1..=16"));
         }
