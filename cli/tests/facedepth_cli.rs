@@ -159,7 +159,7 @@ fn reconstructs_a_rendered_video_and_reports_bad_input() {
 
     // A track whose head turns are off by up to 2 degrees (up to 4 between two frames): the
     // photometric refinement brings the relative poses closer to the true ones. Measured: mean
-    // error 1.68 -> 0.77 degrees over the five measurement frames.
+    // error 1.68 -> 0.78 degrees over the five measurement frames.
     perturbed_track(&r.join("video"), &r.join("rough"), 30, 2.0);
     let rotation = |track: &str, name: &str| -> Rotation3<f64> {
         let text = std::fs::read_to_string(r.join(track).join("track.jsonl")).unwrap();
