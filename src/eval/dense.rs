@@ -151,6 +151,32 @@ fn floats(v: Option<&serde_json::Value>) -> Option<Vec<f64>> {
     v?.as_array()?.iter().map(|x| x.as_f64()).collect()
 }
 
+/// A synthetic frame's camera-space mesh parameters (its JSON's `params`): identity,
+/// expression, and the model-to-camera pose (rotation row-major, translation in mm); `None`
+/// when one is missing or malformed. The one parser of them for every evaluator.
+pub fn synthetic_params(p: &serde_json::Value) -> Option<(Vec<f64>, Vec<f64>, Rigid)> {
+    let rows = p.get("rotation")?.as_array()?;
+    let mut r = Matrix3::zeros();
+    for (i, row) in rows.iter().enumerate().take(3) {
+        let row = floats(Some(row))?;
+        if row.len() != 3 {
+            return None;
+        }
+        for (j, &x) in row.iter().enumerate() {
+            r[(i, j)] = x;
+        }
+    }
+    let t = floats(p.get("translation"))?;
+    Some((
+        floats(p.get("identity"))?,
+        floats(p.get("expression"))?,
+        Rigid {
+            rotation: r,
+            translation: Vector3::new(*t.first()?, *t.get(1)?, *t.get(2)?),
+        },
+    ))
+}
+
 /// Reads `video/<name>.json`'s parameters.
 pub fn true_frame(video: &Path, name: &str) -> Result<TrueFrame> {
     let v = frame_json(video, name)?;
@@ -159,23 +185,12 @@ pub fn true_frame(video: &Path, name: &str) -> Result<TrueFrame> {
         msg: "no synthetic parameters (params.identity/expression/rotation/translation/camera)".into(),
     };
     let p = v.get("params").ok_or_else(bad)?;
-    let rows = p.get("rotation").and_then(|r| r.as_array()).ok_or_else(bad)?;
-    let mut r = Matrix3::zeros();
-    for (i, row) in rows.iter().enumerate().take(3) {
-        let row = floats(Some(row)).ok_or_else(bad)?;
-        for j in 0..3 {
-            r[(i, j)] = *row.get(j).ok_or_else(bad)?;
-        }
-    }
-    let t = floats(p.get("translation")).ok_or_else(bad)?;
+    let (identity, expression, pose) = synthetic_params(p).ok_or_else(bad)?;
     let cam: Camera = serde_json::from_value(p.get("camera").cloned().ok_or_else(bad)?).map_err(|_| bad())?;
     Ok(TrueFrame {
-        identity: floats(p.get("identity")).ok_or_else(bad)?,
-        expression: floats(p.get("expression")).ok_or_else(bad)?,
-        pose: Rigid {
-            rotation: r,
-            translation: Vector3::new(t[0], t[1], t[2]),
-        },
+        identity,
+        expression,
+        pose,
         camera: PinholeCamera {
             fx: cam.fx as f64,
             fy: cam.fy as f64,

@@ -37,28 +37,14 @@ pub struct TruthParams {
 }
 
 fn truth_params(meta: &serde_json::Value) -> Option<TruthParams> {
-    let p = meta.get("params")?;
-    let floats = |v: &serde_json::Value| -> Option<Vec<f32>> {
-        v.as_array()?
-            .iter()
-            .map(|x| x.as_f64().map(|f| f as f32))
-            .collect()
-    };
-    let rows = p.get("rotation")?.as_array()?;
-    let mut rotation = [[0.0f32; 3]; 3];
-    for (i, row) in rows.iter().enumerate().take(3) {
-        let r = floats(row)?;
-        if r.len() != 3 {
-            return None;
-        }
-        rotation[i] = [r[0], r[1], r[2]];
-    }
-    let t = floats(p.get("translation")?)?;
+    let (identity, expression, pose) = super::dense::synthetic_params(meta.get("params")?)?;
+    let f32s = |v: Vec<f64>| v.into_iter().map(|x| x as f32).collect();
+    let (r, t) = (pose.rotation, pose.translation);
     Some(TruthParams {
-        identity: floats(p.get("identity")?)?,
-        expression: floats(p.get("expression")?)?,
-        rotation,
-        translation: [*t.first()?, *t.get(1)?, *t.get(2)?],
+        identity: f32s(identity),
+        expression: f32s(expression),
+        rotation: std::array::from_fn(|i| std::array::from_fn(|j| r[(i, j)] as f32)),
+        translation: [t.x as f32, t.y as f32, t.z as f32],
     })
 }
 
