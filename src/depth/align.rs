@@ -371,9 +371,13 @@ impl AlignReference {
         let initial = to_state(tracked);
         let cost_before = evaluate(&self.levels[0], &pyr[0], &initial, k, false).mean_cost();
         let mut s = initial;
+        // The current state's cost and inside-point count at the level being fitted; after the
+        // finest level, the refined pose's (no second evaluation).
+        let (mut cost, mut points) = (cost_before, 0);
         for lvl in (0..n).rev() {
             let (pts, level) = (&self.levels[lvl], &pyr[lvl]);
-            let mut cost = evaluate(pts, level, &s, k, false).mean_cost();
+            let start = evaluate(pts, level, &s, k, false);
+            (cost, points) = (start.mean_cost(), start.n);
             for _ in 0..self.params.iterations {
                 let Sums { n, mut h, g, .. } = evaluate(pts, level, &s, k, true);
                 if n < 16 {
@@ -397,7 +401,8 @@ impl AlignReference {
                     a: s.a + delta[6],
                     b: s.b + delta[7],
                 };
-                let c = evaluate(pts, level, &next, k, false).mean_cost();
+                let tried = evaluate(pts, level, &next, k, false);
+                let c = tried.mean_cost();
                 // NaN or no decrease: stop at this level.
                 if c.partial_cmp(&cost) != Some(std::cmp::Ordering::Less) {
                     break;
@@ -405,14 +410,13 @@ impl AlignReference {
                 s = next;
                 let small = (w.norm() < 1e-6 && Vector3::new(delta[3], delta[4], delta[5]).norm() < 1e-4)
                     || cost - c < self.params.min_decrease as f64 * cost;
-                cost = c;
+                (cost, points) = (c, tried.n);
                 if small {
                     break;
                 }
             }
         }
-        let last = evaluate(&self.levels[0], &pyr[0], &s, k, false);
-        let (cost_after, points) = (last.mean_cost(), last.n);
+        let cost_after = cost;
         let accepted = cost_after < cost_before;
         let chosen = if accepted { s } else { initial };
         let change = chosen.r * initial.r.transpose();

@@ -306,6 +306,21 @@ mod tests {
             err.to_string().contains("levls") && err.to_string().contains("d.toml"),
             "{err}"
         );
+        let mut bad = DepthParams::default();
+        bad.align.stride = 0;
+        assert!(bad.check().unwrap_err().to_string().contains("align.stride"));
+        bad.align.stride = 2;
+        bad.align.min_decrease = -1.0;
+        assert!(bad
+            .check()
+            .unwrap_err()
+            .to_string()
+            .contains("align.min_decrease"));
+        let err = DepthParams::from_toml("[align]\nhubr = 0.1", "d.toml").unwrap_err();
+        assert!(
+            err.to_string().contains("hubr") && err.to_string().contains("d.toml:2"),
+            "{err}"
+        );
         let p = DepthParams::from_toml("mode = \"dtam\"\n[prior]\nbehind_mm = 1.0", "d.toml").unwrap();
         assert_eq!(p.mode, SearchMode::Dtam);
         assert_eq!(p.prior.behind_mm, 1.0);
