@@ -10,7 +10,9 @@
 //! `FACECAP_CPU_ITERS=N` each model also runs N detections and reports the thread's on-CPU time
 //! per face (Linux `schedstat`), which time slicing does not inflate. `FACECAP_UNFOLDED=1` also
 //! times each model with its stage bases kept apart from the maps
-//! (`LandmarkDetector::unfolded`), the rounds of the two interleaved.
+//! (`LandmarkDetector::unfolded`), and `FACECAP_TEST_MIRROR=1` with test-time mirroring
+//! (`LandmarkDetector::with_test_mirror`); the on-CPU rounds of every model and variant are
+//! interleaved.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 #[path = "support/mod.rs"]
@@ -33,22 +35,42 @@ fn detect(c: &mut Criterion) {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(0);
-    let mut group = c.benchmark_group("detect");
-    group.throughput(Throughput::Elements(1));
+    let mut loaded = vec![];
     for path in models.split(',').filter(|p| !p.is_empty()) {
         let det = match LandmarkDetector::load(path) {
             Ok(d) => d,
             Err(e) => panic!("benchmark model: {e} (train one with facetrain or set FACECAP_MODELS)"),
         };
-        let name = format!("{} ({})", det.model().kind, path);
-        if iters > 0 {
-            let mut dets = vec![(name.clone(), det.clone())];
-            if std::env::var_os("FACECAP_UNFOLDED").is_some() {
-                let plain = LandmarkDetector::unfolded(det.model().clone()).expect("the model loaded");
+        loaded.push((format!("{} ({})", det.model().kind, path), det));
+    }
+    if std::env::var_os("FACECAP_TEST_MIRROR").is_some() {
+        let mirrored: Vec<_> = loaded
+            .iter()
+            .map(|(name, det)| {
+                (
+                    format!("{name}, test-time mirroring"),
+                    det.clone().with_test_mirror(true),
+                )
+            })
+            .collect();
+        loaded.extend(mirrored);
+    }
+    if iters > 0 {
+        // Every model's rounds interleaved, so a comparison between them sees the same machine.
+        let mut dets = loaded.clone();
+        if std::env::var_os("FACECAP_UNFOLDED").is_some() {
+            for (name, det) in &loaded {
+                let plain = LandmarkDetector::unfolded(det.model().clone())
+                    .expect("the model loaded")
+                    .with_test_mirror(det.test_mirror());
                 dets.push((format!("{name}, unfolded"), plain));
             }
-            cpu_time_per_face(&dets, &faces, iters);
         }
+        cpu_time_per_face(&dets, &faces, iters);
+    }
+    let mut group = c.benchmark_group("detect");
+    group.throughput(Throughput::Elements(1));
+    for (name, det) in &loaded {
         let mut i = 0usize;
         group.bench_function(BenchmarkId::new("face", name), |b| {
             b.iter(|| {

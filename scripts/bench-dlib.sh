@@ -15,6 +15,9 @@
 #               the table gives each method's median over the rounds, timing.csv every round.
 #               On a shared machine one pass per method, at different times, is not a
 #               comparison; interleaved rounds are. 0 keeps the single pass after training.
+#   --test-mirror also scores and times every facecap model with test-time mirroring
+#               (`facetrain predict --test-mirror`: the cascade on the face and its mirror
+#               image, shapes averaged), as a row `NAME+mirror` beside the plain one.
 #   --out       report folder (default: a temporary folder, removed at the end).
 #
 # For each facecap config: `facetrain` trains it on the training share (its `dataset.box_rule`
@@ -35,6 +38,7 @@ seed="7"
 threads="1"
 rounds="3"
 out=""
+test_mirror=0
 configs=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -45,7 +49,8 @@ while [ $# -gt 0 ]; do
     --threads) threads="$2"; shift 2 ;;
     --rounds) rounds="$2"; shift 2 ;;
     --out) out="$2"; shift 2 ;;
-    -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
+    --test-mirror) test_mirror=1; shift ;;
+    -h|--help) sed -n '2,29p' "$0"; exit 0 ;;
     -*) echo "bench-dlib.sh: unknown option $1" >&2; exit 2 ;;
     *) configs+=("$1"); shift ;;
   esac
@@ -105,6 +110,14 @@ for cfg in "${configs[@]}"; do
   echo "$name,$cfg,$train_s,$((peak_kb / 1024)),$threads,$(echo "scale=2; $size / 1000000" | bc),$ms" >> "$facts"
   preds+=(--pred "$name=$work/pred-$name")
   faces="$work/pred-$name/faces.csv"
+  if [ "$test_mirror" = 1 ]; then
+    RAYON_NUM_THREADS=1 "$facetrain" --quiet predict --model "$model" --dataset "$dataset" --test-mirror \
+      --holdout-fraction "$fraction" --seed "$seed" --box-rule "$box_rule" --out "$work/pred-$name+mirror" \
+      | tee "$work/predict-$name+mirror.log" >&2
+    ms=$(sed -n 's/.*median \([0-9.]*\) ms per face.*/\1/p' "$work/predict-$name+mirror.log")
+    echo "$name+mirror,$cfg,$train_s,$((peak_kb / 1024)),$threads,$(echo "scale=2; $size / 1000000" | bc),$ms" >> "$facts"
+    preds+=(--pred "$name+mirror=$work/pred-$name+mirror")
+  fi
 done
 
 echo "== dlib ERT: training ($threads threads, box rule $box_rule)" >&2
@@ -122,6 +135,12 @@ for r in $(seq 1 "$rounds"); do
       --holdout-fraction "$fraction" --seed "$seed" --box-rule "$box_rule" --out "$work/time-$name" \
       | sed -n 's/.*median \([0-9.]*\) ms per face.*/\1/p')
     echo "$r,$name,$ms" >> "$timing"
+    if [ "$test_mirror" = 1 ]; then
+      ms=$(RAYON_NUM_THREADS=1 "$facetrain" --quiet predict --model "$work/$name.bin" --dataset "$dataset" \
+        --test-mirror --holdout-fraction "$fraction" --seed "$seed" --box-rule "$box_rule" \
+        --out "$work/time-$name+mirror" | sed -n 's/.*median \([0-9.]*\) ms per face.*/\1/p')
+      echo "$r,$name+mirror,$ms" >> "$timing"
+    fi
   done
   ms=$("$venv/bin/python" "$here/dlib_ert.py" --time "$work/dlib_ert.dat" --faces "$faces" \
     --out "$work" --facts "$facts")

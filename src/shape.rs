@@ -107,6 +107,17 @@ impl Shape {
         }
     }
 
+    /// The shape of a horizontally flipped image: `x -> axis - x`, and point `i` renumbered to
+    /// `mirror[i]` (the scheme's left-right permutation; points past its end keep their index).
+    pub fn mirrored(&self, axis: f32, mirror: &[usize]) -> Shape {
+        let mut out = self.clone();
+        for i in 0..self.len() {
+            let p = self.point(i);
+            out.set_point(mirror.get(i).copied().unwrap_or(i), [axis - p[0], p[1]]);
+        }
+        out
+    }
+
     /// Every coordinate finite (no NaN or infinity).
     pub fn is_finite(&self) -> bool {
         self.coords.iter().all(|v| v.is_finite())
@@ -140,6 +151,11 @@ impl BBox {
         let c = self.centre();
         let (w, h) = (self.width * s, self.height * s);
         BBox::new(c[0] - 0.5 * w, c[1] - 0.5 * h, w, h)
+    }
+
+    /// The box of a horizontally flipped image (`x -> axis - x`).
+    pub fn mirrored(&self, axis: f32) -> BBox {
+        BBox::new(axis - self.x - self.width, self.y, self.width, self.height)
     }
 
     pub fn is_valid(&self) -> bool {

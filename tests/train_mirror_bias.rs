@@ -276,3 +276,77 @@ fn mirroring_real_lfpw_faces_adds_no_horizontal_bias() {
         "mirroring moved the landmarks by {shift:+.3} px horizontally"
     );
 }
+
+/// Test-time mirroring (`LandmarkDetector::with_test_mirror`) averages the cascade's shape on a
+/// face and on its mirror image, so the detector becomes equivariant under a horizontal flip:
+/// detecting on the flipped photo and flipping the result back gives the same landmarks, up to
+/// the crop's resampling rounding. The plain cascade is not equivariant (its two runs read
+/// different pixels), which is what the averaged run removes; its error is not above the plain
+/// one's either.
+#[test]
+fn test_time_mirroring_makes_detection_flip_equivariant() {
+    let face = MorphableFace::new(12, 8, 7).expect("face model");
+    let scheme = LandmarkScheme::ibug68();
+    let crop = FaceCrop {
+        margin: 2.0,
+        face_size: 64.0,
+    };
+    let train = render(&face, 0..120);
+    let test = render(&face, 7000..7040);
+    let faces = crop_faces(&train, &crop, Some(&scheme));
+    let (model, _) = train_on_faces(&faces, &spec(&scheme, crop), serde_json::json!({})).unwrap();
+    assert_eq!(model.annotation_dx(), 0.0, "no offset recorded: none applied");
+    let plain = LandmarkDetector::new(model).unwrap();
+    let averaged = plain.clone().with_test_mirror(true);
+    assert!(averaged.test_mirror() && !plain.test_mirror());
+    let mut gap = [0.0f64; 2];
+    let mut nme = [0.0f64; 2];
+    for f in &test {
+        let axis = f.image.width() as f32 - 1.0;
+        let flipped = image::imageops::flip_horizontal(&f.image);
+        for (k, det) in [&plain, &averaged].into_iter().enumerate() {
+            let p = det.detect(&f.image, &f.bbox).unwrap();
+            let q = det
+                .detect(&flipped, &f.bbox.mirrored(axis))
+                .unwrap()
+                .mirrored(axis, &scheme.mirror);
+            let n = p.len() as f64;
+            gap[k] += p
+                .points()
+                .zip(q.points())
+                .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]) as f64)
+                .sum::<f64>()
+                / n;
+            nme[k] += p
+                .points()
+                .zip(f.truth.points())
+                .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]) as f64)
+                .sum::<f64>()
+                / n
+                / normalising_distance(&scheme, &f.truth);
+        }
+    }
+    let m = test.len() as f64;
+    let (gap, nme) = (gap.map(|g| g / m), nme.map(|e| e / m));
+    eprintln!(
+        "flip gap px: plain {:.4}, averaged {:.4}; NME plain {:.4}, averaged {:.4}",
+        gap[0], gap[1], nme[0], nme[1]
+    );
+    assert!(
+        gap[1] < 0.02,
+        "averaged detector moves {:.4} px under a flip",
+        gap[1]
+    );
+    assert!(
+        gap[0] > 10.0 * gap[1],
+        "plain {:.4} px against averaged {:.4}",
+        gap[0],
+        gap[1]
+    );
+    assert!(
+        nme[1] <= nme[0] * 1.01,
+        "averaged NME {:.4} above plain {:.4}",
+        nme[1],
+        nme[0]
+    );
+}

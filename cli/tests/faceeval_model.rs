@@ -51,6 +51,24 @@ fn model_scores_match_its_written_predictions() {
         ],
         r,
     );
+    // Test-time mirroring: `predict --test-mirror` and `ced --model-mirrored` are one run.
+    run(
+        facetrain,
+        &[
+            "--quiet",
+            "predict",
+            "--model",
+            "tiny.bin",
+            "--dataset",
+            ".",
+            "--split",
+            "test",
+            "--test-mirror",
+            "--out",
+            "pred-mirrored",
+        ],
+        r,
+    );
     let out = run(
         faceeval,
         &[
@@ -63,6 +81,10 @@ fn model_scores_match_its_written_predictions() {
             "run=tiny.bin",
             "--pred",
             "files=pred",
+            "--model-mirrored",
+            "mirrored=tiny.bin",
+            "--pred",
+            "mirrored-files=pred-mirrored",
             "--out",
             "o",
             "--quiet",
@@ -75,6 +97,11 @@ fn model_scores_match_its_written_predictions() {
     assert_eq!(
         by_method["run"], by_method["files"],
         "model run and its .pts files must score identically"
+    );
+    assert_eq!(by_method["mirrored"], by_method["mirrored-files"]);
+    assert_ne!(
+        by_method["mirrored"], by_method["run"],
+        "the mirrored run averages a second shape in"
     );
     // A one-stage model beats nothing in particular, but its errors are finite and sane.
     assert!(by_method["run"]

@@ -16,8 +16,13 @@ use std::path::{Path, PathBuf};
 pub enum MethodSource {
     /// A folder of `.pts` files.
     Predictions { name: String, dir: PathBuf },
-    /// A landmark model file run through the runtime detector on each sample's face box.
-    Model { name: String, path: PathBuf },
+    /// A landmark model file run through the runtime detector on each sample's face box, with
+    /// test-time mirroring where asked ([`crate::runtime::LandmarkDetector::with_test_mirror`]).
+    Model {
+        name: String,
+        path: PathBuf,
+        test_mirror: bool,
+    },
 }
 
 impl MethodSource {
@@ -30,9 +35,17 @@ impl MethodSource {
     fn describe(&self) -> String {
         match self {
             MethodSource::Predictions { dir, .. } => format!("predictions in `{}`", dir.display()),
-            MethodSource::Model { path, .. } => {
-                format!("model `{}` run on the dataset's face boxes", path.display())
-            }
+            MethodSource::Model {
+                path, test_mirror, ..
+            } => format!(
+                "model `{}` run on the dataset's face boxes{}",
+                path.display(),
+                if *test_mirror {
+                    " and their mirror images (test-time mirroring)"
+                } else {
+                    ""
+                }
+            ),
         }
     }
 }
@@ -124,8 +137,12 @@ pub fn run_job(job: &EvalJob) -> Result<JobOutcome> {
                 }
                 preds.push(p);
             }
-            MethodSource::Model { name, path } => {
-                let detector = AnyDetector::load(path)?;
+            MethodSource::Model {
+                name,
+                path,
+                test_mirror,
+            } => {
+                let detector = AnyDetector::load(path)?.with_test_mirror(*test_mirror)?;
                 facts.push(model_facts(name, path, &detector, &dataset)?);
                 let run = run_model(name, &detector, &dataset)?;
                 warnings.extend(

@@ -114,6 +114,18 @@ impl FaceCrop {
     }
 }
 
+/// A row-major image of `width` columns flipped horizontally: pixel `i` of a row goes to
+/// `width - 1 - i` (centres at integers), so content at `x` goes to `width - 1 - x`.
+pub fn flip_rows(data: &[f32], width: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; data.len()];
+    for (o, r) in out.chunks_exact_mut(width).zip(data.chunks_exact(width)) {
+        for (a, b) in o.iter_mut().zip(r.iter().rev()) {
+            *a = *b;
+        }
+    }
+    out
+}
+
 /// [`FaceCrop::sample`] for an axis-aligned crop: per column taps, per source row one
 /// horizontal pass (shared by consecutive output rows), then one vertical blend per row.
 fn sample_separable(image: &image::GrayImage, inv: &Similarity2, step: [f32; 2], n: usize, out: &mut [f32]) {

@@ -192,6 +192,16 @@ pub struct StageLayout {
 }
 
 impl CascadeModel {
+    /// How far right of the pixel centre the training annotations sit (image pixels; the
+    /// training config's `dataset.annotation_dx`, 0 where the model does not record one): what
+    /// a horizontal flip of the face must keep.
+    pub fn annotation_dx(&self) -> f32 {
+        self.info
+            .pointer("/training/config/dataset/annotation_dx")
+            .and_then(|v| v.as_f64())
+            .unwrap_or(0.0) as f32
+    }
+
     /// The layout header and the arrays, in a fixed order (see `from_parts`).
     pub fn to_parts(&self) -> (CascadeLayout, Vec<NamedArray>) {
         let mut arrays = vec![];

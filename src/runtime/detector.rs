@@ -39,6 +39,10 @@ pub struct LandmarkDetector {
     half: Vec<Option<HalfProjection>>,
     /// Per stage, the basis multiplied into its rule and maps where that applies.
     folded: Vec<Option<FoldedStage>>,
+    /// Test-time mirroring: the cascade also runs on the horizontally flipped crop and the two
+    /// shapes are averaged; the value is the annotations' offset right of the pixel centre
+    /// (image pixels, the training config's `annotation_dx`), which the flip keeps.
+    mirror: Option<f32>,
 }
 
 impl LandmarkDetector {
@@ -91,7 +95,20 @@ impl LandmarkDetector {
             hog,
             half,
             folded,
+            mirror: None,
         }
+    }
+
+    /// Turns test-time mirroring on or off: every detection also runs the cascade on the
+    /// mirror image of the face's crop (the flip the trainer's `mirror` applies, with the model's
+    /// recorded `annotation_dx`) and returns the mean of the two shapes, for twice the time.
+    pub fn with_test_mirror(mut self, on: bool) -> Self {
+        self.mirror = on.then(|| self.model.annotation_dx());
+        self
+    }
+
+    pub fn test_mirror(&self) -> bool {
+        self.mirror.is_some()
     }
 
     /// Loads a model file written by `facetrain`.
@@ -129,7 +146,7 @@ impl LandmarkDetector {
     /// The final shape for one face box.
     pub fn detect(&self, image: &GrayImage, bbox: &BBox) -> Result<Shape> {
         let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
-        let shape = self.run(&prepared, &box_in_crop, None)?;
+        let shape = self.run_mirrored(&prepared, &box_in_crop, &to_crop, None)?;
         Ok(shape.transformed(&to_crop.inverse()))
     }
 
@@ -141,7 +158,7 @@ impl LandmarkDetector {
     /// a face. `None` for the score when `phi_star` is zero.
     pub fn detect_with_appearance(&self, image: &GrayImage, bbox: &BBox) -> Result<(Shape, Option<f64>)> {
         let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
-        let shape = self.run(&prepared, &box_in_crop, None)?;
+        let shape = self.run_mirrored(&prepared, &box_in_crop, &to_crop, None)?;
         // The last stage's features: the finest where the stages sample coarse to fine.
         let last = self.model.cascade.stages.len().saturating_sub(1);
         let mut phi = vec![0.0f32; self.hog.dim()];
@@ -159,7 +176,12 @@ impl LandmarkDetector {
     /// Every stage's shape and domain (for per-stage error plots and the partition table).
     pub fn detect_with_history(&self, image: &GrayImage, bbox: &BBox) -> Result<Detection> {
         let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
-        let mut det = self.run_prepared(&prepared, &box_in_crop)?;
+        let n = self.model.cascade.stages.len();
+        let mut det = Detection {
+            shapes: Vec::with_capacity(n + 1),
+            domains: Vec::with_capacity(n),
+        };
+        self.run_mirrored(&prepared, &box_in_crop, &to_crop, Some(&mut det))?;
         let back = to_crop.inverse();
         for s in &mut det.shapes {
             *s = s.transformed(&back);
@@ -188,6 +210,58 @@ impl LandmarkDetector {
         };
         self.run(crop, box_in_crop, Some(&mut det))?;
         Ok(det)
+    }
+
+    /// [`Self::run`], and with test-time mirroring the mean of it and the cascade's shapes on
+    /// the flipped crop (every stage's, where `history` is given; the domains stay the unflipped
+    /// run's). `to_crop` gives the crop's scale for the annotation offset.
+    fn run_mirrored(
+        &self,
+        crop: &PreparedImage,
+        box_in_crop: &BBox,
+        to_crop: &Similarity2,
+        history: Option<&mut Detection>,
+    ) -> Result<Shape> {
+        let Some(dx) = self.mirror else {
+            return self.run(crop, box_in_crop, history);
+        };
+        let side = self.model.crop.side();
+        // The trainer's flip (`train::data::flip`): labels `dx` right of their content stay so.
+        let axis = side as f32 - 1.0 + 2.0 * dx * to_crop.scale();
+        let flipped = PreparedImage::from_checked_gray(
+            side,
+            side,
+            crate::features::crop::flip_rows(crop.level(0).data(), side),
+            usize::MAX,
+        );
+        let flipped_box = box_in_crop.mirrored(axis);
+        let perm = &self.model.scheme.mirror;
+        let mean = |a: &Shape, b: &Shape| -> Shape {
+            let mut out = a.clone();
+            for (o, y) in out.as_flat_mut().iter_mut().zip(b.mirrored(axis, perm).as_flat()) {
+                *o = 0.5 * (*o + y);
+            }
+            out
+        };
+        match history {
+            None => {
+                let a = self.run(crop, box_in_crop, None)?;
+                let b = self.run(&flipped, &flipped_box, None)?;
+                Ok(mean(&a, &b))
+            }
+            Some(h) => {
+                let mut other = Detection {
+                    shapes: Vec::with_capacity(h.shapes.capacity()),
+                    domains: Vec::with_capacity(h.domains.capacity()),
+                };
+                let a = self.run(crop, box_in_crop, Some(&mut *h))?;
+                let b = self.run(&flipped, &flipped_box, Some(&mut other))?;
+                for (s, t) in h.shapes.iter_mut().zip(&other.shapes) {
+                    *s = mean(s, t);
+                }
+                Ok(mean(&a, &b))
+            }
+        }
     }
 
     /// The final shape in crop pixels; every stage's shape and domain go to `history` if given.

@@ -27,6 +27,20 @@ impl AnyDetector {
         }
     }
 
+    /// [`LandmarkDetector::with_test_mirror`] for a cascade; SCDM has no mirrored run (its
+    /// targets are 3D parameters), so asking for one is an error.
+    pub fn with_test_mirror(self, on: bool) -> Result<AnyDetector> {
+        match self {
+            AnyDetector::Cascade(d) => Ok(AnyDetector::Cascade(Box::new(d.with_test_mirror(on)))),
+            AnyDetector::Scdm(_) if on => Err(crate::Error::invalid(
+                "test-time mirroring",
+                SCDM_KIND,
+                "is for the 2D cascades (SDM, GSDM-PCA, GSDM-SC), not SCDM",
+            )),
+            d => Ok(d),
+        }
+    }
+
     /// The model file's kind (`sdm`, `gsdm-pca`, `gsdm-sc`, `scdm`).
     pub fn kind(&self) -> &str {
         match self {

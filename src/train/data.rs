@@ -142,21 +142,12 @@ pub fn flip(
     scheme: &LandmarkScheme,
     annotation_dx: f32,
 ) -> (Vec<f32>, Shape, BBox) {
-    let mut out = vec![0.0f32; data.len()];
-    for (o, r) in out.chunks_exact_mut(side).zip(data.chunks_exact(side)) {
-        for (a, b) in o.iter_mut().zip(r.iter().rev()) {
-            *a = *b;
-        }
-    }
     let w = side as f32 - 1.0 + 2.0 * annotation_dx;
-    let mut shape = truth.clone();
-    for i in 0..truth.len() {
-        let p = truth.point(i);
-        let j = scheme.mirror.get(i).copied().unwrap_or(i);
-        shape.set_point(j, [w - p[0], p[1]]);
-    }
-    let b = BBox::new(w - bbox.x - bbox.width, bbox.y, bbox.width, bbox.height);
-    (out, shape, b)
+    (
+        crate::features::crop::flip_rows(data, side),
+        truth.mirrored(w, &scheme.mirror),
+        bbox.mirrored(w),
+    )
 }
 
 /// The shape-indexed HOG of each stage over a set of cropped faces.

@@ -18,6 +18,10 @@ pub struct CedArgs {
     /// face boxes: FILE or NAME=FILE (repeatable).
     #[arg(long = "model", value_name = "[NAME=]FILE")]
     pub models: Vec<String>,
+    /// A landmark cascade run on each face box and on its mirror image, the two shapes averaged
+    /// (test-time mirroring, twice the time): FILE or NAME=FILE (repeatable).
+    #[arg(long = "model-mirrored", value_name = "[NAME=]FILE")]
+    pub mirrored_models: Vec<String>,
     /// Normalising distance: inter-pupil, inter-ocular or bbox.
     #[arg(long, default_value = "inter-pupil")]
     pub norm: String,
@@ -51,7 +55,10 @@ pub fn run(args: &CedArgs) -> Result<()> {
         .map(|p| parse_pred_arg(p))
         .collect::<Result<Vec<_>>>()?;
     for m in &args.models {
-        methods.push(parse_model_arg(m)?);
+        methods.push(parse_model_arg(m, false)?);
+    }
+    for m in &args.mirrored_models {
+        methods.push(parse_model_arg(m, true)?);
     }
     let job = EvalJob {
         title: args.title.clone(),

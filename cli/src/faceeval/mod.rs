@@ -30,7 +30,7 @@ pub fn parse_pred_arg(arg: &str) -> Result<MethodSource> {
 }
 
 /// Parses `--model` as `NAME=FILE`, or `FILE` (named after its stem).
-pub fn parse_model_arg(arg: &str) -> Result<MethodSource> {
+pub fn parse_model_arg(arg: &str, test_mirror: bool) -> Result<MethodSource> {
     let (name, path) = match arg.split_once('=') {
         Some((n, p)) => (n.trim().to_string(), PathBuf::from(p)),
         None => {
@@ -45,7 +45,11 @@ pub fn parse_model_arg(arg: &str) -> Result<MethodSource> {
     if name.is_empty() || path.as_os_str().is_empty() {
         bail!("--model `{arg}`: expected FILE or NAME=FILE");
     }
-    Ok(MethodSource::Model { name, path })
+    Ok(MethodSource::Model {
+        name,
+        path,
+        test_mirror,
+    })
 }
 
 /// Runs the library's evaluation job, prints its warnings and tables and where the report is.

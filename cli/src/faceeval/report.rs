@@ -78,6 +78,9 @@ pub struct MethodConfig {
     pub pred: Option<PathBuf>,
     /// ... or a model file run on the dataset's face boxes (exactly one of the two).
     pub model: Option<PathBuf>,
+    /// With `model`: also run it on each face's mirror image and average (test-time mirroring).
+    #[serde(default)]
+    pub test_mirror: bool,
 }
 
 fn default_split() -> String {
@@ -139,6 +142,14 @@ impl ReportConfig {
             .method
             .iter()
             .map(|m| match (&m.pred, &m.model) {
+                (Some(_), None) if m.test_mirror => Err(config_error(
+                    path,
+                    "method.test_mirror",
+                    format!(
+                        "method `{}`: test_mirror runs a `model`, not `pred` folders",
+                        m.name
+                    ),
+                )),
                 (Some(dir), None) => Ok(MethodSource::Predictions {
                     name: m.name.clone(),
                     dir: resolve(base, dir),
@@ -146,6 +157,7 @@ impl ReportConfig {
                 (None, Some(file)) => Ok(MethodSource::Model {
                     name: m.name.clone(),
                     path: resolve(base, file),
+                    test_mirror: m.test_mirror,
                 }),
                 _ => Err(config_error(
                     path,

@@ -20,6 +20,10 @@ pub struct Args {
     /// Landmark model file (SDM, GSDM-PCA, GSDM-SC or SCDM, as written by facetrain).
     #[arg(long)]
     pub model: PathBuf,
+    /// Run a 2D cascade on each face and on its mirror image and average the two shapes
+    /// (test-time mirroring: steadier landmarks for twice the detection time; not for SCDM).
+    #[arg(long)]
+    pub test_mirror: bool,
     /// Output folder: pts/, track.jsonl, summary.json, and mesh/ and overlay/ on request.
     #[arg(long)]
     pub out: PathBuf,
@@ -180,6 +184,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut source =
         open_video(&args.video).with_context(|| format!("opening the video {}", args.video.display()))?;
     let detector = AnyDetector::load(&args.model)
+        .and_then(|d| d.with_test_mirror(args.test_mirror))
         .with_context(|| format!("loading the landmark model {}", args.model.display()))?;
     let face = crate::facetrain::scdm::face_model_for_video(
         &args.video,

@@ -19,11 +19,18 @@ pub struct PredictArgs {
     /// part and box, for outside tools such as scripts/dlib_ert.py).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also run a 2D cascade on each face's mirror image and average the two shapes
+    /// (test-time mirroring, twice the time; not for SCDM).
+    #[arg(long)]
+    pub test_mirror: bool,
 }
 
 pub fn run(args: &PredictArgs) -> Result<()> {
     let det =
         AnyDetector::load(&args.model).with_context(|| format!("loading model {}", args.model.display()))?;
+    let det = det
+        .with_test_mirror(args.test_mirror)
+        .with_context(|| format!("--test-mirror with model {}", args.model.display()))?;
     let (ds, idx) = args.data.open(DatasetOptions::new())?;
     let scheme = match &det {
         AnyDetector::Cascade(d) => &d.model().scheme,
