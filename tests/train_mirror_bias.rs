@@ -11,6 +11,7 @@
 //!   reason, without them.
 
 use facecap::features::{transform_box, FaceCrop, HogParams};
+use facecap::metrics::normalised_error;
 use facecap::runtime::detector::LandmarkDetector;
 use facecap::train::bias::{group_offsets, GroupOffset};
 use facecap::train::cascade::CascadeParams;
@@ -175,6 +176,17 @@ fn spec(scheme: &LandmarkScheme, crop: FaceCrop) -> PipelineSpec {
     }
 }
 
+/// The 68-point scheme, the small crop, 120 training faces and the test faces of `test_seeds`.
+fn synthetic_sets(test_seeds: std::ops::Range<u64>) -> (LandmarkScheme, FaceCrop, Vec<Face>, Vec<Face>) {
+    let face = MorphableFace::new(12, 8, 7).expect("face model");
+    let crop = FaceCrop {
+        margin: 2.0,
+        face_size: 64.0,
+    };
+    let (train, test) = (render(&face, 0..120), render(&face, test_seeds));
+    (LandmarkScheme::ibug68(), crop, train, test)
+}
+
 fn report(label: &str, rows: &[GroupOffset]) -> String {
     let cells: Vec<String> = rows.iter().map(|r| format!("{} {:+.3}", r.group, r.dx)).collect();
     format!("{label}: signed dx px: {}", cells.join(", "))
@@ -182,14 +194,7 @@ fn report(label: &str, rows: &[GroupOffset]) -> String {
 
 #[test]
 fn mirroring_synthetic_faces_adds_no_horizontal_bias() {
-    let face = MorphableFace::new(12, 8, 7).expect("face model");
-    let scheme = LandmarkScheme::ibug68();
-    let crop = FaceCrop {
-        margin: 2.0,
-        face_size: 64.0,
-    };
-    let train = render(&face, 0..120);
-    let test = render(&face, 5000..5060);
+    let (scheme, crop, train, test) = synthetic_sets(5000..5060);
     let mut rows = vec![];
     for mirror in [false, true] {
         let faces = crop_faces(&train, &crop, mirror.then_some(&scheme));
@@ -285,14 +290,7 @@ fn mirroring_real_lfpw_faces_adds_no_horizontal_bias() {
 /// one's either.
 #[test]
 fn test_time_mirroring_makes_detection_flip_equivariant() {
-    let face = MorphableFace::new(12, 8, 7).expect("face model");
-    let scheme = LandmarkScheme::ibug68();
-    let crop = FaceCrop {
-        margin: 2.0,
-        face_size: 64.0,
-    };
-    let train = render(&face, 0..120);
-    let test = render(&face, 7000..7040);
+    let (scheme, crop, train, test) = synthetic_sets(7000..7040);
     let faces = crop_faces(&train, &crop, Some(&scheme));
     let (model, _) = train_on_faces(&faces, &spec(&scheme, crop), serde_json::json!({})).unwrap();
     assert_eq!(model.annotation_dx(), 0.0, "no offset recorded: none applied");
@@ -310,20 +308,8 @@ fn test_time_mirroring_makes_detection_flip_equivariant() {
                 .detect(&flipped, &f.bbox.mirrored(axis))
                 .unwrap()
                 .mirrored(axis, &scheme.mirror);
-            let n = p.len() as f64;
-            gap[k] += p
-                .points()
-                .zip(q.points())
-                .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]) as f64)
-                .sum::<f64>()
-                / n;
-            nme[k] += p
-                .points()
-                .zip(f.truth.points())
-                .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]) as f64)
-                .sum::<f64>()
-                / n
-                / normalising_distance(&scheme, &f.truth);
+            gap[k] += normalised_error(&p, &q, 1.0);
+            nme[k] += normalised_error(&p, &f.truth, normalising_distance(&scheme, &f.truth));
         }
     }
     let m = test.len() as f64;

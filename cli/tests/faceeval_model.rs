@@ -35,9 +35,9 @@ fn model_scores_match_its_written_predictions() {
     let facetrain = env!("CARGO_BIN_EXE_facetrain");
     let faceeval = env!("CARGO_BIN_EXE_faceeval");
     run(facetrain, &["--quiet", "sdm", "--config", "tiny.toml"], r);
-    run(
-        facetrain,
-        &[
+    // `predict --test-mirror` and `ced --model-mirrored` are one run (test-time mirroring).
+    let predict = |out: &str, extra: &[&str]| {
+        let mut args = vec![
             "--quiet",
             "predict",
             "--model",
@@ -47,28 +47,13 @@ fn model_scores_match_its_written_predictions() {
             "--split",
             "test",
             "--out",
-            "pred",
-        ],
-        r,
-    );
-    // Test-time mirroring: `predict --test-mirror` and `ced --model-mirrored` are one run.
-    run(
-        facetrain,
-        &[
-            "--quiet",
-            "predict",
-            "--model",
-            "tiny.bin",
-            "--dataset",
-            ".",
-            "--split",
-            "test",
-            "--test-mirror",
-            "--out",
-            "pred-mirrored",
-        ],
-        r,
-    );
+            out,
+        ];
+        args.extend_from_slice(extra);
+        run(facetrain, &args, r);
+    };
+    predict("pred", &[]);
+    predict("pred-mirrored", &["--test-mirror"]);
     let out = run(
         faceeval,
         &[

@@ -24,6 +24,14 @@ pub struct Detection {
 }
 
 impl Detection {
+    /// An empty record for a cascade of `stages` stages.
+    fn for_stages(stages: usize) -> Detection {
+        Detection {
+            shapes: Vec::with_capacity(stages + 1),
+            domains: Vec::with_capacity(stages),
+        }
+    }
+
     /// The final shape.
     pub fn shape(&self) -> &Shape {
         &self.shapes[self.shapes.len() - 1]
@@ -176,11 +184,7 @@ impl LandmarkDetector {
     /// Every stage's shape and domain (for per-stage error plots and the partition table).
     pub fn detect_with_history(&self, image: &GrayImage, bbox: &BBox) -> Result<Detection> {
         let (prepared, box_in_crop, to_crop) = self.prepare(image, bbox)?;
-        let n = self.model.cascade.stages.len();
-        let mut det = Detection {
-            shapes: Vec::with_capacity(n + 1),
-            domains: Vec::with_capacity(n),
-        };
+        let mut det = Detection::for_stages(self.model.cascade.stages.len());
         self.run_mirrored(&prepared, &box_in_crop, &to_crop, Some(&mut det))?;
         let back = to_crop.inverse();
         for s in &mut det.shapes {
@@ -203,11 +207,7 @@ impl LandmarkDetector {
     /// The cascade on an already prepared crop, with the face box in crop pixels; shapes are
     /// returned in crop pixels.
     pub fn run_prepared(&self, crop: &PreparedImage, box_in_crop: &BBox) -> Result<Detection> {
-        let n = self.model.cascade.stages.len();
-        let mut det = Detection {
-            shapes: Vec::with_capacity(n + 1),
-            domains: Vec::with_capacity(n),
-        };
+        let mut det = Detection::for_stages(self.model.cascade.stages.len());
         self.run(crop, box_in_crop, Some(&mut det))?;
         Ok(det)
     }
@@ -250,10 +250,7 @@ impl LandmarkDetector {
                 Ok(mean(&a, &b))
             }
             Some(h) => {
-                let mut other = Detection {
-                    shapes: Vec::with_capacity(h.shapes.capacity()),
-                    domains: Vec::with_capacity(h.domains.capacity()),
-                };
+                let mut other = Detection::for_stages(self.model.cascade.stages.len());
                 let a = self.run(crop, box_in_crop, Some(&mut *h))?;
                 let b = self.run(&flipped, &flipped_box, Some(&mut other))?;
                 for (s, t) in h.shapes.iter_mut().zip(&other.shapes) {
