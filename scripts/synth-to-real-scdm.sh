@@ -63,7 +63,8 @@ scdm real+wide "$work/real+wide.csv" '"all"'
 scdm skin "$work/skin/trainset" '"all"'
 sed -e "s#^output = .*#output = \"$work/gsdm-sc-real.bin\"#" -e "s#^path = .*#path = \"$dataset\"#" \
     -e 's/^split = "all"/split = { fraction = 0.8, seed = 7 }/' -e 's/^annotation_dx = 0.0/annotation_dx = 0.87/' \
-    -e 's/^lambda = .*/lambda = "auto"/' configs/gsdm-sc-synth-to-real.toml > "$work/gsdm-sc-real.toml"
+    -e 's/^lambda = .*/lambda = "auto"/' -e 's/^remove_similarity = .*/remove_similarity = true/' \
+    configs/gsdm-sc-synth-to-real.toml > "$work/gsdm-sc-real.toml"
 [ -f "$work/gsdm-sc-real.bin" ] || "$bin/facetrain" --quiet gsdm --config "$work/gsdm-sc-real.toml" > "$work/gsdm-sc-real.log" 2>&1
 
 "$bin/faceeval" ced --quiet --dataset "$dataset" --holdout-fraction 0.8 --seed 7 --box-rule landmark-box-x1.10 \

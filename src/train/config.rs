@@ -181,6 +181,10 @@ pub struct TrainConfig {
     pub cca_regularisation: f64,
     #[serde(default = "default_true")]
     pub remove_similarity: bool,
+    /// Scale each feature component to unit variance before CCA (off: centred only, so the
+    /// ridge shrinks the low-variance components most).
+    #[serde(default = "default_true")]
+    pub standardise_features: bool,
     #[serde(default = "default_min_domain")]
     pub min_domain_samples: usize,
     /// Partition only the first this-many stages; the rest use the global map. Default: all.
@@ -352,6 +356,7 @@ impl TrainConfig {
                     regularisation: self.cca_regularisation,
                 },
                 remove_similarity: self.remove_similarity,
+                standardise_features: self.standardise_features,
                 min_domain_samples: self.min_domain_samples,
                 partition_stages: self.partition_stages,
             },

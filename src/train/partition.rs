@@ -28,6 +28,10 @@ pub struct PartitionParams {
     pub cca: CcaParams,
     /// Project the similarity part out of `dx` before CCA.
     pub remove_similarity: bool,
+    /// Scale the feature residual to unit variance per dimension before CCA; off, it is only
+    /// centred, so the CCA ridge (relative to the mean variance) shrinks its low-variance
+    /// components most, the ones least likely to carry over to faces from another source.
+    pub standardise_features: bool,
     /// Domains with fewer training samples use the stage's global map.
     pub min_domain_samples: usize,
     /// Only the first this-many stages are partitioned; later ones use the global map (SDM).
@@ -41,6 +45,7 @@ impl Default for PartitionParams {
             kind: PartitionKind::SignCorrelation,
             cca: CcaParams::default(),
             remove_similarity: true,
+            standardise_features: true,
             min_domain_samples: 40,
             partition_stages: None,
         }
@@ -129,7 +134,20 @@ pub fn fit_sign_correlation(
     params: &PartitionParams,
 ) -> Result<PartitionFit> {
     let mut zs = z.to_vec();
-    let (mean, inv_std) = standardise(&mut zs, rows, m);
+    let (mean, mut inv_std) = standardise(&mut zs, rows, m);
+    if !params.standardise_features {
+        zs.copy_from_slice(z);
+        let unit: Vec<f32> = inv_std
+            .iter()
+            .map(|&is| if is > 0.0 { 1.0 } else { 0.0 })
+            .collect();
+        for r in zs.chunks_exact_mut(m) {
+            for ((v, mu), u) in r.iter_mut().zip(&mean).zip(&unit) {
+                *v = (*v - mu) * u;
+            }
+        }
+        inv_std = unit;
+    }
     let mut ys = dx.to_vec();
     if params.remove_similarity {
         remove_similarity(&mut ys, &similarity_basis(mean_shape));
@@ -282,6 +300,44 @@ mod tests {
         let fit_raw = fit_sign_correlation(&z, &dx, 600, 8, 10, &mean, &raw).unwrap();
         let bits: Vec<bool> = fit_raw.assignment.iter().map(|&d| d == 1).collect();
         assert!(two_way_accuracy(&bits, &label) < 0.75);
+    }
+
+    #[test]
+    fn unstandardised_features_give_the_same_split_without_a_ridge() {
+        // CCA is invariant to a per-dimension scaling of the features, so with no ridge the
+        // split cannot depend on the standardisation, even with columns 1e-3..1e4 apart.
+        let (mut z, dx, label, mean) = planted(600, 5);
+        for r in z.chunks_exact_mut(8) {
+            for (j, v) in r.iter_mut().enumerate() {
+                *v *= 10f32.powi(j as i32 - 3);
+            }
+        }
+        let params = |standardise_features| PartitionParams {
+            cca: CcaParams {
+                components: 1,
+                regularisation: 0.0,
+            },
+            standardise_features,
+            ..PartitionParams::default()
+        };
+        let std = fit_sign_correlation(&z, &dx, 600, 8, 10, &mean, &params(true)).unwrap();
+        let raw = fit_sign_correlation(&z, &dx, 600, 8, 10, &mean, &params(false)).unwrap();
+        let bits: Vec<bool> = raw.assignment.iter().map(|&d| d == 1).collect();
+        assert!(two_way_accuracy(&bits, &label) > 0.95);
+        let agree = std
+            .assignment
+            .iter()
+            .zip(&raw.assignment)
+            .filter(|(a, b)| a == b)
+            .count();
+        assert!(agree == 600 || agree == 0, "{agree} of 600 agree");
+        let (a, b) = (std.correlations[0], raw.correlations[0]);
+        assert!((a - b).abs() < 1e-4, "{a} against {b}");
+        // Off, the stored rule only centres: unit scales.
+        let DomainRule::SignCorrelation { inv_std, .. } = &raw.rule else {
+            panic!("{:?}", raw.rule)
+        };
+        assert!(inv_std.iter().all(|&v| v == 1.0), "{inv_std:?}");
     }
 
     #[test]

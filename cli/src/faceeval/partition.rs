@@ -1,17 +1,18 @@
 //! `faceeval partition --model M.bin [--model ...] --dataset DIR`: how the descent domains of
 //! GSDM models split left- from right-facing faces, per stage (thesis Table 3.1).
 //!
-//! The yaw sign comes from the sample's sidecar JSON (`yaw`, or `pose.yaw`, degrees or radians:
-//! only the sign is used) when present; otherwise it is estimated from the ground-truth landmarks:
-//! for iBUG 68 points, the nose tip (30) against the midpoint of the outer jaw points (0, 16),
-//! for 5 points the nose (2) against the midpoint of the eyes. A face whose nose lies to the
-//! image-right of the midline is labelled "right". The two-way accuracy uses the bit a
+//! The yaw comes from the sample's sidecar JSON when present, otherwise from the ground-truth
+//! landmarks (`facecap::eval::yaw`: the nose against the midline of the jaw or eyes). A face whose
+//! nose lies to the image-right of the midline is labelled "right". The two-way accuracy uses the bit a
 //! features-only split gives: the first sign-correlation component for GSDM-SC, the feature
-//! principal component's bit for GSDM-PCA; it is the better of the two label assignments.
+//! principal component's bit for GSDM-PCA; it is the better of the two label assignments,
+//! chosen on all faces and kept for the rows of turned faces (`--min-yaw`: the landmark or
+//! sidecar estimate of |yaw| of `facecap::eval::yaw`, so near-frontal faces, whose side the
+//! annotation hardly tells, can be left out). `partition_faces.csv` has every face's domains.
 
 use anyhow::{Context, Result};
 use facecap::eval::table::{Cell, Table};
-use facecap::eval::yaw::yaw_sign;
+use facecap::eval::yaw::{yaw_label, YawLabel};
 use facecap::io::DatasetOptions;
 use facecap::model::domain::DomainRule;
 use facecap::runtime::detector::LandmarkDetector;
@@ -28,9 +29,21 @@ pub struct PartitionArgs {
     /// Also add the mirror image of every face (balanced left / right, as in the thesis).
     #[arg(long)]
     pub mirror: bool,
+    /// Accuracy rows for the faces turned at least this much (degrees of |yaw|; repeat or
+    /// comma-separate).
+    #[arg(long = "min-yaw", value_delimiter = ',', default_values_t = [0.0, 10.0, 20.0])]
+    pub min_yaw: Vec<f64>,
     /// Folder for partition.md and partition.csv (printed to stdout when absent).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// One face (or its mirror image) and the domain each stage gives it.
+struct FaceDomains {
+    key: String,
+    mirrored: bool,
+    domains: Vec<usize>,
+    yaw: YawLabel,
 }
 
 /// The bit of a domain index that a features-only two-way split uses.
@@ -61,10 +74,12 @@ pub fn run(args: &PartitionArgs) -> Result<()> {
     );
     let mut acc_table = Table::new(
         "Pose classification accuracy of the two-way split (thesis Table 3.1)",
-        ["model", "kind", "stage", "faces", "accuracy"]
+        ["model", "kind", "stage", "min yaw (deg)", "faces", "accuracy"]
             .map(String::from)
             .to_vec(),
     );
+    let mut faces_rows: Vec<Vec<String>> = vec![];
+    let mut max_stages = 0;
     for path in &args.models {
         let det =
             LandmarkDetector::load(path).with_context(|| format!("loading model {}", path.display()))?;
@@ -73,26 +88,34 @@ pub fn run(args: &PartitionArgs) -> Result<()> {
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default();
         let model = det.model();
-        // (per-stage domains, yaw-right label) per face, mirrors included.
-        let rows: Vec<(Vec<usize>, bool)> = idx
+        // Every face, mirrors included.
+        let faces: Vec<FaceDomains> = idx
             .par_iter()
-            .map(|&i| -> Result<Vec<(Vec<usize>, bool)>> {
+            .map(|&i| -> Result<Vec<FaceDomains>> {
                 let s = &ds.samples[i];
-                let Some(right) = yaw_sign(s, &ds.scheme) else {
+                let Some(yaw) = yaw_label(s, &ds.scheme) else {
                     return Ok(vec![]);
                 };
                 let img = facecap::io::load_gray(&s.image_path)?;
-                let mut out = vec![(det.domain_of(&img, &s.bbox)?, right)];
+                let mut out = vec![FaceDomains {
+                    key: s.key.clone(),
+                    mirrored: false,
+                    domains: det.domain_of(&img, &s.bbox)?,
+                    yaw,
+                }];
                 if args.mirror {
                     let flipped = image::imageops::flip_horizontal(&img);
-                    let w = img.width() as f32 - 1.0;
-                    let b = facecap::BBox::new(
-                        w - s.bbox.x - s.bbox.width,
-                        s.bbox.y,
-                        s.bbox.width,
-                        s.bbox.height,
-                    );
-                    out.push((det.domain_of(&flipped, &b)?, !right));
+                    let b = s.bbox.mirrored(img.width() as f32 - 1.0);
+                    let turned = YawLabel {
+                        right: !yaw.right,
+                        ..yaw
+                    };
+                    out.push(FaceDomains {
+                        key: s.key.clone(),
+                        mirrored: true,
+                        domains: det.domain_of(&flipped, &b)?,
+                        yaw: turned,
+                    });
                 }
                 Ok(out)
             })
@@ -100,11 +123,30 @@ pub fn run(args: &PartitionArgs) -> Result<()> {
             .into_iter()
             .flatten()
             .collect();
+        max_stages = max_stages.max(model.cascade.stages.len());
+        for f in &faces {
+            faces_rows.push(
+                [
+                    name.clone(),
+                    f.key.clone(),
+                    f.mirrored.to_string(),
+                    if f.yaw.right { "right" } else { "left" }.to_string(),
+                    format!("{:.2}", f.yaw.degrees),
+                ]
+                .into_iter()
+                .chain(f.domains.iter().map(|d| d.to_string()))
+                .collect::<Vec<_>>(),
+            );
+        }
+        let rows: Vec<(&[usize], bool, f64)> = faces
+            .iter()
+            .map(|f| (f.domains.as_slice(), f.yaw.right, f.yaw.degrees))
+            .collect();
         for (k, stage) in model.cascade.stages.iter().enumerate() {
             let n_dom = stage.rule.domain_count();
             for d in 0..n_dom {
                 let (mut left, mut right) = (0usize, 0usize);
-                for (doms, r) in &rows {
+                for (doms, r, _) in &rows {
                     if doms[k] == d {
                         if *r {
                             right += 1;
@@ -133,21 +175,34 @@ pub fn run(args: &PartitionArgs) -> Result<()> {
                 ]);
             }
             if let Some(bit) = split_bit(&stage.rule) {
-                let same = rows
-                    .iter()
-                    .filter(|(doms, r)| ((doms[k] >> bit) & 1 == 1) == *r)
-                    .count() as f64;
-                let n = rows.len().max(1) as f64;
-                acc_table.push(vec![
-                    Cell::Text(name.clone()),
-                    Cell::Text(model.kind.clone()),
-                    Cell::Count(k + 1),
-                    Cell::Count(rows.len()),
-                    Cell::Number {
-                        value: (same / n).max(1.0 - same / n),
-                        decimals: 4,
-                    },
-                ]);
+                let agrees = |r: &(&[usize], bool, f64)| ((r.0[k] >> bit) & 1 == 1) == r.1;
+                // The naming of the two domains is chosen on all faces and kept for the subsets.
+                let all = rows.iter().filter(|r| agrees(r)).count() as f64 / rows.len().max(1) as f64;
+                let flip = all < 0.5;
+                for &min in &args.min_yaw {
+                    let sub: Vec<_> = rows.iter().filter(|r| r.2 >= min).collect();
+                    let same = sub.iter().filter(|r| agrees(r)).count() as f64;
+                    let share = same / sub.len().max(1) as f64;
+                    acc_table.push(vec![
+                        Cell::Text(name.clone()),
+                        Cell::Text(model.kind.clone()),
+                        Cell::Count(k + 1),
+                        Cell::Number {
+                            value: min,
+                            decimals: 0,
+                        },
+                        Cell::Count(sub.len()),
+                        // No face turned this much: no accuracy, rather than a 0.
+                        if sub.is_empty() {
+                            Cell::Text(String::new())
+                        } else {
+                            Cell::Number {
+                                value: if flip { 1.0 - share } else { share },
+                                decimals: 4,
+                            }
+                        },
+                    ]);
+                }
             }
         }
     }
@@ -166,6 +221,15 @@ pub fn run(args: &PartitionArgs) -> Result<()> {
             facecap::io::write_atomic_bytes(
                 dir.join("partition_domains.csv"),
                 domains_table.to_csv().as_bytes(),
+            )?;
+            let header = ["model", "face", "mirrored", "side", "yaw_deg"]
+                .map(String::from)
+                .into_iter()
+                .chain((1..=max_stages).map(|k| format!("stage{k}_domain")))
+                .collect::<Vec<_>>();
+            facecap::io::write_csv(
+                dir.join("partition_faces.csv"),
+                std::iter::once(header).chain(faces_rows),
             )?;
             println!("{md}");
             println!("wrote {}", dir.join("partition.md").display());
