@@ -17,7 +17,9 @@
 # * 5 points (scripts/five-point.sh): the same, with eye centres, nose tip and mouth corners and
 #   the 5-point box x2.0.
 # `-sc` models set `remove_similarity = true` (the LFPW configs' setting), `-sc-nosim` false
-# (configs/gsdm-sc-synth-to-real.toml's). Stage 1 is the only partitioned stage of the shipped configs, and its fit does not depend on the
+# (configs/gsdm-sc-synth-to-real.toml's), `-sc-anti` keeps the most correlated canonical pair
+# that is antisymmetric under the mirror (`canonical_component`; 5 points only). Stage 1 is the
+# only partitioned stage of the shipped configs, and its fit does not depend on the
 # later stages, so the models here have one stage. About 10 minutes on 2 cores.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -111,16 +113,20 @@ done
 bash scripts/five-point.sh "$lfpw" "$work/lfpw5" > /dev/null
 bash scripts/five-point.sh --no-sidecars "$work/synth-seed$s1/trainset" "$work/synth5" > /dev/null
 box5='"landmark-box-x2.0"'
+anti='canonical_component="antisymmetric"'
 train $s2r synth5-sc "path=\"$work/synth5\"" "box_rule=$box5" remove_similarity=true
 train $s2r synth5-sc-nosim "path=\"$work/synth5\"" "box_rule=$box5" remove_similarity=false
+train $s2r synth5-sc-anti "path=\"$work/synth5\"" "box_rule=$box5" remove_similarity=true "$anti"
 train $s2r synth5-pca "path=\"$work/synth5\"" "box_rule=$box5" 'partition="pca"'
 partition synth-to-lfpw-5pt --model "$work/synth5-sc.bin" --model "$work/synth5-sc-nosim.bin" \
-  --model "$work/synth5-pca.bin" --dataset "$work/lfpw5" --box-rule landmark-box-x2.0
+  --model "$work/synth5-sc-anti.bin" --model "$work/synth5-pca.bin" --dataset "$work/lfpw5" \
+  --box-rule landmark-box-x2.0
 train configs/gsdm-sc-lfpw.toml lfpw5-sc "path=\"$work/lfpw5\"" "split=$split" "box_rule=$box5" remove_similarity=true
 train configs/gsdm-sc-lfpw.toml lfpw5-sc-nosim "path=\"$work/lfpw5\"" "split=$split" "box_rule=$box5" remove_similarity=false
+train configs/gsdm-sc-lfpw.toml lfpw5-sc-anti "path=\"$work/lfpw5\"" "split=$split" "box_rule=$box5" remove_similarity=true "$anti"
 train configs/gsdm-pca-lfpw.toml lfpw5-pca "path=\"$work/lfpw5\"" "split=$split" "box_rule=$box5"
 partition lfpw-to-lfpw-5pt --model "$work/lfpw5-sc.bin" --model "$work/lfpw5-sc-nosim.bin" \
-  --model "$work/lfpw5-pca.bin" --dataset "$work/lfpw5" --holdout-fraction 0.8 --seed 7 \
+  --model "$work/lfpw5-sc-anti.bin" --model "$work/lfpw5-pca.bin" --dataset "$work/lfpw5" --holdout-fraction 0.8 --seed 7 \
   --box-rule landmark-box-x2.0
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ //')" > "$out/machine.txt"
 echo "partition-cross-source.sh: done ($out)"

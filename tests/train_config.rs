@@ -2,6 +2,7 @@
 //! any work, naming the file and the key.
 
 use facecap::train::config::TrainConfig;
+use facecap::train::partition::CanonicalComponent;
 use std::path::Path;
 
 const SHIPPED: [&str; 12] = [
@@ -85,4 +86,39 @@ fn per_stage_scales_need_one_factor_per_stage() {
     let none = text.replace("stage_scales = [1.0, 0.7, 0.5, 0.35]\n", "");
     assert!(!none.contains("stage_scales ="));
     resolve(&stages(&none, "3")).unwrap();
+}
+
+#[test]
+fn the_partition_keys_parse_and_a_bad_component_names_the_key() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/gsdm-sc-lfpw.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let cfg = TrainConfig::parse(&text, &path).unwrap();
+    assert!(cfg.remove_similarity && cfg.standardise_features);
+    assert_eq!(cfg.canonical_component, CanonicalComponent::First);
+    let anti = text.replace(
+        "canonical_component = \"first\"",
+        "canonical_component = \"antisymmetric\"",
+    );
+    let cfg = TrainConfig::parse(&anti, &path).unwrap();
+    assert_eq!(cfg.canonical_component, CanonicalComponent::Antisymmetric);
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = cfg;
+    cfg.dataset.path = dir.path().to_path_buf();
+    let resolved = cfg.resolve(&path).unwrap();
+    assert!(
+        resolved
+            .to_toml()
+            .contains("canonical_component = \"antisymmetric\""),
+        "{}",
+        resolved.to_toml()
+    );
+    let bad = text.replace(
+        "canonical_component = \"first\"",
+        "canonical_component = \"sideways\"",
+    );
+    let e = TrainConfig::parse(&bad, &path).unwrap_err().to_string();
+    assert!(
+        e.contains("gsdm-sc-lfpw.toml") && e.contains("canonical_component") && e.contains("sideways"),
+        "{e}"
+    );
 }

@@ -8,7 +8,7 @@ use crate::features::HogParams;
 use crate::io::{Dataset, DatasetOptions, DerivedBoxRule};
 use crate::train::cascade::{CascadeParams, CascadeSpec};
 use crate::train::cca::CcaParams;
-use crate::train::partition::{PartitionKind, PartitionParams};
+use crate::train::partition::{CanonicalComponent, PartitionKind, PartitionParams};
 use crate::train::perturb::PerturbParams;
 use crate::train::ridge::{Lambda, RidgeParams};
 use crate::train::scdm::{ScdmParams, ScdmSpec};
@@ -185,6 +185,10 @@ pub struct TrainConfig {
     /// ridge shrinks the low-variance components most).
     #[serde(default = "default_true")]
     pub standardise_features: bool,
+    /// `"first"` (the most correlated canonical pairs) or `"antisymmetric"` (the most
+    /// correlated ones that change sign under the mirror image).
+    #[serde(default = "default_canonical_component")]
+    pub canonical_component: CanonicalComponent,
     #[serde(default = "default_min_domain")]
     pub min_domain_samples: usize,
     /// Partition only the first this-many stages; the rest use the global map. Default: all.
@@ -229,6 +233,9 @@ fn default_pca_samples() -> usize {
 }
 fn default_cca_reg() -> f64 {
     1e-3
+}
+fn default_canonical_component() -> CanonicalComponent {
+    CanonicalComponent::First
 }
 fn default_true() -> bool {
     true
@@ -357,6 +364,8 @@ impl TrainConfig {
                 },
                 remove_similarity: self.remove_similarity,
                 standardise_features: self.standardise_features,
+                component: self.canonical_component,
+                mirror: vec![],
                 min_domain_samples: self.min_domain_samples,
                 partition_stages: self.partition_stages,
             },

@@ -28,6 +28,11 @@ pub struct PartitionParams {
     pub cca: CcaParams,
     /// Project the similarity part out of `dx` before CCA.
     pub remove_similarity: bool,
+    /// Which canonical pairs make the domains (module doc).
+    pub component: CanonicalComponent,
+    /// The scheme's left-right renumbering of the points (`LandmarkScheme::mirror`), which
+    /// `CanonicalComponent::Antisymmetric` needs; the pipeline sets it from the dataset.
+    pub mirror: Vec<usize>,
     /// Scale the feature residual to unit variance per dimension before CCA; off, it is only
     /// centred, so the CCA ridge (relative to the mean variance) shrinks its low-variance
     /// components most, the ones least likely to carry over to faces from another source.
@@ -46,11 +51,28 @@ impl Default for PartitionParams {
             cca: CcaParams::default(),
             remove_similarity: true,
             standardise_features: true,
+            component: CanonicalComponent::First,
+            mirror: vec![],
             min_domain_samples: 40,
             partition_stages: None,
         }
     }
 }
+
+/// Which canonical pairs of the sign-correlation CCA define the descent domains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CanonicalComponent {
+    /// The `components` most correlated pairs (thesis Sec. 3.1.1).
+    First,
+    /// The most correlated pairs whose shape side changes sign under the mirror image (a face
+    /// and its mirror then fall in opposite domains, as left- and right-facing faces should);
+    /// the first symmetric pair, such as pitch, is passed over.
+    Antisymmetric,
+}
+
+/// Canonical pairs searched for antisymmetric ones.
+const ANTISYMMETRIC_SEARCH: usize = 4;
 
 impl PartitionParams {
     pub fn check(&self) -> Result<PartitionParams> {
@@ -122,6 +144,22 @@ pub fn remove_similarity(dx: &mut [f32], basis: &[Vec<f64>]) {
     }
 }
 
+/// Whether `perm` is a permutation that is its own inverse.
+fn is_involution(perm: &[usize]) -> bool {
+    perm.iter().enumerate().all(|(i, &j)| perm.get(j) == Some(&i))
+}
+
+/// How a shape-side functional `w` (on flattened increments, `x, y` per point) behaves under
+/// the mirror image, `dx'_i = (-dx_x(mirror i), dx_y(mirror i))`: `w . M w / w . w`, +1 for a
+/// symmetric functional, -1 for an antisymmetric one.
+pub fn mirror_symmetry(w: &[f64], mirror: &[usize]) -> f64 {
+    let mut num = 0.0;
+    for (i, &j) in mirror.iter().enumerate() {
+        num += w[2 * i] * -w[2 * j] + w[2 * i + 1] * w[2 * j + 1];
+    }
+    num / w.iter().map(|a| a * a).sum::<f64>().max(1e-300)
+}
+
 /// Fits the sign-correlation rule to `rows` residuals `z` (rows x m) and increments `dx`
 /// (rows x n, canonical frame).
 pub fn fit_sign_correlation(
@@ -152,14 +190,46 @@ pub fn fit_sign_correlation(
     if params.remove_similarity {
         remove_similarity(&mut ys, &similarity_basis(mean_shape));
     }
-    standardise(&mut ys, rows, n);
-    let cca = Cca::fit(&zs, &ys, rows, m, n, &params.cca)?;
-    let r = cca.r();
+    let (_, y_inv_std) = standardise(&mut ys, rows, n);
+    let antisymmetric = params.component == CanonicalComponent::Antisymmetric;
+    if antisymmetric && (2 * params.mirror.len() != n || !is_involution(&params.mirror)) {
+        return Err(Error::invalid(
+            "canonical_component",
+            "antisymmetric",
+            format!(
+                "needs the landmark scheme's mirror permutation of the {} points (got {} entries)",
+                n / 2,
+                params.mirror.len()
+            ),
+        ));
+    }
+    let search = CcaParams {
+        components: if antisymmetric {
+            params.cca.components.max(ANTISYMMETRIC_SEARCH)
+        } else {
+            params.cca.components
+        },
+        ..params.cca.clone()
+    };
+    let cca = Cca::fit(&zs, &ys, rows, m, n, &search)?;
+    let mut kept: Vec<usize> = (0..cca.r()).collect();
+    if antisymmetric {
+        // The functional on raw increments is q scaled by the standardisation (exact even where
+        // the scales are not mirror-symmetric).
+        let score = |j: usize| {
+            let w: Vec<f64> = (0..n).map(|k| cca.q[j * n + k] * y_inv_std[k] as f64).collect();
+            mirror_symmetry(&w, &params.mirror)
+        };
+        // Antisymmetric pairs first, each group in order of correlation.
+        kept.sort_by_key(|&j| (score(j) >= 0.0, j));
+    }
+    kept.truncate(params.cca.components);
+    let r = kept.len();
     // Fold the (tiny) CCA mean of the standardised rows into the stored mean.
     let mut p = vec![0.0f32; r * m];
-    for j in 0..r {
+    for (row, &j) in kept.iter().enumerate() {
         for i in 0..m {
-            p[j * m + i] = cca.p[j * m + i] as f32;
+            p[row * m + i] = cca.p[j * m + i] as f32;
         }
     }
     let mean: Vec<f32> = mean
@@ -173,7 +243,7 @@ pub fn fit_sign_correlation(
     Ok(PartitionFit {
         rule,
         assignment,
-        correlations: cca.correlations,
+        correlations: kept.iter().map(|&j| cca.correlations[j]).collect(),
     })
 }
 
@@ -338,6 +408,122 @@ mod tests {
             panic!("{:?}", raw.rule)
         };
         assert!(inv_std.iter().all(|&v| v == 1.0), "{inv_std:?}");
+    }
+
+    /// Five points, each sample with its mirror image: a strong "pitch" factor (the nose moves
+    /// down, features 3-5; symmetric under the mirror) and a weaker "yaw" factor (the nose moves
+    /// sideways, features 0-2; antisymmetric). Returns pitch and yaw labels.
+    fn planted_pitch_and_yaw(pairs: usize, seed: u64) -> (Vec<f32>, Vec<f32>, Vec<bool>, Vec<bool>, Shape) {
+        let mean = Shape::from_points(&[[-1.0, -1.0], [1.0, -1.0], [0.0, 0.2], [-0.6, 1.0], [0.6, 1.0]]);
+        let mirror = [1usize, 0, 2, 4, 3];
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let g = Normal::new(0.0, 1.0).unwrap();
+        let (m, n) = (8, 10);
+        let (mut z, mut dx, mut pitch, mut yaw) = (vec![], vec![], vec![], vec![]);
+        for i in 0..pairs {
+            let sy = if i % 2 == 0 { 1.0f32 } else { -1.0 };
+            let sp = if (i / 2) % 2 == 0 { 1.0f32 } else { -1.0 };
+            let mut dr = vec![0.0f32; n];
+            // The yaw features are the noisier ones, so pitch is the first canonical pair.
+            let zr: Vec<f32> = (0..m)
+                .map(|j| {
+                    let (f, noise) = match j {
+                        0..=2 => (sy, 1.0),
+                        3..=5 => (sp, 0.4),
+                        _ => (0.0, 0.6),
+                    };
+                    f + noise * g.sample(&mut rng) as f32
+                })
+                .collect();
+            for v in dr.iter_mut() {
+                *v = 0.05 * g.sample(&mut rng) as f32;
+            }
+            dr[4] += 0.2 * sy;
+            dr[5] += 0.6 * sp;
+            // The mirror image: features of the yaw factor change sign, increments are mirrored.
+            let mut zm = zr.clone();
+            zm[..3].iter_mut().for_each(|v| *v = -*v);
+            let mut dm = vec![0.0f32; n];
+            for (k, &j) in mirror.iter().enumerate() {
+                dm[2 * j] = -dr[2 * k];
+                dm[2 * j + 1] = dr[2 * k + 1];
+            }
+            z.extend(zr.iter().chain(&zm));
+            dx.extend(dr.iter().chain(&dm));
+            pitch.extend([sp > 0.0, sp > 0.0]);
+            yaw.extend([sy > 0.0, sy < 0.0]);
+        }
+        (z, dx, pitch, yaw, mean)
+    }
+
+    #[test]
+    fn the_antisymmetric_component_follows_yaw_where_the_first_follows_pitch() {
+        let (z, dx, pitch, yaw, mean) = planted_pitch_and_yaw(400, 11);
+        let rows = pitch.len();
+        let params = |component| PartitionParams {
+            component,
+            mirror: vec![1, 0, 2, 4, 3],
+            ..PartitionParams::default()
+        };
+        let acc = |fit: &PartitionFit, label: &[bool]| {
+            let bits: Vec<bool> = fit.assignment.iter().map(|&d| d == 1).collect();
+            two_way_accuracy(&bits, label)
+        };
+        let first =
+            fit_sign_correlation(&z, &dx, rows, 8, 10, &mean, &params(CanonicalComponent::First)).unwrap();
+        assert!(
+            acc(&first, &pitch) > 0.95 && acc(&first, &yaw) < 0.6,
+            "{} {}",
+            acc(&first, &pitch),
+            acc(&first, &yaw)
+        );
+        let anti = fit_sign_correlation(
+            &z,
+            &dx,
+            rows,
+            8,
+            10,
+            &mean,
+            &params(CanonicalComponent::Antisymmetric),
+        )
+        .unwrap();
+        assert!(
+            acc(&anti, &yaw) > 0.95 && acc(&anti, &pitch) < 0.6,
+            "{} {}",
+            acc(&anti, &yaw),
+            acc(&anti, &pitch)
+        );
+        // Each sample and its mirror land in opposite domains.
+        let opposite = anti.assignment.chunks_exact(2).filter(|p| p[0] != p[1]).count();
+        assert!(
+            opposite as f64 > 0.95 * (rows / 2) as f64,
+            "{opposite} of {}",
+            rows / 2
+        );
+        // The kept pair is the weaker one.
+        assert!(anti.correlations[0] < first.correlations[0]);
+        // Without the scheme's mirror the choice cannot be made.
+        let none = PartitionParams {
+            mirror: vec![],
+            ..params(CanonicalComponent::Antisymmetric)
+        };
+        let err = fit_sign_correlation(&z, &dx, rows, 8, 10, &mean, &none)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("canonical_component") && err.contains("mirror"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn mirror_symmetry_of_hand_made_functionals() {
+        let mirror = [1usize, 0, 2];
+        // The two outer points' x moving apart is symmetric; the middle point's x antisymmetric.
+        assert!((mirror_symmetry(&[-1.0, 0.0, 1.0, 0.0, 0.0, 0.0], &mirror) - 1.0).abs() < 1e-12);
+        assert!((mirror_symmetry(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0], &mirror) + 1.0).abs() < 1e-12);
+        // Half and half: 0.
+        assert!(mirror_symmetry(&[0.0, 1.0, 0.0, 0.0, 0.0, 0.0], &mirror).abs() < 1e-12);
     }
 
     #[test]

@@ -53,7 +53,9 @@ pub fn train_on_faces(
         })
         .collect();
     let features = HogFeatures { hog: &hog, faces };
-    let trainer = CascadeTrainer::new(spec.cascade.clone());
+    let mut cascade = spec.cascade.clone();
+    cascade.params.partition.mirror = spec.scheme.mirror.clone();
+    let trainer = CascadeTrainer::new(cascade);
     let (cascade, report) = trainer.fit(&features, hog.canonical_mean(), &samples)?;
     let stages: Vec<serde_json::Value> = report
         .stages
