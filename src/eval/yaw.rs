@@ -2,8 +2,8 @@
 //! from the sample's sidecar JSON (`yaw`, `params.yaw` as `facesynth` writes it, or `pose.yaw`;
 //! degrees) when present; otherwise estimated from the ground-truth landmarks: for iBUG 68
 //! points, the nose tip (30) against the midpoint of the outer jaw points (0, 16), for 5 points
-//! the nose (2) against the midpoint of the eyes. A face whose nose lies to the image-right of the midline is
-//! labelled "right".
+//! the nose (2) against the midpoint of the eyes. A face whose nose lies to the image-right of
+//! the midline is labelled "right".
 //!
 //! The landmark estimate of the angle reads the nose's offset `r` from the midline, in units of
 //! half the jaw (or eye) width, as `r = k sin(yaw)`: a nose tip standing in front of the jaw

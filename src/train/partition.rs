@@ -10,9 +10,17 @@
 //!   holds at training and at test time.
 //!
 //! Before CCA the similarity part of `dx` (the 4 generators of translation, scale and rotation
-//! of the mean shape) is projected out: otherwise the top canonical pair tends to follow the
-//! perturbation's translation or scale, whose correlation with features is nearly tied with the
-//! pose's, rather than the non-rigid (yaw) deformation.
+//! of the mean shape) is projected out (`remove_similarity`): otherwise the top canonical pair
+//! tends to follow the perturbation's translation or scale, whose correlation with features is
+//! nearly tied with the pose's, rather than the non-rigid (yaw) deformation. Trained on one source
+//! of faces and applied to another the removal costs more than it gains (docs/landmark-accuracy.md
+//! section 10), so it is a choice.
+//!
+//! Which canonical pairs are kept (`CanonicalComponent`): the most correlated ones (the thesis), or
+//! the most correlated ones whose shape side is antisymmetric under the mirror image. Left- and
+//! right-facing faces are mirror images of each other, so a split that follows yaw must change
+//! sign with the mirror; with 5 points the first pair follows pitch (symmetric) and the second
+//! yaw, with 68 points the first is already the antisymmetric one.
 
 use crate::model::domain::DomainRule;
 pub use crate::model::domain::PartitionKind;
@@ -28,7 +36,7 @@ pub struct PartitionParams {
     pub cca: CcaParams,
     /// Project the similarity part out of `dx` before CCA.
     pub remove_similarity: bool,
-    /// Which canonical pairs make the domains (module doc).
+    /// Which canonical pairs make the domains (module doc; with `components` of them).
     pub component: CanonicalComponent,
     /// The scheme's left-right renumbering of the points (`LandmarkScheme::mirror`), which
     /// `CanonicalComponent::Antisymmetric` needs; the pipeline sets it from the dataset.

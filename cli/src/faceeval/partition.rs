@@ -2,12 +2,12 @@
 //! GSDM models split left- from right-facing faces, per stage (thesis Table 3.1).
 //!
 //! The yaw comes from the sample's sidecar JSON when present, otherwise from the ground-truth
-//! landmarks (`facecap::eval::yaw`: the nose against the midline of the jaw or eyes). A face whose
-//! nose lies to the image-right of the midline is labelled "right". The two-way accuracy uses the bit a
-//! features-only split gives: the first sign-correlation component for GSDM-SC, the feature
-//! principal component's bit for GSDM-PCA; it is the better of the two label assignments,
-//! chosen on all faces and kept for the rows of turned faces (`--min-yaw`: the landmark or
-//! sidecar estimate of |yaw| of `facecap::eval::yaw`, so near-frontal faces, whose side the
+//! landmarks (`facecap::eval::yaw`: the nose against the midline of the jaw or eyes). A face
+//! whose nose lies to the image-right of the midline is labelled "right". The two-way accuracy
+//! uses the bit a features-only split gives: the first kept sign-correlation component for
+//! GSDM-SC, the feature principal component's bit for GSDM-PCA; it is the better of the two
+//! label assignments, chosen on all faces and kept for the rows of turned faces (`--min-yaw`:
+//! the sidecar's or the landmark estimate of |yaw|, so near-frontal faces, whose side the
 //! annotation hardly tells, can be left out). `partition_faces.csv` has every face's domains.
 
 use anyhow::{Context, Result};
