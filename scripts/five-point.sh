@@ -36,7 +36,7 @@ for pts in "$src"/*.pts; do
       printf "%.3f %.3f\n%.3f %.3f\n", lx / 6, ly / 6, rx / 6, ry / 6
       printf "%s %s\n%s %s\n%s %s\n", x[30], y[30], x[48], y[48], x[54], y[54]
       print "}"
-    }' "$pts" > "$out.tmp"
+    }' "$pts" > "$out.tmp" || { rm -f "$out.tmp"; exit 3; }
   mv "$out.tmp" "$out"
   for ext in jpg jpeg png $sidecars; do
     [[ -e $src/$stem.$ext ]] && ln -sf "$src/$stem.$ext" "$dst/$stem.$ext"

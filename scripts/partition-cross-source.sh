@@ -77,22 +77,22 @@ partition() {
 
 s2r=configs/gsdm-sc-synth-to-real.toml
 models=()
+# SC, SC without similarity removal and PCA, stage 1, named $1, on the procedural folder $work/$2.
+train_procedural() {
+  local name=$1 d=$work/$2/trainset
+  train $s2r "$name-sc" "path=\"$d\"" remove_similarity=true
+  train $s2r "$name-sc-nosim" "path=\"$d\"" remove_similarity=false
+  train $s2r "$name-pca" "path=\"$d\"" 'partition="pca"'
+  models+=(--model "$work/$name-sc.bin" --model "$work/$name-sc-nosim.bin" --model "$work/$name-pca.bin")
+}
 for s in $synth_seeds; do
   render "synth-seed$s" "seed=$s"
-  d=$work/synth-seed$s/trainset
-  train $s2r "synth$s-sc" "path=\"$d\"" remove_similarity=true
-  train $s2r "synth$s-sc-nosim" "path=\"$d\"" remove_similarity=false
-  train $s2r "synth$s-pca" "path=\"$d\"" 'partition="pca"'
-  models+=(--model "$work/synth$s-sc.bin" --model "$work/synth$s-sc-nosim.bin" --model "$work/synth$s-pca.bin")
+  train_procedural "synth$s" "synth-seed$s"
 done
 s1=$(echo "$synth_seeds" | awk '{print $1}')
 for y in 50 75; do
   render "synth-yaw$y" "seed=$s1" "yaw=[-$y.0, $y.0]"
-  d=$work/synth-yaw$y/trainset
-  train $s2r "synth-yaw$y-sc" "path=\"$d\"" remove_similarity=true
-  train $s2r "synth-yaw$y-sc-nosim" "path=\"$d\"" remove_similarity=false
-  train $s2r "synth-yaw$y-pca" "path=\"$d\"" 'partition="pca"'
-  models+=(--model "$work/synth-yaw$y-sc.bin" --model "$work/synth-yaw$y-sc-nosim.bin" --model "$work/synth-yaw$y-pca.bin")
+  train_procedural "synth-yaw$y" "synth-yaw$y"
 done
 partition synth-to-lfpw "${models[@]}" --dataset "$lfpw" --box-rule landmark-box-x1.10
 partition synth-to-lfpw-derived "${models[@]}" --dataset "$lfpw" --box-rule derived
