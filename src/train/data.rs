@@ -8,18 +8,23 @@ use crate::shape::{BBox, Shape, Similarity2};
 use crate::train::cascade::ShapeFeatures;
 use crate::Result;
 use rayon::prelude::*;
+use std::sync::Arc;
 
 /// A training crop kept in 16 bits over its own value range and expanded to f32 for each
 /// extraction: the crops were the training's largest allocation (a 144 px f32 crop is 83 KB, so
 /// a 300W-LP-sized set with mirrors would need 10 GB), and the quantisation step (range / 65535,
-/// 1.5e-5 for 8-bit photos) is far below the 1/255 of the photos themselves.
+/// 1.5e-5 for 8-bit photos) is far below the 1/255 of the photos themselves. A mirrored face
+/// shares its source's values and reads its rows reversed ([`CropImage::mirror`]): half the
+/// crops' memory when training with mirrors, and the same values a stored flip would hold (the
+/// flip changes neither the range nor any value's rounding).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CropImage {
     width: usize,
     height: usize,
     lo: f32,
     step: f32,
-    data: Vec<u16>,
+    data: Arc<[u16]>,
+    mirrored: bool,
 }
 
 impl CropImage {
@@ -37,7 +42,17 @@ impl CropImage {
             lo,
             step,
             data,
+            mirrored: false,
         })
+    }
+
+    /// The horizontal flip ([`crate::features::crop::flip_rows`]), sharing these values.
+    pub fn mirror(&self) -> CropImage {
+        CropImage {
+            data: Arc::clone(&self.data),
+            mirrored: !self.mirrored,
+            ..*self
+        }
     }
 
     pub fn width(&self) -> usize {
@@ -50,10 +65,15 @@ impl CropImage {
 
     /// The stored values, row-major.
     pub fn to_gray(&self) -> Vec<f32> {
-        self.data
-            .iter()
-            .map(|&q| self.lo + q as f32 * self.step)
-            .collect()
+        let value = |&q: &u16| self.lo + q as f32 * self.step;
+        if !self.mirrored {
+            return self.data.iter().map(value).collect();
+        }
+        let mut out = Vec::with_capacity(self.data.len());
+        for row in self.data.chunks_exact(self.width) {
+            out.extend(row.iter().rev().map(value));
+        }
+        out
     }
 
     /// The image the features are extracted from (checked when stored, not again here: this
@@ -100,29 +120,25 @@ pub fn crop_faces(samples: &[&Sample], crop: &FaceCrop, mirror: Option<Mirroring
             let (data, t) = crop.sample(&img, &s.bbox);
             let truth = s.shape.transformed(&t);
             let bbox = transform_box(&s.bbox, &t);
-            let mut out = vec![];
-            if let Some(m) = mirror {
-                let dx = m.annotation_dx * t.scale();
-                let (fd, ft, fb) = flip(&data, side, &truth, &bbox, m.scheme, dx);
-                out.push(CropFace {
-                    image: CropImage::from_gray(side, side, fd)?,
-                    truth: ft,
-                    bbox: fb,
-                    mirrored: true,
-                    source: i,
-                });
-            }
-            out.insert(
-                0,
+            let image = CropImage::from_gray(side, side, data)?;
+            let mirrored = mirror.map(|m| {
+                let (truth, bbox) = flip_labels(side, &truth, &bbox, m.scheme, m.annotation_dx * t.scale());
                 CropFace {
-                    image: CropImage::from_gray(side, side, data)?,
+                    image: image.mirror(),
                     truth,
                     bbox,
-                    mirrored: false,
+                    mirrored: true,
                     source: i,
-                },
-            );
-            Ok(out)
+                }
+            });
+            let face = CropFace {
+                image,
+                truth,
+                bbox,
+                mirrored: false,
+                source: i,
+            };
+            Ok(std::iter::once(face).chain(mirrored).collect())
         })
         .collect::<Result<_>>()?;
     Ok(faces.into_iter().flatten().collect())
@@ -142,12 +158,20 @@ pub fn flip(
     scheme: &LandmarkScheme,
     annotation_dx: f32,
 ) -> (Vec<f32>, Shape, BBox) {
+    let (truth, bbox) = flip_labels(side, truth, bbox, scheme, annotation_dx);
+    (crate::features::crop::flip_rows(data, side), truth, bbox)
+}
+
+/// The landmarks and box of [`flip`], for a crop whose pixels are flipped elsewhere.
+pub fn flip_labels(
+    side: usize,
+    truth: &Shape,
+    bbox: &BBox,
+    scheme: &LandmarkScheme,
+    annotation_dx: f32,
+) -> (Shape, BBox) {
     let w = side as f32 - 1.0 + 2.0 * annotation_dx;
-    (
-        crate::features::crop::flip_rows(data, side),
-        truth.mirrored(w, &scheme.mirror),
-        bbox.mirrored(w),
-    )
+    (truth.mirrored(w, &scheme.mirror), bbox.mirrored(w))
 }
 
 /// The shape-indexed HOG of each stage over a set of cropped faces.
@@ -195,6 +219,17 @@ mod tests {
         bad[5] = f32::NAN;
         assert!(CropImage::from_gray(8, 6, bad).is_err());
         assert!(CropImage::from_gray(8, 5, vec![0.0; 48]).is_err());
+    }
+
+    #[test]
+    fn a_mirrored_crop_holds_the_values_of_a_stored_flip() {
+        let data: Vec<f32> = (0..35).map(|v| 0.1 + (v as f32 * 0.61).cos() * 0.4).collect();
+        let img = CropImage::from_gray(7, 5, data.clone()).unwrap();
+        let stored = CropImage::from_gray(7, 5, crate::features::crop::flip_rows(&data, 7)).unwrap();
+        assert_eq!(img.mirror().to_gray(), stored.to_gray());
+        assert_eq!(img.mirror().mirror(), img);
+        let (a, b) = (img.mirror().prepared().unwrap(), stored.prepared().unwrap());
+        assert_eq!(a.level(0).data(), b.level(0).data());
     }
 
     #[test]

@@ -66,16 +66,14 @@ impl Pca {
                     Par::Seq,
                 );
             }
-            let eig = cov
-                .self_adjoint_eigen(Side::Lower)
-                .map_err(|e| Error::numerical("PCA covariance eigen", format!("{e:?}")))?;
+            let eig = eigen_f32(cov, "PCA covariance eigen")?;
             let (u, s) = (eig.U(), eig.S().column_vector());
             for c in 0..k {
                 // Eigenvalues come in nondecreasing order.
                 let col = dim - 1 - c;
-                variances[c] = s[col].max(0.0);
+                variances[c] = (s[col] as f64).max(0.0);
                 for j in 0..dim {
-                    components[c * dim + j] = u[(j, col)];
+                    components[c * dim + j] = u[(j, col)] as f64;
                 }
             }
         } else {
@@ -84,14 +82,12 @@ impl Pca {
                 let b = cols_block(c0, (c0 + PCA_BLOCK).min(dim));
                 matmul(g.as_mut(), Accum::Add, b.as_ref(), b.transpose(), scale, Par::Seq);
             }
-            let eig = g
-                .self_adjoint_eigen(Side::Lower)
-                .map_err(|e| Error::numerical("PCA Gram eigen", format!("{e:?}")))?;
+            let eig = eigen_f32(g, "PCA Gram eigen")?;
             let (u, s) = (eig.U(), eig.S().column_vector());
             // The top k eigenvectors, largest first; component c = X^T u_c / ||X^T u_c||.
-            let top = Mat::from_fn(rows, k, |i, c| u[(i, rows - 1 - c)]);
+            let top = Mat::from_fn(rows, k, |i, c| u[(i, rows - 1 - c)] as f64);
             for c in 0..k {
-                variances[c] = s[rows - 1 - c].max(0.0);
+                variances[c] = (s[rows - 1 - c] as f64).max(0.0);
             }
             for c0 in (0..dim).step_by(PCA_BLOCK) {
                 let c1 = (c0 + PCA_BLOCK).min(dim);
@@ -148,6 +144,18 @@ impl Pca {
             })
             .collect()
     }
+}
+
+/// The eigendecomposition of a symmetric matrix summed in f64, solved in f32: the solver's
+/// workspace is three times the matrix, so in f64 the Gram matrix of a stage's 1,500 PCA samples
+/// and its solve were 96 MB, training's peak memory. The components only need the top of the
+/// spectrum, where f32's relative error (6e-8 of the largest eigenvalue) is far below the gaps
+/// that decide which directions are kept, and they are stored in f32 (or f16) anyway.
+fn eigen_f32(m: Mat<f64>, context: &str) -> Result<faer::linalg::solvers::SelfAdjointEigen<f32>> {
+    let m32 = Mat::<f32>::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)] as f32);
+    drop(m);
+    m32.self_adjoint_eigen(Side::Lower)
+        .map_err(|e| Error::numerical(context, format!("{e:?}")))
 }
 
 /// The mean of each column of `rows x dim` row-major samples, summed in f64.
@@ -210,7 +218,8 @@ mod tests {
                         .map(|(x, y)| x * y)
                         .sum();
                     let want = if a == b { 1.0 } else { 0.0 };
-                    assert!((ip - want).abs() < 1e-9, "{rows}x{dim}: <{a},{b}> = {ip}");
+                    // f32 eigenvectors (`eigen_f32`): orthonormal to f32's precision.
+                    assert!((ip - want).abs() < 1e-6, "{rows}x{dim}: <{a},{b}> = {ip}");
                 }
             }
             assert!(p.variances[0] >= p.variances[1]);
@@ -227,16 +236,21 @@ mod tests {
         let d = elongated(30, 10, 5);
         let cov = Pca::fit_on_side(&d, 30, 10, 3, false).unwrap();
         let gram = Pca::fit_on_side(&d, 30, 10, 3, true).unwrap();
-        for (a, b) in cov.components.iter().zip(&gram.components) {
-            assert!((a - b).abs() < 1e-8, "{a} vs {b}");
+        // Both sides solve their eigenproblem in f32 (`eigen_f32`): an eigenvector is fixed to
+        // f32's precision times the largest eigenvalue over its gap to the next, 9 / 8 and 1 / 1
+        // for the planted axes, 9 / 0.007 for the third (variance 0.01 over noise of 0.003).
+        for (c, tol) in [2e-6, 2e-6, 2e-4].into_iter().enumerate() {
+            for (a, b) in cov.component(c).iter().zip(gram.component(c)) {
+                assert!((a - b).abs() < tol, "component {c}: {a} vs {b}");
+            }
         }
         // The variance of the scores equals the eigenvalue.
         for c in 0..3 {
             let scores: Vec<f64> = d.chunks_exact(10).map(|r| cov.project(r)[c]).collect();
             let mean = scores.iter().sum::<f64>() / 30.0;
             let var = scores.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / 29.0;
-            assert!((var - cov.variances[c]).abs() < 1e-8 * (1.0 + var));
-            assert!((gram.variances[c] - cov.variances[c]).abs() < 1e-8 * (1.0 + var));
+            assert!((var - cov.variances[c]).abs() < 1e-6 * (1.0 + var), "{var} vs {}", cov.variances[c]);
+            assert!((gram.variances[c] - cov.variances[c]).abs() < 1e-6 * (1.0 + var));
         }
     }
 }
