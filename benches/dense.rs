@@ -12,7 +12,7 @@
 use facecap::fit::rigid::Rigid;
 use facecap::fit::{FitParams, LandmarkFitter, PinholeCamera};
 use facecap::runtime::dense::image::{GradientFrame, GrayF32};
-use facecap::runtime::dense::texture::{render_depth, TextureBuilder};
+use facecap::runtime::dense::texture::{render_depth, render_gbuffer, TextureBuilder};
 use facecap::runtime::dense::{DenseParams, DenseTracker, FrameParams};
 use facecap_synth::scene::morphable_face::MorphableFace;
 use facecap_synth::scene::{self, rotation_from_euler, FaceSource, SceneRanges};
@@ -114,7 +114,8 @@ fn main() -> anyhow::Result<()> {
         rayon::current_num_threads()
     );
     let (mut t_dense, mut t_no_occ, mut t_fit, mut t_grad) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut t_lift, mut t_raster) = (Vec::new(), Vec::new());
+    let (mut t_lift, mut t_raster, mut t_gbuffer, mut t_mesh) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let cam32 = facecap::face3d::Camera::from(&cam);
     for _ in 0..rounds {
         for (i, (p, g, lm)) in shots.iter().enumerate() {
@@ -147,10 +148,17 @@ fn main() -> anyhow::Result<()> {
             let t = Instant::now();
             std::hint::black_box(dense.lift_frame(&gray, &rigid(p), &e64(p), None));
             t_lift.push(t.elapsed().as_secs_f64() * 1e3);
+            let t = Instant::now();
             let mesh = dense.camera_mesh(&rigid(p), &e64(p));
+            t_mesh.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
             std::hint::black_box(render_depth(&face.model, &mesh, &cam32, 640, 360));
             t_raster.push(t.elapsed().as_secs_f64() * 1e3);
+            // The same render with triangle ids and barycentrics (what the visibility test
+            // used before it read depth alone; the occlusion test still needs them).
+            let t = Instant::now();
+            std::hint::black_box(render_gbuffer(&face.model, &mesh, &cam32, 640, 360));
+            t_gbuffer.push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
     let row = |name: &str, v: Vec<f64>| {
@@ -162,6 +170,8 @@ fn main() -> anyhow::Result<()> {
     row("  of which frame gradients (blur, Sobel)", t_grad);
     row("landmark-only: warm 3D fit from 68 landmarks", t_fit);
     row("texture lift of one frame (render + visibility)", t_lift);
+    row("  of which the camera-space mesh (bilinear model)", t_mesh);
     row("  of which the whole mesh's depth render", t_raster);
+    row("the same render as a G-buffer (ids, barycentrics)", t_gbuffer);
     Ok(())
 }

@@ -11,4 +11,6 @@ pub mod raster;
 pub mod uv;
 
 pub use mesh::{cross, dot, normalize, sub, vertex_normals};
-pub use raster::{rasterize, Cull, GBuffer, RasterParams, NO_TRIANGLE};
+pub use raster::{
+    rasterize, rasterize_depth, Cull, DepthBuffer, DepthImage, GBuffer, RasterParams, NO_TRIANGLE,
+};

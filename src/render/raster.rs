@@ -63,6 +63,41 @@ impl GBuffer {
     }
 }
 
+/// The depth plane of a rasterisation alone ([`rasterize_depth`]): what the visibility tests
+/// read, without the triangle ids and barycentrics that take four fifths of a G-buffer's bytes.
+#[derive(Clone, Debug)]
+pub struct DepthBuffer {
+    pub width: usize,
+    pub height: usize,
+    pub depth: Vec<f32>,
+}
+
+/// Per-pixel camera-space depth, `+inf` where nothing is drawn: a [`GBuffer`] or a
+/// [`DepthBuffer`], for code that only tests depth.
+pub trait DepthImage {
+    fn size(&self) -> (usize, usize);
+    /// Row-major, `width * height` values.
+    fn depths(&self) -> &[f32];
+}
+
+impl DepthImage for GBuffer {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+    fn depths(&self) -> &[f32] {
+        &self.depth
+    }
+}
+
+impl DepthImage for DepthBuffer {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+    fn depths(&self) -> &[f32] {
+        &self.depth
+    }
+}
+
 /// A triangle after projection, with its vertices ordered so the screen-space area is positive.
 struct Setup {
     p: [[f32; 2]; 3],
@@ -161,8 +196,51 @@ pub fn rasterize(
     params: &RasterParams,
 ) -> GBuffer {
     let mut gb = GBuffer::empty(width, height);
+    let ids = Some((&mut gb.triangle[..], &mut gb.bary[..]));
+    draw_all(
+        positions,
+        triangles,
+        cam,
+        width,
+        height,
+        params,
+        &mut gb.depth,
+        ids,
+    );
+    gb
+}
+
+/// [`rasterize`]'s depth plane alone, equal to its `depth` value for value: the same triangles
+/// win every pixel, only the ids and barycentrics are not written.
+pub fn rasterize_depth(
+    positions: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    cam: &Camera,
+    width: usize,
+    height: usize,
+    params: &RasterParams,
+) -> DepthBuffer {
+    let mut depth = vec![f32::INFINITY; width * height];
+    draw_all(positions, triangles, cam, width, height, params, &mut depth, None);
+    DepthBuffer { width, height, depth }
+}
+
+/// Per-pixel triangle ids and barycentrics, written beside the depth when asked for.
+type Ids<'a> = Option<(&'a mut [u32], &'a mut [[f32; 3]])>;
+
+#[allow(clippy::too_many_arguments)]
+fn draw_all(
+    positions: &[[f32; 3]],
+    triangles: &[[u32; 3]],
+    cam: &Camera,
+    width: usize,
+    height: usize,
+    params: &RasterParams,
+    depth: &mut [f32],
+    ids: Ids,
+) {
     if width == 0 || height == 0 {
-        return gb;
+        return;
     }
     let screen: Vec<Option<[f32; 2]>> = positions.iter().map(|&q| cam.project_checked(q)).collect();
     let setups: Vec<Option<Setup>> = triangles
@@ -179,35 +257,41 @@ pub fn rasterize(
         }
     }
     let band_len = BAND_ROWS * width;
-    gb.depth
-        .par_chunks_mut(band_len)
-        .zip(gb.triangle.par_chunks_mut(band_len))
-        .zip(gb.bary.par_chunks_mut(band_len))
-        .zip(bins.par_iter())
-        .enumerate()
-        .for_each(|(band, (((depth, tri), bary), bin))| {
-            let row0 = band * BAND_ROWS;
-            let row1 = (row0 + BAND_ROWS).min(height) - 1;
-            for &ti in bin {
-                if let Some(s) = &setups[ti as usize] {
-                    draw(s, ti, row0, row1, width, depth, tri, bary);
-                }
+    let band = |band: usize, depth: &mut [f32], mut ids: Ids, bin: &[u32]| {
+        let row0 = band * BAND_ROWS;
+        let row1 = (row0 + BAND_ROWS).min(height) - 1;
+        for &ti in bin {
+            if let Some(s) = &setups[ti as usize] {
+                draw(
+                    s,
+                    ti,
+                    row0,
+                    row1,
+                    width,
+                    depth,
+                    ids.as_mut().map(|(t, b)| (&mut **t, &mut **b)),
+                );
             }
-        });
-    gb
+        }
+    };
+    match ids {
+        Some((tri, bary)) => depth
+            .par_chunks_mut(band_len)
+            .zip(tri.par_chunks_mut(band_len))
+            .zip(bary.par_chunks_mut(band_len))
+            .zip(bins.par_iter())
+            .enumerate()
+            .for_each(|(b, (((depth, tri), bary), bin))| band(b, depth, Some((tri, bary)), bin)),
+        None => depth
+            .par_chunks_mut(band_len)
+            .zip(bins.par_iter())
+            .enumerate()
+            .for_each(|(b, (depth, bin))| band(b, depth, None, bin)),
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
-fn draw(
-    s: &Setup,
-    ti: u32,
-    row0: usize,
-    row1: usize,
-    width: usize,
-    depth: &mut [f32],
-    tri: &mut [u32],
-    bary: &mut [[f32; 3]],
-) {
+fn draw(s: &Setup, ti: u32, row0: usize, row1: usize, width: usize, depth: &mut [f32], mut ids: Ids) {
     let (ra, rb) = (s.rows.0.max(row0), s.rows.1.min(row1));
     if ra > rb {
         return;
@@ -233,12 +317,14 @@ fn draw(
             let idx = (y - row0) * width + x;
             if z < depth[idx] {
                 depth[idx] = z;
-                tri[idx] = ti;
-                let mut b = [0.0f32; 3];
-                for k in 0..3 {
-                    b[s.slot[k]] = w[k] * s.inv_z[k] * z;
+                if let Some((tri, bary)) = ids.as_mut() {
+                    tri[idx] = ti;
+                    let mut b = [0.0f32; 3];
+                    for k in 0..3 {
+                        b[s.slot[k]] = w[k] * s.inv_z[k] * z;
+                    }
+                    bary[idx] = b;
                 }
-                bary[idx] = b;
             }
         }
     }
@@ -270,6 +356,38 @@ mod tests {
             cy: 0.0,
             k1: 0.0,
             k2: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_depth_only_raster_is_the_g_buffers_depth_plane() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        // Overlapping random triangles at random depths, both windings, some off the frame.
+        let positions: Vec<[f32; 3]> = (0..300)
+            .map(|_| {
+                let z = rng.gen_range(50.0..150.0f32);
+                [
+                    rng.gen_range(-10.0..70.0f32) * z / 100.0,
+                    rng.gen_range(-10.0..50.0f32) * z / 100.0,
+                    z,
+                ]
+            })
+            .collect();
+        let triangles: Vec<[u32; 3]> = (0..100).map(|i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
+        for cull in [Cull::None, Cull::Back] {
+            let p = RasterParams { near: 1.0, cull };
+            let gb = super::rasterize(&positions, &triangles, &unit_cam(100.0), 64, 48, &p);
+            let d = super::rasterize_depth(&positions, &triangles, &unit_cam(100.0), 64, 48, &p);
+            assert_eq!((d.width, d.height), (64, 48));
+            let same = gb
+                .depth
+                .iter()
+                .zip(&d.depth)
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{cull:?}");
+            let covered = gb.triangle.iter().filter(|&&t| t != NO_TRIANGLE).count();
+            assert!(covered > 1000, "{covered} covered pixels");
         }
     }
 

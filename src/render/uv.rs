@@ -2,7 +2,10 @@
 //! geometry of texture lifting, used by the dense tracker's grey texture
 //! (`runtime::dense::texture`) and by `facesynth profile`'s colour texture.
 
-use super::{cross, dot, rasterize, sub, Cull, GBuffer, RasterParams, NO_TRIANGLE};
+use super::{
+    cross, dot, rasterize, rasterize_depth, sub, Cull, DepthBuffer, DepthImage, GBuffer, RasterParams,
+    NO_TRIANGLE,
+};
 use crate::face3d::{Camera, FaceModel};
 
 /// Where each texel of the atlas sits on the surface: the model triangle and barycentric
@@ -91,25 +94,32 @@ pub struct LiftParams {
     pub edge_depth_jump: f32,
 }
 
+/// The rasterisation the visibility tests read: back faces culled, near plane at 1 mm.
+const VIEW_RASTER: RasterParams = RasterParams {
+    near: 1.0,
+    cull: Cull::Back,
+};
+
 /// The G-buffer of the model's camera-space mesh, back faces culled.
-pub fn render_depth(
+pub fn render_gbuffer(
     model: &FaceModel,
     vertices: &[[f32; 3]],
     camera: &Camera,
     width: usize,
     height: usize,
 ) -> GBuffer {
-    rasterize(
-        vertices,
-        &model.triangles,
-        camera,
-        width,
-        height,
-        &RasterParams {
-            near: 1.0,
-            cull: Cull::Back,
-        },
-    )
+    rasterize(vertices, &model.triangles, camera, width, height, &VIEW_RASTER)
+}
+
+/// [`render_gbuffer`]'s depth alone (equal to its depth plane): for the visibility tests.
+pub fn render_depth(
+    model: &FaceModel,
+    vertices: &[[f32; 3]],
+    camera: &Camera,
+    width: usize,
+    height: usize,
+) -> DepthBuffer {
+    rasterize_depth(vertices, &model.triangles, camera, width, height, &VIEW_RASTER)
 }
 
 /// `x.round()` as a pixel index below `n` (`None` outside), without libm's `roundf`: for
@@ -130,27 +140,29 @@ fn nearest_index(x: f32, n: usize) -> Option<usize> {
 }
 
 /// Whether a camera-space point projecting to `q` is the surface the G-buffer sees there.
-pub fn depth_visible(gb: &GBuffer, q: [f32; 2], z: f32, tolerance: f32) -> bool {
-    let (Some(x), Some(y)) = (nearest_index(q[0], gb.width), nearest_index(q[1], gb.height)) else {
+pub fn depth_visible(gb: &(impl DepthImage + ?Sized), q: [f32; 2], z: f32, tolerance: f32) -> bool {
+    let (width, height) = gb.size();
+    let (Some(x), Some(y)) = (nearest_index(q[0], width), nearest_index(q[1], height)) else {
         return false;
     };
-    let d = gb.depth[y * gb.width + x];
+    let d = gb.depths()[y * width + x];
     d.is_finite() && z - d <= tolerance
 }
 
 /// Whether every pixel within `margin` of `q` (a square) is covered by the mesh at a depth
 /// within `jump` of `z`: the point is not on or beside a silhouette or an occluding contour.
-pub fn away_from_edges(gb: &GBuffer, q: [f32; 2], z: f32, margin: u32, jump: f32) -> bool {
-    let (Some(x), Some(y)) = (nearest_index(q[0], gb.width), nearest_index(q[1], gb.height)) else {
+pub fn away_from_edges(gb: &(impl DepthImage + ?Sized), q: [f32; 2], z: f32, margin: u32, jump: f32) -> bool {
+    let ((width, height), depth) = (gb.size(), gb.depths());
+    let (Some(x), Some(y)) = (nearest_index(q[0], width), nearest_index(q[1], height)) else {
         return false;
     };
     let m = margin as usize;
-    if x < m || y < m || x + m >= gb.width || y + m >= gb.height {
+    if x < m || y < m || x + m >= width || y + m >= height {
         return false;
     }
     (y - m..=y + m).all(|yy| {
-        let row = yy * gb.width;
-        gb.depth[row + x - m..=row + x + m]
+        let row = yy * width;
+        depth[row + x - m..=row + x + m]
             .iter()
             .all(|&d| d.is_finite() && (d - z).abs() <= jump)
     })
@@ -158,7 +170,7 @@ pub fn away_from_edges(gb: &GBuffer, q: [f32; 2], z: f32, margin: u32, jump: f32
 
 /// The visibility test of a surface point at camera depth `z` projecting to `q`: the surface the
 /// G-buffer sees there and, with `edge_margin`, away from silhouettes and depth steps.
-pub fn seen(gb: &GBuffer, q: [f32; 2], z: f32, params: &LiftParams) -> bool {
+pub fn seen(gb: &(impl DepthImage + ?Sized), q: [f32; 2], z: f32, params: &LiftParams) -> bool {
     depth_visible(gb, q, z, params.depth_tolerance)
         && (params.edge_margin == 0 || away_from_edges(gb, q, z, params.edge_margin, params.edge_depth_jump))
 }
@@ -169,7 +181,9 @@ pub fn seen(gb: &GBuffer, q: [f32; 2], z: f32, params: &LiftParams) -> bool {
 /// `|d - z| <= jump` exactly when the square's maximum passes `max - z <= jump` and its minimum
 /// `z - min <= jump` (a rounded difference is monotone in `d`): the answers equal [`seen`]'s.
 pub struct Visibility<'a> {
-    gb: &'a GBuffer,
+    width: usize,
+    height: usize,
+    depth: &'a [f32],
     params: LiftParams,
     /// The covered box `[x0, y0, x1, y1)` and its per-pixel square minimum and maximum
     /// (`+inf` where the square meets the background).
@@ -179,9 +193,12 @@ pub struct Visibility<'a> {
 }
 
 impl<'a> Visibility<'a> {
-    pub fn new(gb: &'a GBuffer, params: &LiftParams) -> Visibility<'a> {
+    pub fn new(gb: &'a (impl DepthImage + ?Sized), params: &LiftParams) -> Visibility<'a> {
+        let ((w, h), depth) = (gb.size(), gb.depths());
         let mut v = Visibility {
-            gb,
+            width: w,
+            height: h,
+            depth,
             params: *params,
             bounds: [0; 4],
             low: Vec::new(),
@@ -190,16 +207,15 @@ impl<'a> Visibility<'a> {
         if params.edge_margin == 0 {
             return v;
         }
-        let (w, h) = (gb.width, gb.height);
         let rows: Vec<usize> = (0..h)
-            .filter(|&y| gb.depth[y * w..(y + 1) * w].iter().any(|d| d.is_finite()))
+            .filter(|&y| depth[y * w..(y + 1) * w].iter().any(|d| d.is_finite()))
             .collect();
         let (Some(&y0), Some(&y1)) = (rows.first(), rows.last()) else {
             return v;
         };
         let (mut x0, mut x1) = (w, 0);
         for &y in &rows {
-            let row = &gb.depth[y * w..(y + 1) * w];
+            let row = &depth[y * w..(y + 1) * w];
             if let Some(a) = row.iter().position(|d| d.is_finite()) {
                 x0 = x0.min(a);
             }
@@ -216,7 +232,7 @@ impl<'a> Visibility<'a> {
             if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
                 return f32::INFINITY;
             }
-            let d = gb.depth[y as usize * w + x as usize];
+            let d = depth[y as usize * w + x as usize];
             if d.is_finite() {
                 d
             } else {
@@ -268,11 +284,11 @@ impl<'a> Visibility<'a> {
 
     /// [`seen`] of the point at depth `z` projecting to `q`.
     pub fn seen(&self, q: [f32; 2], z: f32) -> bool {
-        let gb = self.gb;
-        let (Some(x), Some(y)) = (nearest_index(q[0], gb.width), nearest_index(q[1], gb.height)) else {
+        let (w, h) = (self.width, self.height);
+        let (Some(x), Some(y)) = (nearest_index(q[0], w), nearest_index(q[1], h)) else {
             return false;
         };
-        let d = gb.depth[y * gb.width + x];
+        let d = self.depth[y * w + x];
         if !(d.is_finite() && z - d <= self.params.depth_tolerance) {
             return false;
         }
@@ -280,7 +296,7 @@ impl<'a> Visibility<'a> {
             return true;
         }
         let m = self.params.edge_margin as usize;
-        if x < m || y < m || x + m >= gb.width || y + m >= gb.height {
+        if x < m || y < m || x + m >= w || y + m >= h {
             return false;
         }
         let [x0, y0, x1, y1] = self.bounds;
@@ -303,7 +319,7 @@ pub fn for_each_seen(
     model: &FaceModel,
     vertices: &[[f32; 3]],
     camera: &Camera,
-    gbuffer: &GBuffer,
+    gbuffer: &(impl DepthImage + ?Sized),
     params: &LiftParams,
     excluded: Option<&[bool]>,
     mut f: impl FnMut(usize, [f32; 2], [u32; 3], [f32; 3]),

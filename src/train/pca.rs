@@ -249,7 +249,11 @@ mod tests {
             let scores: Vec<f64> = d.chunks_exact(10).map(|r| cov.project(r)[c]).collect();
             let mean = scores.iter().sum::<f64>() / 30.0;
             let var = scores.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / 29.0;
-            assert!((var - cov.variances[c]).abs() < 1e-6 * (1.0 + var), "{var} vs {}", cov.variances[c]);
+            assert!(
+                (var - cov.variances[c]).abs() < 1e-6 * (1.0 + var),
+                "{var} vs {}",
+                cov.variances[c]
+            );
             assert!((gram.variances[c] - cov.variances[c]).abs() < 1e-6 * (1.0 + var));
         }
     }

@@ -8,11 +8,13 @@ use super::image::{GradientFrame, GrayF32};
 use super::params::{DenseSpec, OcclusionParams};
 use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
 use super::region::FaceRegion;
-use super::texture::{lift, render_depth, seen, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas};
+use super::texture::{
+    lift, render_depth, render_gbuffer, seen, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas,
+};
 use crate::face3d::{Blendshapes, Camera, FaceModel};
 use crate::fit::rigid::{exp_so3, log_so3, Rigid};
 use crate::fit::PinholeCamera;
-use crate::render::{GBuffer, NO_TRIANGLE};
+use crate::render::{DepthImage, GBuffer, NO_TRIANGLE};
 use crate::runtime::track::params::SmoothingMode;
 use crate::runtime::track::smooth::{smooth_at, window};
 use crate::Shape;
@@ -166,7 +168,7 @@ impl<'a> DenseTracker<'a> {
             vertices: &verts,
             camera: &cam,
             image,
-            gbuffer: &gb,
+            depth: &gb,
         };
         let params = self.lift_params();
         if p.gain == 1.0 && p.bias == 0.0 && p.light == [0.0; 3] {
@@ -214,7 +216,7 @@ impl<'a> DenseTracker<'a> {
         height: usize,
     ) -> (GrayF32, GBuffer) {
         let mesh = self.camera_mesh(&p.pose, &p.expression);
-        let gb = render_depth(self.model, &mesh, &Camera::from(&self.camera), width, height);
+        let gb = render_gbuffer(self.model, &mesh, &Camera::from(&self.camera), width, height);
         let normals = crate::render::vertex_normals(&mesh, &self.model.triangles);
         let img = self.render_texture(&gb, texture, p, &normals, [0, 0, width, height]);
         (img, gb)
@@ -356,7 +358,18 @@ impl<'a> DenseTracker<'a> {
         for it in 0..occ.inner_iterations.max(1) {
             inner = it + 1;
             let mesh = self.camera_mesh(&p.pose, &p.expression);
-            let gb = render_depth(self.model, &mesh, &cam32, frame.image.width, frame.image.height);
+            // The occlusion test renders the textured face (triangle ids); the visibility test
+            // alone reads depth, a fifth of the G-buffer's writes.
+            let (w, h) = (frame.image.width, frame.image.height);
+            let gbuffer = occ
+                .enabled
+                .then(|| render_gbuffer(self.model, &mesh, &cam32, w, h));
+            let depth_only = (!occ.enabled).then(|| render_depth(self.model, &mesh, &cam32, w, h));
+            let depth: &dyn DepthImage = match (&gbuffer, &depth_only) {
+                (Some(g), _) => g,
+                (_, Some(d)) => d,
+                _ => unreachable!("one of the two buffers is rendered"),
+            };
             let normals = crate::render::vertex_normals(&mesh, &self.model.triangles);
             // The shading term needs model-space normals: n_model = R^T n_camera.
             let rt = p.pose.rotation.transpose();
@@ -372,12 +385,12 @@ impl<'a> DenseTracker<'a> {
                 let facing = -crate::render::dot(normals[v], pt) / len.max(1e-6);
                 visible[i] = known[i]
                     && facing >= self.spec.min_cos_view as f32
-                    && pixels[i].is_some_and(|q| seen(&gb, q, pt[2], &lift));
+                    && pixels[i].is_some_and(|q| seen(depth, q, pt[2], &lift));
             }
             let mut flows = Vec::new();
-            if let Some(frame_pyr) = &frame_pyr {
+            if let (Some(frame_pyr), Some(gb)) = (&frame_pyr, &gbuffer) {
                 let bounds = bounds_of(&pixels, &visible, gb.width, gb.height, 8 * (1 << occ.levels));
-                let rendered = self.render_texture(&gb, texture, &p, &normals, bounds);
+                let rendered = self.render_texture(gb, texture, &p, &normals, bounds);
                 let rend_pyr = pyramid(&rendered, occ.levels);
                 let mut windows = Windows::default();
                 let region = (occ.region_threshold > 0.0)

@@ -11,9 +11,9 @@ use super::image::GrayF32;
 use super::region::FaceRegion;
 use crate::face3d::{Camera, FaceModel};
 pub use crate::render::uv::{
-    away_from_edges, depth_visible, for_each_seen, render_depth, seen, LiftParams, UvAtlas,
+    away_from_edges, depth_visible, for_each_seen, render_depth, render_gbuffer, seen, LiftParams, UvAtlas,
 };
-use crate::render::GBuffer;
+use crate::render::DepthImage;
 
 impl UvAtlas {
     /// The atlas of the dense region's triangles.
@@ -103,12 +103,12 @@ impl FaceTexture {
 }
 
 /// One frame as the texture sees it: the model's vertices in camera space, the camera, the
-/// frame, and the G-buffer of the whole mesh (the depth test's reference).
+/// frame, and the depth of the whole mesh (the depth test's reference).
 pub struct FrameView<'a> {
     pub vertices: &'a [[f32; 3]],
     pub camera: &'a Camera,
     pub image: &'a GrayF32,
-    pub gbuffer: &'a GBuffer,
+    pub depth: &'a dyn DepthImage,
 }
 
 /// The frame's grey level at every region texel it shows (`None`: hidden, grazing, outside
@@ -128,7 +128,7 @@ pub fn lift(
         model,
         view.vertices,
         view.camera,
-        view.gbuffer,
+        view.depth,
         params,
         excluded,
         |k, q, tri, w| out[k] = view.image.sample(q[0], q[1]).and_then(|v| correct(v, tri, w)),

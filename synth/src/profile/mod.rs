@@ -33,7 +33,7 @@ use facecap::face3d::{Camera, FaceModel, MirrorMap, Pose};
 use facecap::fit::{fit_single_image, CoefficientBox, FitParams, FitResult, LandmarkFitter, PinholeCamera};
 use facecap::io::atomic::{create_dir_all, write_atomic_bytes};
 use facecap::io::{Dataset, DatasetOptions, Sample};
-use facecap::render::uv::{depth_visible, render_depth, LiftParams, UvAtlas};
+use facecap::render::uv::{depth_visible, render_depth, render_gbuffer, LiftParams, UvAtlas};
 use facecap::render::{rasterize, Cull, RasterParams, NO_TRIANGLE};
 use facecap::{Error, Result, Shape};
 use fill::push_pull;
@@ -403,7 +403,7 @@ impl Profiler {
         let model = self.model();
         let size = photo.crop.width() as usize;
         let verts = self.vertices(&photo.identity, &photo.expression, &photo.pose);
-        let gb = render_depth(model, &verts, &photo.camera, size, size);
+        let gb = render_gbuffer(model, &verts, &photo.camera, size, size);
         let mut tex = lift_colour(
             &self.atlas,
             model,

@@ -8,7 +8,7 @@
 use super::fill::push_pull;
 use facecap::face3d::{Camera, FaceModel, MirrorMap};
 use facecap::render::uv::{for_each_seen, LiftParams, UvAtlas};
-use facecap::render::GBuffer;
+use facecap::render::DepthImage;
 use image::RgbImage;
 
 /// Where a texel's colour came from.
@@ -130,7 +130,7 @@ pub fn lift_colour(
     model: &FaceModel,
     vertices: &[[f32; 3]],
     camera: &Camera,
-    gbuffer: &GBuffer,
+    gbuffer: &(impl DepthImage + ?Sized),
     params: &LiftParams,
     image: &RgbImage,
 ) -> ColourTexture {
