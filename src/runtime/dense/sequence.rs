@@ -364,11 +364,13 @@ impl<'a> DenseTracker<'a> {
             let gbuffer = occ
                 .enabled
                 .then(|| render_gbuffer(self.model, &mesh, &cam32, w, h));
-            let depth_only = (!occ.enabled).then(|| render_depth(self.model, &mesh, &cam32, w, h));
-            let depth: &dyn DepthImage = match (&gbuffer, &depth_only) {
-                (Some(g), _) => g,
-                (_, Some(d)) => d,
-                _ => unreachable!("one of the two buffers is rendered"),
+            let depth_only;
+            let depth: &dyn DepthImage = match &gbuffer {
+                Some(g) => g,
+                None => {
+                    depth_only = render_depth(self.model, &mesh, &cam32, w, h);
+                    &depth_only
+                }
             };
             let normals = crate::render::vertex_normals(&mesh, &self.model.triangles);
             // The shading term needs model-space normals: n_model = R^T n_camera.
