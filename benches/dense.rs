@@ -1,6 +1,8 @@
 //! Speed of the dense stage at 640x360 on the CPU (`cargo bench --bench dense`): per frame,
-//! one Algorithm 3 track step (visibility render, occlusion flow, pose and expression
-//! Gauss-Newton over at most 5,760 frontal vertices), with the occlusion test and without, and
+//! the whole stage over the rendered clip (`DenseTracker::run` from the landmark fits, one
+//! and two outer iterations), one Algorithm 3 track step (visibility render, occlusion flow,
+//! pose and expression Gauss-Newton over at most 5,760 frontal vertices), with the occlusion
+//! test and without, and
 //! in the same run the landmark stage's 3D fit (warm-started pose + expression from 68
 //! landmarks, the per-frame cost of landmark-only tracking after the landmark model).
 //!
@@ -13,7 +15,7 @@ use facecap::fit::rigid::Rigid;
 use facecap::fit::{FitParams, LandmarkFitter, PinholeCamera};
 use facecap::runtime::dense::image::{GradientFrame, GrayF32};
 use facecap::runtime::dense::texture::{render_depth, render_gbuffer, TextureBuilder};
-use facecap::runtime::dense::{DenseParams, DenseTracker, FrameParams};
+use facecap::runtime::dense::{DenseInput, DenseParams, DenseTracker, FrameParams};
 use facecap_synth::scene::morphable_face::MorphableFace;
 use facecap_synth::scene::{self, rotation_from_euler, FaceSource, SceneRanges};
 use nalgebra::{Matrix3, Vector3};
@@ -116,6 +118,26 @@ fn main() -> anyhow::Result<()> {
     let (mut t_dense, mut t_no_occ, mut t_fit, mut t_grad) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut t_lift, mut t_raster, mut t_gbuffer, mut t_mesh) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut t_lift_solve = Vec::new();
+    // The whole stage (Algorithms 2 and 3, the shipped defaults) from the landmark fits, at one
+    // and two outer iterations: per frame, the number the 30 fps goal is about.
+    let stage = |iterations: usize| -> anyhow::Result<DenseTracker> {
+        let p = DenseParams {
+            dense_iterations: iterations,
+            ..DenseParams::default()
+        };
+        Ok(DenseTracker::new(&face.model, &u64s, cam, p.check()?))
+    };
+    let (stage_1, stage_2) = (stage(1)?, stage(2)?);
+    let grays: Vec<_> = shots.iter().map(|(_, g, _)| g.clone()).collect();
+    let inputs: Vec<DenseInput> = inits
+        .iter()
+        .map(|f| DenseInput {
+            start: Some((f.pose, f.expression.clone())),
+            good: true,
+        })
+        .collect();
+    let (mut t_stage_1, mut t_stage_2) = (Vec::new(), Vec::new());
     let cam32 = facecap::face3d::Camera::from(&cam);
     for _ in 0..rounds {
         for (i, (p, g, lm)) in shots.iter().enumerate() {
@@ -148,6 +170,12 @@ fn main() -> anyhow::Result<()> {
             let t = Instant::now();
             std::hint::black_box(dense.lift_frame(&gray, &rigid(p), &e64(p), None));
             t_lift.push(t.elapsed().as_secs_f64() * 1e3);
+            // The same at the texels the solve reads: what the texture steps lift with the
+            // occlusion test off (the whole atlas once, at the last step).
+            let params = FrameParams::new(rigid(p), e64(p));
+            let t = Instant::now();
+            std::hint::black_box(dense_no_occ.lift_through(&dense_no_occ.solve_atlas, &gray, &params, None));
+            t_lift_solve.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
             let mesh = dense.camera_mesh(&rigid(p), &e64(p));
             t_mesh.push(t.elapsed().as_secs_f64() * 1e3);
@@ -159,6 +187,11 @@ fn main() -> anyhow::Result<()> {
             let t = Instant::now();
             std::hint::black_box(render_gbuffer(&face.model, &mesh, &cam32, 640, 360));
             t_gbuffer.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        for (tracker, times) in [(&stage_1, &mut t_stage_1), (&stage_2, &mut t_stage_2)] {
+            let t = Instant::now();
+            std::hint::black_box(tracker.run(&grays, &inputs));
+            times.push(t.elapsed().as_secs_f64() * 1e3 / n as f64);
         }
     }
     let row = |name: &str, v: Vec<f64>| {
@@ -173,5 +206,8 @@ fn main() -> anyhow::Result<()> {
     row("  of which the camera-space mesh (bilinear model)", t_mesh);
     row("  of which the whole mesh's depth render", t_raster);
     row("the same render as a G-buffer (ids, barycentrics)", t_gbuffer);
+    row("texture lift at the solve's texels only", t_lift_solve);
+    row("whole dense stage, 1 outer iteration (default)", t_stage_1);
+    row("whole dense stage, 2 outer iterations", t_stage_2);
     Ok(())
 }

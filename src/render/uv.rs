@@ -70,6 +70,22 @@ impl UvAtlas {
         atlas
     }
 
+    /// The texels whose flag in `keep` (one per texel, in atlas order) is set, in atlas order.
+    pub fn retain(&self, keep: &[bool]) -> UvAtlas {
+        let mut out = UvAtlas {
+            size: self.size,
+            texels: Vec::new(),
+            triangle: Vec::new(),
+            bary: Vec::new(),
+        };
+        for k in (0..self.len()).filter(|&k| keep[k]) {
+            out.texels.push(self.texels[k]);
+            out.triangle.push(self.triangle[k]);
+            out.bary.push(self.bary[k]);
+        }
+        out
+    }
+
     pub fn len(&self) -> usize {
         self.texels.len()
     }
@@ -190,9 +206,43 @@ pub struct Visibility<'a> {
     bounds: [usize; 4],
     low: Vec<f32>,
     high: Vec<f32>,
+    /// No tables: each point reads its square ([`seen`]), cheaper for few points.
+    direct: bool,
+}
+
+impl DepthImage for Visibility<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+    fn depths(&self) -> &[f32] {
+        self.depth
+    }
 }
 
 impl<'a> Visibility<'a> {
+    /// For `points` tests: the tables when they cost less than reading every point's square
+    /// (the tables read the frame once and the covered box a few times over).
+    pub fn for_points(
+        gb: &'a (impl DepthImage + ?Sized),
+        params: &LiftParams,
+        points: usize,
+    ) -> Visibility<'a> {
+        let ((w, h), side) = (gb.size(), 2 * params.edge_margin as usize + 1);
+        if points * side * side < w * h {
+            let mut v = Visibility::new(
+                gb,
+                &LiftParams {
+                    edge_margin: 0,
+                    ..*params
+                },
+            );
+            v.params = *params;
+            v.direct = true;
+            return v;
+        }
+        Visibility::new(gb, params)
+    }
+
     pub fn new(gb: &'a (impl DepthImage + ?Sized), params: &LiftParams) -> Visibility<'a> {
         let ((w, h), depth) = (gb.size(), gb.depths());
         let mut v = Visibility {
@@ -203,6 +253,7 @@ impl<'a> Visibility<'a> {
             bounds: [0; 4],
             low: Vec::new(),
             high: Vec::new(),
+            direct: false,
         };
         if params.edge_margin == 0 {
             return v;
@@ -284,6 +335,9 @@ impl<'a> Visibility<'a> {
 
     /// [`seen`] of the point at depth `z` projecting to `q`.
     pub fn seen(&self, q: [f32; 2], z: f32) -> bool {
+        if self.direct {
+            return seen(self, q, z, &self.params);
+        }
         let (w, h) = (self.width, self.height);
         let (Some(x), Some(y)) = (nearest_index(q[0], w), nearest_index(q[1], h)) else {
             return false;
@@ -324,7 +378,7 @@ pub fn for_each_seen(
     excluded: Option<&[bool]>,
     mut f: impl FnMut(usize, [f32; 2], [u32; 3], [f32; 3]),
 ) {
-    let visibility = Visibility::new(gbuffer, params);
+    let visibility = Visibility::for_points(gbuffer, params, atlas.len());
     // Texels come in runs on one triangle (the atlas is row-major in UV): its corners and
     // normal are found once per run.
     let mut last = u32::MAX;
@@ -449,12 +503,16 @@ mod tests {
                 edge_depth_jump: 10.0,
             };
             let vis = Visibility::new(&gb, &params);
+            // One point: reads its square, no tables.
+            let direct = Visibility::for_points(&gb, &params, 1);
+            assert!(direct.direct && (margin == 0 || !vis.direct));
             let (mut agree, mut passed) = (0, 0);
             for _ in 0..20_000 {
                 let q = [rng.gen_range(-2.0..42.0f32), rng.gen_range(-2.0..32.0f32)];
                 let z = rng.gen_range(95.0..125.0f32);
                 let want = seen(&gb, q, z, &params);
                 assert_eq!(vis.seen(q, z), want, "margin {margin} at {q:?}, z {z}");
+                assert_eq!(direct.seen(q, z), want, "direct, margin {margin} at {q:?}, z {z}");
                 agree += 1;
                 passed += usize::from(want);
             }

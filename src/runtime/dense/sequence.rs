@@ -9,7 +9,8 @@ use super::params::{DenseSpec, OcclusionParams};
 use super::photometric::{photometric_energy, solve_frame, FrameParams, SolveSettings, VertexData};
 use super::region::FaceRegion;
 use super::texture::{
-    lift, render_depth, render_gbuffer, seen, FaceTexture, FrameView, LiftParams, TextureBuilder, UvAtlas,
+    atlas_sampled_at, lift, render_depth, render_gbuffer, seen, FaceTexture, FrameView, LiftParams,
+    TextureBuilder, UvAtlas,
 };
 use crate::face3d::{Blendshapes, Camera, FaceModel};
 use crate::fit::rigid::{exp_so3, log_so3, Rigid};
@@ -49,6 +50,9 @@ pub struct DenseFrame {
     pub inner_iterations: usize,
 }
 
+/// A frame's texture-step input: its parameters and, for the median, its excluded vertices.
+type LiftInput = (FrameParams, Option<Vec<bool>>);
+
 /// Per-iteration log of Algorithm 3.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct DenseIteration {
@@ -56,6 +60,8 @@ pub struct DenseIteration {
     pub inner: usize,
     pub beta: f64,
     pub mean_energy: f64,
+    /// Known texels of the iteration's texture: of the texels the solve reads
+    /// ([`DenseTracker::solve_atlas`]) unless the occlusion test renders the whole texture.
     pub texels_known: usize,
     pub millis: f64,
 }
@@ -68,6 +74,10 @@ pub struct DenseTracker<'a> {
     pub camera: PinholeCamera,
     pub region: FaceRegion,
     pub atlas: UvAtlas,
+    /// The texels the tracked vertices' texture samples read (a few per vertex): with the
+    /// occlusion test off the solve reads nothing else, so Algorithm 3's texture steps lift
+    /// these and the whole atlas is lifted once, for the final texture.
+    pub solve_atlas: UvAtlas,
     /// Expression blendshapes of the person (all vertices).
     pub blendshapes: Blendshapes,
     pub expression_box: Vec<(f64, f64)>,
@@ -83,6 +93,8 @@ impl<'a> DenseTracker<'a> {
         let u: Vec<f32> = identity.iter().map(|&v| v as f32).collect();
         let region = FaceRegion::new(model, &u, spec.max_vertices);
         let atlas = UvAtlas::new(model, &region, spec.texture_size);
+        let uvs: Vec<[f32; 2]> = region.tracked.iter().map(|&v| model.uv[v]).collect();
+        let solve_atlas = atlas_sampled_at(&atlas, &uvs);
         let blendshapes = model.core.expression_blendshapes(&u);
         let expression_box = model
             .core
@@ -97,6 +109,7 @@ impl<'a> DenseTracker<'a> {
             camera,
             region,
             atlas,
+            solve_atlas,
             blendshapes,
             expression_box,
         }
@@ -128,8 +141,19 @@ impl<'a> DenseTracker<'a> {
             nalgebra::Rotation3::from_matrix_unchecked(pose.rotation.cast::<f32>()),
             pose.translation.cast::<f32>(),
         );
-        self.model
-            .landmarks_2d(&self.identity, &e32, &p, &Camera::from(&self.camera))
+        let cam = Camera::from(&self.camera);
+        // The person's blendshapes, as the solve uses: the bilinear core per candidate vertex
+        // reads a thousand scattered fibres each.
+        let mesh = self.blendshapes.apply(&e32);
+        let at = |v: usize| p.project(&cam, mesh[v]);
+        let pts: Vec<[f32; 2]> = self
+            .model
+            .landmarks
+            .vertices_for(at)
+            .into_iter()
+            .map(at)
+            .collect();
+        Shape::from_points(&pts)
     }
 
     fn lift_params(&self) -> LiftParams {
@@ -161,6 +185,18 @@ impl<'a> DenseTracker<'a> {
         p: &FrameParams,
         excluded: Option<&[bool]>,
     ) -> Vec<Option<f32>> {
+        self.lift_through(&self.atlas, image, p, excluded)
+    }
+
+    /// [`Self::lift_frame_with`] at the texels of `atlas` (this tracker's atlas or a part of it,
+    /// as [`Self::solve_atlas`]), in its order.
+    pub fn lift_through(
+        &self,
+        atlas: &UvAtlas,
+        image: &GrayF32,
+        p: &FrameParams,
+        excluded: Option<&[bool]>,
+    ) -> Vec<Option<f32>> {
         let verts = self.camera_mesh(&p.pose, &p.expression);
         let cam = Camera::from(&self.camera);
         let gb = render_depth(self.model, &verts, &cam, image.width, image.height);
@@ -172,12 +208,10 @@ impl<'a> DenseTracker<'a> {
         };
         let params = self.lift_params();
         if p.gain == 1.0 && p.bias == 0.0 && p.light == [0.0; 3] {
-            return lift(&self.atlas, self.model, &view, &params, excluded, |v, _, _| {
-                Some(v)
-            });
+            return lift(atlas, self.model, &view, &params, excluded, |v, _, _| Some(v));
         }
         let normals = crate::render::vertex_normals(&verts, &self.model.triangles);
-        lift(&self.atlas, self.model, &view, &params, excluded, |v, tri, w| {
+        lift(atlas, self.model, &view, &params, excluded, |v, tri, w| {
             let shade = p.shading(interpolate(tri, w, &normals));
             (shade > 0.05).then(|| ((v as f64 - p.bias) / shade) as f32)
         })
@@ -547,6 +581,13 @@ impl<'a> DenseTracker<'a> {
             value: vec![None; self.spec.texture_size * self.spec.texture_size],
         };
         let grays: Vec<GrayF32> = frames[..n].par_iter().map(GrayF32::from_gray).collect();
+        // Only the occlusion test's rendering reads texels between the vertices' samples.
+        let loop_atlas = if self.spec.occlusion.enabled {
+            &self.atlas
+        } else {
+            &self.solve_atlas
+        };
+        let mut last_lifts = None;
         for outer in 0..self.spec.dense_iterations {
             let mut beta = self.spec.beta;
             let mut last_energy = f64::INFINITY;
@@ -556,26 +597,19 @@ impl<'a> DenseTracker<'a> {
                 // iteration keeps the running mean; later ones the median of the good frames
                 // with the occluded vertices left out.
                 let use_median = outer > 0;
-                let lifted: Vec<Option<Vec<Option<f32>>>> = (0..n)
-                    .into_par_iter()
+                let lifts: Vec<Option<LiftInput>> = (0..n)
                     .map(|i| {
-                        let p = params[i].as_ref()?;
-                        if !inputs[i].good {
-                            return None;
-                        }
-                        let excluded = use_median.then(|| self.excluded_vertices(&results[i]));
-                        Some(self.lift_frame_with(&grays[i], p, excluded.as_deref()))
+                        let p = params[i].as_ref().filter(|_| inputs[i].good)?;
+                        Some((p.clone(), use_median.then(|| self.excluded_vertices(&results[i]))))
                     })
                     .collect();
-                let mut builder = TextureBuilder::new(&self.atlas);
-                for l in lifted.iter().flatten() {
-                    builder.add(l, use_median);
-                }
-                texture = if use_median {
-                    builder.median(self.spec.texture_min_count)
-                } else {
-                    builder.mean(self.spec.texture_min_count)
-                };
+                // The last texture step that can run lifts the whole atlas for the texture
+                // returned; an earlier stop re-lifts its last step's frames after the loop.
+                let last_possible =
+                    outer + 1 == self.spec.dense_iterations && inner + 1 == self.spec.photometric_iterations;
+                let atlas = if last_possible { &self.atlas } else { loop_atlas };
+                texture = self.texture_from(atlas, &grays, &lifts, use_median);
+                last_lifts = Some((lifts, use_median, atlas.len() == self.atlas.len()));
                 // Alg. 3 line 4: smooth; line 5: track every frame from its smoothed start.
                 let targets = self.smooth(&params, beta / self.spec.beta.max(1e-12));
                 let verts = self.vertex_data_for(&texture);
@@ -645,7 +679,44 @@ impl<'a> DenseTracker<'a> {
                 }
             }
         }
+        // The texture returned is the last texture step's, over the whole atlas.
+        if let Some((lifts, use_median, false)) = last_lifts {
+            texture = self.texture_from(&self.atlas, &grays, &lifts, use_median);
+        }
         (results, texture, log)
+    }
+
+    /// Alg. 3 line 3 over `atlas`'s texels: each listed frame lifted under its parameters with
+    /// its excluded vertices left out; the running mean, or the median when `use_median`.
+    fn texture_from(
+        &self,
+        atlas: &UvAtlas,
+        grays: &[GrayF32],
+        lifts: &[Option<LiftInput>],
+        use_median: bool,
+    ) -> FaceTexture {
+        let mut builder = TextureBuilder::new(atlas);
+        // A few frames per thread at a time, added in frame order (the running mean's sums are
+        // order-sensitive): a whole video's lifts of the full atlas held at once were 200 MB.
+        let chunk = 4 * rayon::current_num_threads();
+        for (ls, gs) in lifts.chunks(chunk).zip(grays.chunks(chunk)) {
+            let lifted: Vec<Option<Vec<Option<f32>>>> = ls
+                .par_iter()
+                .zip(gs)
+                .map(|(l, g)| {
+                    let (p, excluded) = l.as_ref()?;
+                    Some(self.lift_through(atlas, g, p, excluded.as_deref()))
+                })
+                .collect();
+            for l in lifted.iter().flatten() {
+                builder.add(l, use_median);
+            }
+        }
+        if use_median {
+            builder.median(self.spec.texture_min_count)
+        } else {
+            builder.mean(self.spec.texture_min_count)
+        }
     }
 
     /// Per model vertex: excluded by the frame's occlusion test (for the median texture).

@@ -14,12 +14,44 @@ pub use crate::render::uv::{
     away_from_edges, depth_visible, for_each_seen, render_depth, render_gbuffer, seen, LiftParams, UvAtlas,
 };
 use crate::render::DepthImage;
+use rayon::prelude::*;
 
 impl UvAtlas {
     /// The atlas of the dense region's triangles.
     pub fn new(model: &FaceModel, region: &FaceRegion, size: usize) -> UvAtlas {
         UvAtlas::of_triangles(model, &region.triangle, size)
     }
+}
+
+/// Where a bilinear sample of a `size x size` map at `uv` reads: the row-major index of its
+/// upper-left texel (the others are `+1`, `+size`, `+size+1`) and the fractions; `None` off the
+/// map.
+fn bilinear_corner(size: usize, uv: [f32; 2]) -> Option<(usize, f32, f32)> {
+    let (x, y) = (uv[0] * size as f32 - 0.5, uv[1] * size as f32 - 0.5);
+    if !(x >= 0.0 && y >= 0.0) {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    if x0 + 1 >= size || y0 + 1 >= size {
+        return None;
+    }
+    Some((y0 * size + x0, x - x0 as f32, y - y0 as f32))
+}
+
+/// The atlas's texels that [`FaceTexture::sample`] reads at any of `uvs`, in atlas order: a
+/// texture lifted through it gives the samples at `uvs` exactly as the whole atlas's would
+/// (each texel is lifted on its own).
+pub fn atlas_sampled_at(atlas: &UvAtlas, uvs: &[[f32; 2]]) -> UvAtlas {
+    let mut read = vec![false; atlas.size * atlas.size];
+    for &uv in uvs {
+        if let Some((i, _, _)) = bilinear_corner(atlas.size, uv) {
+            for j in [i, i + 1, i + atlas.size, i + atlas.size + 1] {
+                read[j] = true;
+            }
+        }
+    }
+    let keep: Vec<bool> = atlas.texels.iter().map(|&t| read[t as usize]).collect();
+    atlas.retain(&keep)
 }
 
 /// A grey-level UV map; `None` texels were never seen.
@@ -32,16 +64,7 @@ pub struct FaceTexture {
 impl FaceTexture {
     /// Bilinear value at a UV coordinate; `None` when a neighbouring texel is unknown.
     pub fn sample(&self, uv: [f32; 2]) -> Option<f32> {
-        let (x, y) = (uv[0] * self.size as f32 - 0.5, uv[1] * self.size as f32 - 0.5);
-        if !(x >= 0.0 && y >= 0.0) {
-            return None;
-        }
-        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
-        if x0 + 1 >= self.size || y0 + 1 >= self.size {
-            return None;
-        }
-        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
-        let i = y0 * self.size + x0;
+        let (i, fx, fy) = bilinear_corner(self.size, uv)?;
         let (a, b, c, d) = (
             self.value[i]?,
             self.value[i + 1]?,
@@ -206,22 +229,26 @@ impl TextureBuilder {
     /// The per-texel median over the kept frames that saw it (Sec. 5.2.2: the median of the
     /// extracted surface maps as a robust texture).
     pub fn median(&self, min_count: u32) -> FaceTexture {
-        let mut buf = Vec::with_capacity(self.kept.len());
         let values: Vec<Option<f32>> = (0..self.texels.len())
-            .map(|k| {
-                buf.clear();
-                buf.extend(self.kept.iter().map(|f| f[k]).filter(|&v| v > 0));
-                if buf.len() < min_count.max(1) as usize {
-                    return None;
-                }
-                buf.sort_unstable();
-                let m = buf.len() / 2;
-                Some(if buf.len() % 2 == 1 {
-                    buf[m] as f32
-                } else {
-                    0.5 * (buf[m - 1] as f32 + buf[m] as f32)
-                })
-            })
+            .into_par_iter()
+            .map_init(
+                || Vec::with_capacity(self.kept.len()),
+                |buf, k| {
+                    buf.clear();
+                    buf.extend(self.kept.iter().map(|f| f[k]).filter(|&v| v > 0));
+                    if buf.len() < min_count.max(1) as usize {
+                        return None;
+                    }
+                    // The middle order statistics without a sort: after the selection every
+                    // value left of `m` is at most `buf[m]`, so the lower middle is their largest.
+                    let (m, odd) = (buf.len() / 2, buf.len() % 2 == 1);
+                    let (left, &mut upper, _) = buf.select_nth_unstable(m);
+                    Some(match left.iter().max() {
+                        Some(&lower) if !odd => 0.5 * (lower as f32 + upper as f32),
+                        _ => upper as f32,
+                    })
+                },
+            )
             .collect();
         self.map(values.into_iter())
     }
@@ -256,6 +283,58 @@ mod tests {
     }
 
     #[test]
+    fn the_texels_sampled_at_some_uvs_give_those_samples() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let size = 16;
+        // Every texel but one corner block of the map is in the atlas.
+        let texels: Vec<u32> = (0..(size * size) as u32)
+            .filter(|t| t % 16 > 2 || t / 16 > 2)
+            .collect();
+        let atlas = UvAtlas {
+            size,
+            triangle: vec![0; texels.len()],
+            bary: vec![[1.0, 0.0, 0.0]; texels.len()],
+            texels,
+        };
+        let full = FaceTexture {
+            size,
+            value: (0..size * size)
+                .map(|t| {
+                    atlas
+                        .texels
+                        .contains(&(t as u32))
+                        .then(|| rng.gen_range(0.0..255.0f32))
+                })
+                .collect(),
+        };
+        let uvs: Vec<[f32; 2]> = (0..40)
+            .map(|_| [rng.gen_range(-0.1..1.1), rng.gen_range(-0.1..1.1)])
+            .collect();
+        let part = atlas_sampled_at(&atlas, &uvs);
+        assert!(
+            part.len() < atlas.len() / 2 && part.len() >= 40,
+            "{} of {}",
+            part.len(),
+            atlas.len()
+        );
+        let mut known = FaceTexture {
+            size,
+            value: vec![None; size * size],
+        };
+        for &t in &part.texels {
+            known.value[t as usize] = full.value[t as usize];
+        }
+        let mut sampled = 0;
+        for &uv in &uvs {
+            assert_eq!(known.sample(uv), full.sample(uv), "at {uv:?}");
+            sampled += usize::from(full.sample(uv).is_some());
+        }
+        // Samples off the map, on the missing block and inside it all occurred.
+        assert!(sampled > 20 && sampled < uvs.len(), "{sampled}");
+    }
+
+    #[test]
     fn mean_and_median_of_three_lifted_frames_by_hand() {
         let atlas = UvAtlas {
             size: 2,
@@ -271,6 +350,10 @@ mod tests {
         assert_eq!(mean.value, vec![Some(40.0), None, None, Some(5.0)]);
         let median = b.median(1);
         assert_eq!(median.value, vec![Some(20.0), None, None, Some(5.0)]);
+        // An even count: the mean of the two middle values.
+        let mut even = b.clone();
+        even.add(&[Some(30.0), Some(7.0)], true);
+        assert_eq!(even.median(1).value, vec![Some(25.0), None, None, Some(6.0)]);
         // Texel 3 was seen once: unknown when two sightings are required.
         assert_eq!(b.median(2).value[3], None);
         assert_eq!(b.mean(2).value[3], None);
