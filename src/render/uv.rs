@@ -229,32 +229,32 @@ impl<'a> Visibility<'a> {
     ) -> Visibility<'a> {
         let ((w, h), side) = (gb.size(), 2 * params.edge_margin as usize + 1);
         if points * side * side < w * h {
-            let mut v = Visibility::new(
-                gb,
-                &LiftParams {
-                    edge_margin: 0,
-                    ..*params
-                },
-            );
-            v.params = *params;
-            v.direct = true;
-            return v;
+            return Visibility {
+                direct: true,
+                ..Visibility::untabled(gb, params)
+            };
         }
         Visibility::new(gb, params)
     }
 
-    pub fn new(gb: &'a (impl DepthImage + ?Sized), params: &LiftParams) -> Visibility<'a> {
-        let ((w, h), depth) = (gb.size(), gb.depths());
-        let mut v = Visibility {
-            width: w,
-            height: h,
+    /// The view of `gb` without tables (they are filled by [`Self::new`]).
+    fn untabled(gb: &'a (impl DepthImage + ?Sized), params: &LiftParams) -> Visibility<'a> {
+        let ((width, height), depth) = (gb.size(), gb.depths());
+        Visibility {
+            width,
+            height,
             depth,
             params: *params,
             bounds: [0; 4],
             low: Vec::new(),
             high: Vec::new(),
             direct: false,
-        };
+        }
+    }
+
+    pub fn new(gb: &'a (impl DepthImage + ?Sized), params: &LiftParams) -> Visibility<'a> {
+        let mut v = Visibility::untabled(gb, params);
+        let (w, h, depth) = (v.width, v.height, v.depth);
         if params.edge_margin == 0 {
             return v;
         }
@@ -505,7 +505,7 @@ mod tests {
             let vis = Visibility::new(&gb, &params);
             // One point: reads its square, no tables.
             let direct = Visibility::for_points(&gb, &params, 1);
-            assert!(direct.direct && (margin == 0 || !vis.direct));
+            assert!(direct.direct && !vis.direct);
             let (mut agree, mut passed) = (0, 0);
             for _ in 0..20_000 {
                 let q = [rng.gen_range(-2.0..42.0f32), rng.gen_range(-2.0..32.0f32)];
